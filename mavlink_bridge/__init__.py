@@ -1,0 +1,1 @@
+"""MAVLink bridge: plan.json → missions and setpoint streams, files, verified upload, start."""

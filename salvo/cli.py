@@ -1,0 +1,61 @@
+"""`salvo` command line: one subcommand per job; bad input is one line on stderr, exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from salvo.errors import SalvoError
+
+#: subcommand → module defining `configure(parser)` and `run(args) -> int`.
+#: Modules import their heavy dependencies inside `run`, so `salvo --help` stays fast.
+COMMANDS = {
+    "plan": ("planner.cli", "plan coordinated trajectories for a scenario"),
+    "export": ("mavlink_bridge.cli_export", "write missions / setpoint streams to files"),
+    "upload": ("mavlink_bridge.cli_upload", "upload missions over MAVLink and verify them"),
+    "fly": ("mavlink_bridge.cli_fly", "upload, start all vehicles together, watch progress"),
+    "sim": ("sim.cli", "run simulated MAVLink fixed-wing vehicles"),
+    "check": ("salvo.check_cli", "plan, fly in the simulator and judge simultaneous arrival"),
+    "montecarlo": ("salvo.montecarlo_cli", "randomised closed-loop checks"),
+    "linkem": ("mavlink_bridge.cli_linkem", "UDP relay with loss, duplication, reordering"),
+}
+
+
+def _available():
+    for name, (module, help_text) in COMMANDS.items():
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name == module:
+                continue  # not built yet
+            raise
+        yield name, mod, help_text
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="salvo", description=__doc__.split(":")[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, mod, help_text in _available():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        mod.configure(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code = args._run(args)
+    except SalvoError as exc:
+        print(f"salvo {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"salvo {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return int(code or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

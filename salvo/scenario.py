@@ -1,0 +1,445 @@
+"""Scenario stage: read a `scenarios/*.toml` file into a validated, SI-unit `Scenario` record.
+
+Inside salvo every length is metres, every time seconds, every angle radians, headings in the
+mathematical convention (0 = +x/east, counter-clockwise). The file says its own length unit
+(`units = "ft" | "m"`); angles in the file are degrees. Local x/y are east/north metres of the
+geodetic `origin`, and scenario (0, 0) stays (0, 0).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pymap3d
+import shapely
+from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry.base import BaseGeometry
+
+from salvo.errors import ScenarioError
+
+FT = 0.3048
+UNIT_TO_M = {"ft": FT, "m": 1.0}
+#: Mitre limit for the building offset: sharp footprint corners are bevelled past 3 offsets.
+MITRE_LIMIT = 3.0
+
+_TOP_KEYS = {
+    "name", "description", "units", "building_offset", "min_portal_width", "origin", "domain",
+    "target", "keepouts", "limits", "aircraft",
+}
+_REQUIRED_TOP = ("units", "origin", "domain", "target", "limits", "aircraft")
+_ORIGIN_KEYS = {"lat_deg", "lon_deg", "alt_m"}
+_LIMIT_KEYS = {"v_min", "v_max", "heading_rate_max_deg_s", "gamma_max_deg_s2", "accel_max"}
+_AIRCRAFT_KEYS = {"id", "start", "heading_deg", "speed", "altitude", "target_edge",
+                  "final_heading_deg"}
+_KEEPOUT_KEYS = {"polygons", "geojson"}
+
+
+@dataclass(frozen=True)
+class Origin:
+    """Geodetic anchor of the local east/north frame (WGS-84 degrees, altitude AMSL metres)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Vehicle limits of the paper's unicycle model, SI units."""
+
+    v_min_m_s: float
+    v_max_m_s: float
+    heading_rate_max_rad_s: float
+    gamma_max_rad_s2: float
+    accel_max_m_s2: float
+
+    @property
+    def min_turn_radius_m(self) -> float:
+        """Tightest turn radius at full speed, R = v_max / θ̇_max [m]."""
+        return self.v_max_m_s / self.heading_rate_max_rad_s
+
+
+@dataclass(frozen=True)
+class Aircraft:
+    """One aircraft: its start state, altitude and the target edge it must arrive on."""
+
+    id: str
+    start_m: tuple[float, float]
+    start_heading_rad: float
+    start_speed_m_s: float
+    altitude_m: float
+    target_edge: int
+    edge_m: tuple[tuple[float, float], tuple[float, float]]
+    arrival_point_m: tuple[float, float]
+    final_heading_rad: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated planning problem in SI units (x/y east/north metres of `origin`).
+
+    `keepouts` are the footprints grown by `building_offset_m` (mitred joins); `footprints`
+    the raw ones, used to judge building entries.
+    """
+
+    name: str
+    path: str
+    units: str
+    origin: Origin
+    domain: Polygon
+    target: Polygon
+    footprints: tuple[Polygon, ...]
+    keepouts: tuple[Polygon, ...]
+    keepout_union: BaseGeometry
+    building_offset_m: float
+    min_portal_width_m: float
+    limits: Limits
+    aircraft: tuple[Aircraft, ...]
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def free_space(self) -> BaseGeometry:
+        """Domain minus offset keep-outs minus the target polygon [m]."""
+        return self.domain.difference(self.keepout_union).difference(self.target)
+
+
+class _Reader:
+    """Field access with errors that name the file, the field and the value."""
+
+    def __init__(self, path: str):
+        self.path = path
+
+    def fail(self, field: str, message: str) -> ScenarioError:
+        return ScenarioError(self.path, field, message)
+
+    def table(self, data: Any, field: str, allowed: set[str], required: tuple[str, ...] = ()):
+        if not isinstance(data, dict):
+            raise self.fail(field, f"expected a table, got {_show(data)}")
+        for key in sorted(data):
+            if key not in allowed:
+                where = f"{field}.{key}" if field else key
+                raise self.fail(where, f"unknown key (allowed: {', '.join(sorted(allowed))})")
+        for key in required:
+            if key not in data:
+                where = f"{field}.{key}" if field else key
+                raise self.fail(where, "missing required field")
+        return data
+
+    def number(self, value: Any, field: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(field, f"expected a number, got {_show(value)}")
+        if not math.isfinite(value):
+            raise self.fail(field, f"must be finite, got {value}")
+        if abs(value) > 1e9:
+            raise self.fail(field, f"implausibly large value {value}")
+        return float(value)
+
+    def positive(self, value: Any, field: str) -> float:
+        v = self.number(value, field)
+        if v <= 0:
+            raise self.fail(field, f"must be positive, got {_fmt(v)}")
+        return v
+
+    def point(self, value: Any, field: str, scale: float) -> tuple[float, float]:
+        if not isinstance(value, list) or len(value) != 2:
+            raise self.fail(field, f"expected [x, y], got {_show(value)}")
+        return (self.number(value[0], f"{field}[0]") * scale,
+                self.number(value[1], f"{field}[1]") * scale)
+
+    def polygon(self, value: Any, field: str, scale: float) -> Polygon:
+        if not isinstance(value, list) or len(value) < 3:
+            raise self.fail(field, f"expected a list of at least 3 [x, y] points, got "
+                                   f"{_show(value)}")
+        pts = [self.point(p, f"{field}[{i}]", scale) for i, p in enumerate(value)]
+        if pts[0] == pts[-1]:
+            pts = pts[:-1]
+        poly = Polygon(pts)
+        if len(pts) < 3 or poly.area <= 1e-9:
+            raise self.fail(field, "degenerate polygon (zero area)")
+        if not poly.is_valid:
+            reason = shapely.is_valid_reason(poly)
+            raise self.fail(field, f"invalid polygon: {reason}")
+        return poly
+
+
+def _show(value: Any) -> str:
+    text = json.dumps(value, default=str) if not isinstance(value, str) else repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; raise `ScenarioError` naming file, field and value."""
+    path = Path(path)
+    shown = str(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(shown, "file", f"cannot read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(shown, "file", f"not UTF-8 text (byte {exc.start})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(shown, "file", f"not valid TOML: {exc}") from None
+    return parse_scenario(data, path=shown, base_dir=path.parent,
+                          default_name=path.stem)
+
+
+def parse_scenario(data: dict, *, path: str = "<scenario>", base_dir: Path | None = None,
+                   default_name: str = "scenario") -> Scenario:
+    """Validate a parsed scenario table (the TOML document) into a `Scenario`."""
+    r = _Reader(path)
+    if not data:
+        raise r.fail("file", "empty scenario")
+    r.table(data, "", _TOP_KEYS, _REQUIRED_TOP)
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name:
+        raise r.fail("name", f"expected a non-empty string, got {_show(name)}")
+    units = data["units"]
+    if units not in UNIT_TO_M:
+        raise r.fail("units", f"expected \"ft\" or \"m\", got {_show(units)}")
+    s = UNIT_TO_M[units]
+
+    org = r.table(data["origin"], "origin", _ORIGIN_KEYS, tuple(sorted(_ORIGIN_KEYS)))
+    origin = Origin(r.number(org["lat_deg"], "origin.lat_deg"),
+                    r.number(org["lon_deg"], "origin.lon_deg"),
+                    r.number(org["alt_m"], "origin.alt_m"))
+    if not -90 <= origin.lat_deg <= 90:
+        raise r.fail("origin.lat_deg", f"latitude {_fmt(origin.lat_deg)} outside [-90, 90]")
+    if not -180 <= origin.lon_deg <= 180:
+        raise r.fail("origin.lon_deg", f"longitude {_fmt(origin.lon_deg)} outside [-180, 180]")
+
+    dom = r.table(data["domain"], "domain", {"polygon"}, ("polygon",))
+    domain = r.polygon(dom["polygon"], "domain.polygon", s)
+    tgt = r.table(data["target"], "target", {"polygon"}, ("polygon",))
+    target = r.polygon(tgt["polygon"], "target.polygon", s)
+    if not domain.contains(target):
+        raise r.fail("target.polygon", "target is not inside the domain")
+
+    offset = r.number(data.get("building_offset", 0.0), "building_offset") * s
+    if offset < 0:
+        raise r.fail("building_offset", f"must be >= 0, got {_fmt(offset / s)}")
+    min_width = r.number(data.get("min_portal_width", 0.0), "min_portal_width") * s
+    if min_width < 0:
+        raise r.fail("min_portal_width", f"must be >= 0, got {_fmt(min_width / s)}")
+
+    footprints = _read_keepouts(r, data.get("keepouts", {}), s, origin, base_dir)
+    keepouts = tuple(_grow(p, offset) for p in footprints)
+    union = shapely.union_all(keepouts) if keepouts else Polygon()
+
+    limits = _read_limits(r, data["limits"], s)
+    aircraft, warns = _read_aircraft(r, data["aircraft"], s, domain, target, union, limits)
+    return Scenario(
+        name=name, path=path, units=units, origin=origin, domain=domain, target=target,
+        footprints=footprints, keepouts=keepouts, keepout_union=union,
+        building_offset_m=offset, min_portal_width_m=min_width, limits=limits,
+        aircraft=aircraft, warnings=tuple(warns),
+    )
+
+
+def _grow(poly: Polygon, offset_m: float) -> Polygon:
+    """Keep-out = footprint grown by the safety offset with mitred joins [m]."""
+    if offset_m == 0:
+        return poly
+    grown = poly.buffer(offset_m, join_style="mitre", mitre_limit=MITRE_LIMIT)
+    return grown
+
+
+def _read_keepouts(r: _Reader, spec: Any, s: float, origin: Origin,
+                   base_dir: Path | None) -> tuple[Polygon, ...]:
+    spec = r.table(spec, "keepouts", _KEEPOUT_KEYS)
+    polys: list[Polygon] = []
+    inline = spec.get("polygons", [])
+    if not isinstance(inline, list):
+        raise r.fail("keepouts.polygons", f"expected a list of polygons, got {_show(inline)}")
+    for i, p in enumerate(inline):
+        polys.append(r.polygon(p, f"keepouts.polygons[{i}]", s))
+    if "geojson" in spec:
+        rel = spec["geojson"]
+        if not isinstance(rel, str):
+            raise r.fail("keepouts.geojson", f"expected a file path, got {_show(rel)}")
+        polys.extend(_read_geojson(r, rel, origin, base_dir))
+    return tuple(polys)
+
+
+def _read_geojson(r: _Reader, rel: str, origin: Origin,
+                  base_dir: Path | None) -> list[Polygon]:
+    """Footprints from a CRS84 (lon/lat) GeoJSON file, projected to local ENU metres."""
+    gpath = Path(rel) if base_dir is None else (base_dir / rel)
+    try:
+        doc = json.loads(gpath.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise r.fail("keepouts.geojson", f"cannot read {rel!r}: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise r.fail("keepouts.geojson", f"{rel!r} is not JSON: {exc}") from None
+    feats = doc.get("features") if isinstance(doc, dict) else None
+    if not isinstance(feats, list):
+        raise r.fail("keepouts.geojson", f"{rel!r} is not a GeoJSON FeatureCollection")
+    rings: list[np.ndarray] = []
+    for k, feat in enumerate(feats):
+        geom = (feat or {}).get("geometry") or {}
+        kind, coords = geom.get("type"), geom.get("coordinates")
+        if kind == "Polygon":
+            parts = [coords]
+        elif kind == "MultiPolygon":
+            parts = coords
+        else:
+            continue
+        try:
+            rings.extend(np.asarray(part[0], dtype=float)[:, :2] for part in parts)
+        except (TypeError, ValueError, IndexError):
+            raise r.fail("keepouts.geojson", f"{rel!r}: feature {k} has malformed "
+                                             "coordinates") from None
+    polys = []
+    for ring in rings:
+        if len(ring) < 4 or not np.all(np.isfinite(ring)):
+            continue
+        e, n, _ = pymap3d.geodetic2enu(ring[:, 1], ring[:, 0], origin.alt_m, origin.lat_deg,
+                                       origin.lon_deg, origin.alt_m)
+        poly = shapely.make_valid(Polygon(np.column_stack([e, n])))
+        polys.extend(g for g in getattr(poly, "geoms", [poly])
+                     if isinstance(g, Polygon) and g.area > 0.01)
+    return polys
+
+
+def _read_limits(r: _Reader, spec: Any, s: float) -> Limits:
+    spec = r.table(spec, "limits", _LIMIT_KEYS, tuple(sorted(_LIMIT_KEYS)))
+    limits = Limits(
+        v_min_m_s=r.positive(spec["v_min"], "limits.v_min") * s,
+        v_max_m_s=r.positive(spec["v_max"], "limits.v_max") * s,
+        heading_rate_max_rad_s=math.radians(
+            r.positive(spec["heading_rate_max_deg_s"], "limits.heading_rate_max_deg_s")),
+        gamma_max_rad_s2=math.radians(
+            r.positive(spec["gamma_max_deg_s2"], "limits.gamma_max_deg_s2")),
+        accel_max_m_s2=r.positive(spec["accel_max"], "limits.accel_max") * s,
+    )
+    if limits.v_min_m_s >= limits.v_max_m_s:
+        raise r.fail("limits.v_min", f"v_min {_fmt(spec['v_min'])} must be below v_max "
+                                     f"{_fmt(spec['v_max'])}")
+    return limits
+
+
+def _edge(target: Polygon, k: int) -> tuple[tuple[float, float], tuple[float, float]]:
+    pts = list(target.exterior.coords)[:-1]
+    a, b = pts[k], pts[(k + 1) % len(pts)]
+    return (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
+
+
+def inward_heading(target: Polygon, k: int) -> float:
+    """Heading [rad] of the normal of target edge k pointing into the target."""
+    (ax, ay), (bx, by) = _edge(target, k)
+    nx, ny = -(by - ay), bx - ax
+    mx, my = (ax + bx) / 2, (ay + by) / 2
+    probe = 1e-6 * max(target.length, 1.0)
+    norm = math.hypot(nx, ny)
+    if not target.contains(Point(mx + probe * nx / norm, my + probe * ny / norm)):
+        nx, ny = -nx, -ny
+    return math.atan2(ny, nx)
+
+
+def _read_aircraft(r: _Reader, spec: Any, s: float, domain: Polygon, target: Polygon,
+                   keepouts: BaseGeometry, limits: Limits):
+    if not isinstance(spec, list) or not spec:
+        raise r.fail("aircraft", "expected at least one [[aircraft]] entry")
+    n_edges = len(target.exterior.coords) - 1
+    if len(spec) > n_edges:
+        raise r.fail("aircraft", f"{len(spec)} aircraft but the target has only {n_edges} "
+                                 "edges (one edge per aircraft)")
+    out, warns, seen_ids, seen_edges = [], [], {}, {}
+    for i, a in enumerate(spec):
+        f = f"aircraft[{i}]"
+        r.table(a, f, _AIRCRAFT_KEYS, tuple(sorted(_AIRCRAFT_KEYS)))
+        ident = a["id"]
+        if not isinstance(ident, str) or not ident or not ident.isprintable():
+            raise r.fail(f"{f}.id", f"expected a non-empty string, got {_show(ident)}")
+        if ident in seen_ids:
+            raise r.fail(f"{f}.id", f"duplicate id {ident!r} (also aircraft[{seen_ids[ident]}])")
+        seen_ids[ident] = i
+        start = r.point(a["start"], f"{f}.start", s)
+        heading = math.radians(r.number(a["heading_deg"], f"{f}.heading_deg"))
+        speed = r.positive(a["speed"], f"{f}.speed") * s
+        if not limits.v_min_m_s - 1e-9 <= speed <= limits.v_max_m_s + 1e-9:
+            raise r.fail(f"{f}.speed", f"{_fmt(speed / s)} outside limits [v_min, v_max] = "
+                                       f"[{_fmt(limits.v_min_m_s / s)}, "
+                                       f"{_fmt(limits.v_max_m_s / s)}]")
+        altitude = r.number(a["altitude"], f"{f}.altitude") * s
+        edge = a["target_edge"]
+        if isinstance(edge, bool) or not isinstance(edge, int):
+            raise r.fail(f"{f}.target_edge", f"expected an integer edge index, got {_show(edge)}")
+        if not 0 <= edge < n_edges:
+            raise r.fail(f"{f}.target_edge", f"{edge} out of range: the target has edges "
+                                             f"0..{n_edges - 1}")
+        if edge in seen_edges:
+            raise r.fail(f"{f}.target_edge", f"edge {edge} already assigned to "
+                                             f"{seen_edges[edge]!r}: one aircraft per edge")
+        seen_edges[edge] = ident
+        e = _edge(target, edge)
+        mid = ((e[0][0] + e[1][0]) / 2, (e[0][1] + e[1][1]) / 2)
+        inward = inward_heading(target, edge)
+        fh = a["final_heading_deg"]
+        if fh == "inward":
+            final = inward
+        elif isinstance(fh, str):
+            raise r.fail(f"{f}.final_heading_deg", f"expected degrees or \"inward\", got "
+                                                   f"{_show(fh)}")
+        else:
+            final = math.radians(r.number(fh, f"{f}.final_heading_deg"))
+            if math.cos(final - inward) <= 1e-6:
+                raise r.fail(f"{f}.final_heading_deg",
+                             f"{_fmt(fh)} does not point into the target across edge {edge} "
+                             f"(inward normal {math.degrees(inward) % 360:.1f})")
+        p = Point(start)
+        if not domain.contains(p):
+            raise r.fail(f"{f}.start", f"({_fmt(start[0] / s)}, {_fmt(start[1] / s)}) is "
+                                       "outside the domain")
+        if keepouts.intersects(p):
+            raise r.fail(f"{f}.start", f"({_fmt(start[0] / s)}, {_fmt(start[1] / s)}) is "
+                                       "inside a keep-out (building + offset)")
+        if target.intersects(p):
+            raise r.fail(f"{f}.start", f"({_fmt(start[0] / s)}, {_fmt(start[1] / s)}) is "
+                                       "inside the target")
+        edge_line = LineString(e)
+        if keepouts.intersects(Point(mid).buffer(1e-6)):
+            raise r.fail(f"{f}.target_edge", f"arrival point ({_fmt(mid[0] / s)}, "
+                                             f"{_fmt(mid[1] / s)}) on edge {edge} is inside a "
+                                             "keep-out (building + offset)")
+        if not domain.contains(edge_line):
+            raise r.fail(f"{f}.target_edge", f"edge {edge} is outside the domain")
+        out.append(Aircraft(ident, start, heading, speed, altitude, edge, e, mid, final))
+        if not _orbit_fits(start, heading, limits.min_turn_radius_m, domain, keepouts, target):
+            warns.append(f"{r.path}: {f}.start: no orbit circle of radius "
+                         f"{limits.min_turn_radius_m / s:.1f} {('ft' if s == FT else 'm')} "
+                         f"through ({_fmt(start[0] / s)}, {_fmt(start[1] / s)}) fits in free "
+                         f"space; {ident} cannot hold there")
+    return tuple(out), warns
+
+
+def orbit_centers(start: tuple[float, float], heading: float,
+                  radius: float) -> dict[str, tuple[float, float]]:
+    """Centres [m] of the left (ccw) and right (cw) turn circles tangent to a pose."""
+    x, y = start
+    return {
+        "ccw": (x - radius * math.sin(heading), y + radius * math.cos(heading)),
+        "cw": (x + radius * math.sin(heading), y - radius * math.cos(heading)),
+    }
+
+
+def _orbit_fits(start, heading, radius, domain, keepouts, target) -> bool:
+    for c in orbit_centers(start, heading, radius).values():
+        disk = Point(c).buffer(radius * (1 - 1e-9), quad_segs=32)
+        if domain.contains(disk) and not disk.intersects(keepouts) and \
+                not disk.intersects(target):
+            return True
+    return False
