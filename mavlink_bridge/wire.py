@@ -1,12 +1,16 @@
 """The one translation point between typed records and pymavlink messages (MAVLink 2).
 
-Every module that sends or parses MAVLink goes through the records and functions here.
+Every module that sends or parses MAVLink goes through the records and functions here:
+`*_message` functions build pymavlink messages from records, `decode` turns a received
+message into a record (or None for messages the bridge does not use).
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+
+import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -14,10 +18,28 @@ from pymavlink import mavutil  # noqa: E402
 mavutil.set_dialect("ardupilotmega")
 mavlink = mavutil.mavlink
 
+#: MISSION_ITEM_INT fields carried as float32 on the wire.
+_FLOAT32_FIELDS = ("param1", "param2", "param3", "param4", "z")
+#: MAV_FRAMEs whose x/y are latitude/longitude in degE7.
+GLOBAL_FRAMES = frozenset({
+    mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT, mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+})
+
+
+def f32(value: float) -> float:
+    """The value a float32 wire field carries (as a Python float)."""
+    return float(np.float32(value))
+
 
 @dataclass(frozen=True)
 class MissionItem:
-    """One MISSION_ITEM_INT: x/y are lat/lon in degE7 for global frames, z altitude [m]."""
+    """One MISSION_ITEM_INT: x/y are lat/lon in degE7 for global frames, z altitude [m].
+
+    Params and z are stored as the float32 the wire carries, so an item read back from a
+    vehicle or a file compares equal to the one that was built.
+    """
 
     seq: int
     frame: int
@@ -32,6 +54,161 @@ class MissionItem:
     y: int = 0
     z: float = 0.0
     mission_type: int = 0
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            coerced = f32(value) if f.name in _FLOAT32_FIELDS else int(value)
+            if coerced != value or type(coerced) is not type(value):
+                object.__setattr__(self, f.name, coerced)
+
+    def differences(self, other: MissionItem) -> list[str]:
+        """Names and values of the fields where `other` differs from this item."""
+        return [f"{f.name} {getattr(self, f.name)!r} != {getattr(other, f.name)!r}"
+                for f in fields(self) if getattr(self, f.name) != getattr(other, f.name)]
+
+
+def result_name(result: int) -> str:
+    """MAV_MISSION_RESULT value → its enum name (e.g. 'MAV_MISSION_NO_SPACE')."""
+    entry = mavlink.enums["MAV_MISSION_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_MISSION_RESULT({result})"
+
+
+def command_result_name(result: int) -> str:
+    """MAV_RESULT value → its enum name (e.g. 'MAV_RESULT_DENIED')."""
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_RESULT({result})"
+
+
+def command_name(command: int) -> str:
+    """MAV_CMD value → its enum name."""
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    return entry.name if entry is not None else f"MAV_CMD({command})"
+
+
+# --- received records -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MissionRequest:
+    """MISSION_REQUEST_INT, or the deprecated MISSION_REQUEST when `legacy`."""
+
+    seq: int
+    mission_type: int
+    legacy: bool
+
+
+@dataclass(frozen=True)
+class MissionRequestList:
+    """MISSION_REQUEST_LIST: a download request."""
+
+    mission_type: int
+
+
+@dataclass(frozen=True)
+class MissionCount:
+    """MISSION_COUNT: number of items of a mission about to be transferred."""
+
+    count: int
+    mission_type: int
+
+
+@dataclass(frozen=True)
+class MissionAck:
+    """MISSION_ACK with its MAV_MISSION_RESULT."""
+
+    result: int
+    mission_type: int
+
+
+@dataclass(frozen=True)
+class MissionCurrent:
+    """MISSION_CURRENT: the active item seq (never used for timing)."""
+
+    seq: int
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    """HEARTBEAT fields the bridge uses."""
+
+    autopilot: int
+    base_mode: int
+    custom_mode: int
+    system_status: int
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+@dataclass(frozen=True)
+class CommandAck:
+    """COMMAND_ACK: command id and MAV_RESULT."""
+
+    command: int
+    result: int
+
+
+@dataclass(frozen=True)
+class CommandLong:
+    """COMMAND_LONG as received (for vehicle-side peers)."""
+
+    command: int
+    confirmation: int
+    params: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class GlobalPosition:
+    """GLOBAL_POSITION_INT: lat/lon degE7, altitude above home [m], NED velocity [m/s]."""
+
+    time_boot_s: float
+    lat_e7: int
+    lon_e7: int
+    relative_alt_m: float
+    vn_m_s: float
+    ve_m_s: float
+    vd_m_s: float
+
+
+@dataclass(frozen=True)
+class SystemTime:
+    """SYSTEM_TIME: the vehicle's UTC clock [s since the Unix epoch] and boot time [s]."""
+
+    unix_s: float
+    boot_s: float
+
+
+_SIMPLE = {
+    "MISSION_REQUEST_INT": lambda m: MissionRequest(m.seq, m.mission_type, False),
+    "MISSION_REQUEST": lambda m: MissionRequest(m.seq, m.mission_type, True),
+    "MISSION_REQUEST_LIST": lambda m: MissionRequestList(m.mission_type),
+    "MISSION_COUNT": lambda m: MissionCount(m.count, m.mission_type),
+    "MISSION_ACK": lambda m: MissionAck(m.type, m.mission_type),
+    "MISSION_CURRENT": lambda m: MissionCurrent(m.seq),
+    "MISSION_ITEM_INT": lambda m: mission_item_from_message(m),
+    "HEARTBEAT": lambda m: Heartbeat(m.autopilot, m.base_mode, m.custom_mode, m.system_status),
+    "COMMAND_ACK": lambda m: CommandAck(m.command, m.result),
+    "COMMAND_LONG": lambda m: CommandLong(m.command, m.confirmation, (
+        m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)),
+    "GLOBAL_POSITION_INT": lambda m: GlobalPosition(
+        m.time_boot_ms / 1e3, m.lat, m.lon, m.relative_alt / 1e3, m.vx / 100, m.vy / 100,
+        m.vz / 100),
+    "SYSTEM_TIME": lambda m: SystemTime(m.time_unix_usec / 1e6, m.time_boot_ms / 1e3),
+}
+
+
+def decode(msg):
+    """Received pymavlink message → (source system, source component, record), or None."""
+    kind = msg.get_type()
+    build = _SIMPLE.get(kind)
+    if build is None:
+        return None
+    return msg.get_srcSystem(), msg.get_srcComponent(), build(msg)
+
+
+# --- messages sent by the ground station -------------------------------------------------
 
 
 def mission_item_message(item: MissionItem, target_system: int, target_component: int):
@@ -49,3 +226,91 @@ def mission_item_from_message(msg) -> MissionItem:
         autocontinue=msg.autocontinue, param1=msg.param1, param2=msg.param2, param3=msg.param3,
         param4=msg.param4, x=msg.x, y=msg.y, z=msg.z,
         mission_type=getattr(msg, "mission_type", 0))
+
+
+def mission_count_message(count: int, mission_type: int, target_system: int,
+                          target_component: int):
+    """MISSION_COUNT: starts an upload of `count` items."""
+    return mavlink.MAVLink_mission_count_message(target_system, target_component, count,
+                                                 mission_type)
+
+
+def mission_request_list_message(mission_type: int, target_system: int, target_component: int):
+    """MISSION_REQUEST_LIST: starts a download."""
+    return mavlink.MAVLink_mission_request_list_message(target_system, target_component,
+                                                        mission_type)
+
+
+def mission_request_int_message(seq: int, mission_type: int, target_system: int,
+                                target_component: int):
+    """MISSION_REQUEST_INT for item `seq` (download)."""
+    return mavlink.MAVLink_mission_request_int_message(target_system, target_component, seq,
+                                                       mission_type)
+
+
+def mission_ack_message(result: int, mission_type: int, target_system: int,
+                        target_component: int):
+    """MISSION_ACK closing a download with a MAV_MISSION_RESULT."""
+    return mavlink.MAVLink_mission_ack_message(target_system, target_component, result,
+                                               mission_type)
+
+
+def command_long_message(command: int, params: tuple[float, ...], confirmation: int,
+                         target_system: int, target_component: int):
+    """COMMAND_LONG with up to seven params (missing ones are 0)."""
+    p = tuple(params) + (0.0,) * (7 - len(params))
+    return mavlink.MAVLink_command_long_message(target_system, target_component, command,
+                                                confirmation, *p)
+
+
+def heartbeat_message():
+    """The ground station's HEARTBEAT (MAV_TYPE_GCS)."""
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS,
+                                             mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                             mavlink.MAV_STATE_ACTIVE, 3)
+
+
+@dataclass(frozen=True)
+class PositionTarget:
+    """One guided setpoint as sent: global position (degE7, alt above home [m]), NED velocity
+    [m/s], NED yaw [rad] and yaw rate [rad/s]; `type_mask` says which fields are used."""
+
+    time_boot_ms: int
+    type_mask: int
+    lat_e7: int = 0
+    lon_e7: int = 0
+    alt_m: float = 0.0
+    vn_m_s: float = 0.0
+    ve_m_s: float = 0.0
+    vd_m_s: float = 0.0
+    yaw_rad: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+
+
+#: SET_POSITION_TARGET_GLOBAL_INT mask: position + velocity + yaw used; acceleration and
+#: yaw rate ignored (bits 6-8 accel, bit 11 yaw rate).
+TYPE_MASK_POSITION = (
+    mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+#: SET_POSITION_TARGET_LOCAL_NED mask: velocity + yaw rate only (position, accel, yaw ignored).
+TYPE_MASK_VELOCITY = (
+    mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE)
+
+
+def position_target_message(target: PositionTarget, target_system: int, target_component: int):
+    """PositionTarget → SET_POSITION_TARGET_GLOBAL_INT (position mask) or
+    SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED (velocity mask)."""
+    if target.type_mask == TYPE_MASK_VELOCITY:
+        return mavlink.MAVLink_set_position_target_local_ned_message(
+            target.time_boot_ms, target_system, target_component, mavlink.MAV_FRAME_LOCAL_NED,
+            target.type_mask, 0.0, 0.0, 0.0, target.vn_m_s, target.ve_m_s, target.vd_m_s,
+            0.0, 0.0, 0.0, 0.0, target.yaw_rate_rad_s)
+    return mavlink.MAVLink_set_position_target_global_int_message(
+        target.time_boot_ms, target_system, target_component,
+        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, target.type_mask, target.lat_e7,
+        target.lon_e7, target.alt_m, target.vn_m_s, target.ve_m_s, target.vd_m_s, 0.0, 0.0,
+        0.0, target.yaw_rad, target.yaw_rate_rad_s)

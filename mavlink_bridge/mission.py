@@ -1,0 +1,353 @@
+"""Mission stage: a plan aircraft → a timed waypoint `Mission` (MISSION_ITEM_INT items), and the
+timing report that mission implies against the plan.
+
+Item layout per dialect (frame MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for positions, MAV_FRAME_MISSION
+for commands without a position):
+
+* ``ardupilot`` (ArduPlane): seq 0 home (MAV_FRAME_GLOBAL, the scenario origin, AMSL);
+  NAV_WAYPOINT at the start pose (the hold point); NAV_DELAY with param1 = -1 and the release
+  as UTC hour/min/sec (params 2-4); DO_CHANGE_SPEED + NAV_LOITER_TURNS about the orbit centre
+  (whole turns <= 255 per item, radius in whole metres as ArduPilot stores it, param3 > 0
+  clockwise, param2 = 1 exit on heading to the next waypoint, param4 = 1 track from the exit);
+  then the transit as DO_CHANGE_SPEED + NAV_WAYPOINT items sampled from the trajectory.
+* ``px4`` (PX4 fixed-wing has neither LOITER_TURNS nor an absolute NAV_DELAY, and no home
+  item): NAV_WAYPOINT at the start pose, then orbit and transit both as sampled waypoints.
+  The release is the ground station's synchronized mission start at the release epoch
+  (`fleet.start_all(..., at_utc=release)`).
+* ``generic``: like px4 but with the absolute NAV_DELAY release after the hold point.
+
+Bringing the aircraft onto its start pose at the release instant: the mission's hold point is
+the start pose. In the simulator the vehicle is held at that pose (hold mode) and released at
+the absolute UTC second by NAV_DELAY, so the residual is the vehicles' clock error only. A real
+fixed-wing cannot stop: it circles the hold point while NAV_DELAY waits and is released at an
+arbitrary phase of that circle, which leaves up to one holding-circle period (2π r / v, about
+8 s for r = 11.6 m at 9.1 m/s) of arrival error; the mission form cannot remove it — use the
+setpoint stream (whose player corrects along-track lag) when that matters.
+
+Waypoint spacing: from each waypoint the next is the farthest trajectory sample such that the
+chord stays within `sagitta_m` of every sample in between (on an arc of radius R this gives
+spacing 2·sqrt(2·R·sagitta)), turns at most `max_turn_deg`, is at most `max_spacing_m` long
+and spans a planned-speed change of at most `speed_step_m_s`. Each NAV_WAYPOINT sets its
+acceptance radius (param2, default 1 m, below half the shortest leg) so the autopilot's default
+WP_RADIUS never applies, and param4 = planned NED yaw [deg] (the last one: the arrival heading).
+
+Timing: legs are grouped into runs of near-constant planned speed; each run gets one
+DO_CHANGE_SPEED (param1 = 1 ground speed, param2 m/s) = Σ chord / Σ planned leg time, so
+flying the chords at the commanded speeds takes exactly the planned time. The residuals left by
+whole-metre loiter radii (absorbed in the orbit speed) and by the whole-second NAV_DELAY release
+(absorbed by scaling the waypoint speeds) are absorbed by speed, not left as arrival error.
+Nothing is ever timed from MISSION_ITEM_REACHED.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mavlink_bridge.planfile import Plan, PlanAircraft
+from mavlink_bridge.wire import MissionItem, mavlink
+from salvo.errors import SalvoError
+from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu, heading_to_yaw_rad
+
+DIALECTS = ("ardupilot", "px4", "generic")
+#: ArduPilot stores at most this many whole loiter turns per item.
+MAX_TURNS_PER_ITEM = 255
+#: Commanded speeds may fall below v_min by this fraction (chords are shorter than arcs).
+CHORD_SPEED_ALLOWANCE = 0.05
+
+_FRAME_POS = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+_FRAME_CMD = mavlink.MAV_FRAME_MISSION
+
+
+class MissionError(SalvoError):
+    """A plan cannot be turned into a mission; the message names the aircraft."""
+
+
+@dataclass(frozen=True)
+class Mission:
+    """One aircraft's timed waypoint mission and the release epoch it was built for."""
+
+    aircraft_id: str
+    dialect: str
+    release_utc: dt.datetime
+    items: tuple[MissionItem, ...]
+
+    @property
+    def has_home(self) -> bool:
+        """True when seq 0 is the ArduPilot home item (the vehicle may replace it)."""
+        return self.dialect == "ardupilot"
+
+
+@dataclass(frozen=True)
+class TimingReport:
+    """Timing the mission implies (leg lengths ÷ commanded speeds, summed) against the plan.
+
+    Times are seconds after the planned release epoch; `error_s` = implied − planned arrival.
+    """
+
+    aircraft_id: str
+    planned_arrival_s: float
+    implied_arrival_s: float
+    release_offset_s: float
+    arrival_offset_m: float
+    n_waypoints: int
+
+    @property
+    def error_s(self) -> float:
+        return self.implied_arrival_s - self.planned_arrival_s
+
+
+def build_missions(plan: Plan, *, release_utc: dt.datetime, dialect: str = "ardupilot",
+                   **options) -> dict[str, Mission]:
+    """Missions for every aircraft of `plan` (plan order); options as `build_mission`."""
+    return {a.id: build_mission(plan, a.id, release_utc=release_utc, dialect=dialect, **options)
+            for a in plan.aircraft}
+
+
+def build_mission(plan: Plan, aircraft_id: str, *, release_utc: dt.datetime,
+                  dialect: str = "ardupilot", sagitta_m: float = 0.5,
+                  max_spacing_m: float = 60.0, max_turn_deg: float = 45.0,
+                  speed_step_m_s: float = 0.1, acceptance_radius_m: float = 1.0) -> Mission:
+    """Timed waypoint mission for one aircraft released at `release_utc` (timezone-aware)."""
+    if dialect not in DIALECTS:
+        raise MissionError(f"unknown dialect {dialect!r} (choose from {', '.join(DIALECTS)})")
+    if release_utc.tzinfo is None:
+        raise MissionError("release epoch must be a timezone-aware UTC datetime")
+    release_utc = release_utc.astimezone(dt.UTC)
+    a = plan.by_id(aircraft_id)
+    b = _Builder(plan, a, dialect, acceptance_radius_m)
+    tr = a.trajectory
+    t, x, y, heading, speed = tr.t_s, tr.x_m, tr.y_m, tr.heading_rad, tr.speed_m_s
+    orbit_items = dialect == "ardupilot" and a.orbit.count > 0
+    if orbit_items:  # the loiter exits at the start pose, where the transit begins
+        k = int(np.searchsorted(t, a.orbit.time_s + 1e-9))
+        t, x, y = np.r_[a.orbit.time_s, t[k:]], np.r_[a.start_m[0], x[k:]], \
+            np.r_[a.start_m[1], y[k:]]
+        heading, speed = np.r_[heading[k - 1], heading[k:]], np.r_[speed[k], speed[k:]]
+    idx = waypoint_indices(x, y, heading, speed, sagitta_m=sagitta_m,
+                           max_spacing_m=max_spacing_m, max_turn_rad=math.radians(max_turn_deg),
+                           speed_step_m_s=speed_step_m_s, min_leg_m=4 * acceptance_radius_m)
+    east, north = b.quantized(x[idx], y[idx])
+    chords = np.hypot(np.diff(east), np.diff(north))
+    if np.min(chords) <= 2 * acceptance_radius_m:
+        k = int(np.argmin(chords))
+        raise MissionError(f"{a.id}: leg {k} is {chords[k]:.2f} m, not longer than twice the "
+                           f"acceptance radius {acceptance_radius_m} m")
+    runs = _speed_runs(speed, idx, speed_step_m_s)
+    run_speed = [float(np.sum(chords[s:e]) / (t[idx[e]] - t[idx[s]])) for s, e in runs]
+
+    orbit_time, orbit_speed, radius = 0.0, 0.0, 0.0
+    if orbit_items:
+        orbit_time = a.orbit.time_s
+        radius, orbit_speed = _whole_metre_orbit(plan, a)
+    planned_arrival = release_utc + dt.timedelta(seconds=a.arrival_time_s)
+    wp_time = float(t[-1] - t[0])
+    release_at, scale = _release(plan, a, dialect, release_utc, planned_arrival, orbit_time,
+                                 wp_time, run_speed, [orbit_speed] if orbit_items else [])
+
+    b.hold_point(east[0], north[0])
+    if dialect != "px4":
+        b.nav_delay(release_at)
+    if orbit_items:
+        b.change_speed(orbit_speed)
+        b.loiter_turns(a, radius)
+    yaw_deg = np.degrees(heading_to_yaw_rad(heading[idx]))
+    yaw_deg[-1] = math.degrees(float(heading_to_yaw_rad(a.arrival_heading_rad)))
+    for (s, e), speed in zip(runs, run_speed, strict=True):
+        b.change_speed(speed * scale)
+        for k in range(s + 1, e + 1):
+            b.waypoint(east[k], north[k], float(yaw_deg[k]))
+    return Mission(aircraft_id=a.id, dialect=dialect, release_utc=release_utc,
+                   items=tuple(b.items))
+
+
+def waypoint_indices(x, y, heading, speed, *, sagitta_m: float, max_spacing_m: float,
+                     max_turn_rad: float, speed_step_m_s: float, min_leg_m: float) -> np.ndarray:
+    """Indices of trajectory samples kept as waypoints (first and last always kept); a last
+    leg shorter than `min_leg_m` is avoided by splitting the last two legs evenly."""
+    n = len(x)
+    limits = {"sagitta_m": sagitta_m, "max_spacing_m": max_spacing_m,
+              "max_turn_rad": max_turn_rad, "speed_step_m_s": speed_step_m_s}
+    keep = [0]
+    i = 0
+    while i < n - 1:
+        j = i + 1
+        while j + 1 < n and _chord_fits(x, y, heading, speed, i, j + 1, **limits):
+            j += 1
+        keep.append(j)
+        i = j
+    if len(keep) > 2 and math.dist((x[keep[-2]], y[keep[-2]]), (x[-1], y[-1])) < min_leg_m:
+        mid = (keep[-3] + keep[-1]) // 2  # split the last two legs evenly instead
+        if mid > keep[-3] and _chord_fits(x, y, heading, speed, mid, n - 1, **limits):
+            keep[-2] = mid
+    return np.asarray(keep)
+
+
+def _chord_fits(x, y, heading, speed, i, k, *, sagitta_m, max_spacing_m, max_turn_rad,
+                speed_step_m_s) -> bool:
+    dx, dy = x[k] - x[i], y[k] - y[i]
+    length = math.hypot(dx, dy)
+    if length > max_spacing_m or abs(heading[k] - heading[i]) > max_turn_rad:
+        return False
+    if np.ptp(speed[i + 1:k + 1]) > speed_step_m_s:
+        return False
+    if length == 0:
+        return False
+    off = np.abs((x[i:k + 1] - x[i]) * dy - (y[i:k + 1] - y[i]) * dx) / length
+    return bool(np.max(off) <= sagitta_m)
+
+
+def _speed_runs(speed, idx, step) -> list[tuple[int, int]]:
+    """Runs (first, last) of waypoint indices whose legs span at most `step` m/s of speed."""
+    runs, s = [], 0
+    lo = hi = speed[idx[0] + 1]
+    for m in range(len(idx) - 1):
+        leg = speed[idx[m] + 1:idx[m + 1] + 1]
+        lo2, hi2 = min(lo, leg.min()), max(hi, leg.max())
+        if hi2 - lo2 > step and m > s:
+            runs.append((s, m))
+            s, lo2, hi2 = m, leg.min(), leg.max()
+        lo, hi = lo2, hi2
+    runs.append((s, len(idx) - 1))
+    return runs
+
+
+def _whole_metre_orbit(plan: Plan, a: PlanAircraft) -> tuple[float, float]:
+    """Loiter radius in whole metres (nearest first) and the orbit speed that keeps the
+    planned orbit time with it [m, m/s]."""
+    r = a.orbit.radius_m
+    for radius in sorted({math.floor(r), math.ceil(r)}, key=lambda c: abs(c - r)):
+        speed = a.orbit.count * 2 * math.pi * radius / a.orbit.time_s
+        if radius >= 1 and plan.limits.v_min_m_s <= speed <= plan.limits.v_max_m_s * (1 + 1e-9):
+            return float(radius), speed
+    raise MissionError(f"{a.id}: no whole-metre loiter radius near {r:.2f} m flies "
+                       f"{a.orbit.count} turns in {a.orbit.time_s:.3f} s within the speed limits")
+
+
+def _release(plan, a, dialect, release_utc, planned_arrival, orbit_time, wp_time, wp_speeds,
+             fixed_speeds):
+    """Whole-second release instant and the scale of `wp_speeds` that absorbs its offset."""
+    if dialect == "px4":
+        return release_utc, 1.0
+    base = release_utc.replace(microsecond=0)
+    candidates = sorted({base, base + dt.timedelta(seconds=1)},
+                        key=lambda r: abs((r - release_utc).total_seconds()))
+    v_lo = plan.limits.v_min_m_s * (1 - CHORD_SPEED_ALLOWANCE)
+    for release_at in candidates:
+        scale = wp_time / ((planned_arrival - release_at).total_seconds() - orbit_time)
+        speeds = [v * scale for v in wp_speeds] + fixed_speeds
+        if min(speeds) >= v_lo and max(speeds) <= plan.limits.v_max_m_s * (1 + 1e-9):
+            return release_at, scale
+    raise MissionError(f"{a.id}: no whole-second release near {release_utc.isoformat()} keeps "
+                       f"commanded speeds within [{v_lo:.3f}, {plan.limits.v_max_m_s:.3f}] m/s")
+
+
+class _Builder:
+    """Appends items with consecutive seq numbers."""
+
+    def __init__(self, plan: Plan, a: PlanAircraft, dialect: str, acceptance_radius_m: float):
+        self.origin = plan.origin
+        self.a = a
+        self.acceptance = acceptance_radius_m
+        self.items: list[MissionItem] = []
+        if dialect == "ardupilot":
+            o = plan.origin
+            self._add(mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT,
+                      x=deg_e7(o.lat_deg), y=deg_e7(o.lon_deg), z=o.alt_m)
+
+    def quantized(self, east, north):
+        """Local points → degE7 → back to local metres, as the vehicle will see them."""
+        lat, lon, _ = enu_to_geodetic(self.origin, np.asarray(east), np.asarray(north))
+        lat_e7 = np.round(np.asarray(lat) * 1e7)
+        lon_e7 = np.round(np.asarray(lon) * 1e7)
+        e, n, _ = geodetic_to_enu(self.origin, lat_e7 / 1e7, lon_e7 / 1e7)
+        return np.asarray(e), np.asarray(n)
+
+    def _add(self, frame, command, **fields):
+        self.items.append(MissionItem(seq=len(self.items), frame=frame, command=command,
+                                      **fields))
+
+    def _position(self, east, north):
+        lat, lon, _ = enu_to_geodetic(self.origin, east, north)
+        return {"x": deg_e7(lat), "y": deg_e7(lon), "z": self.a.altitude_m}
+
+    def hold_point(self, east, north):
+        yaw = math.degrees(float(heading_to_yaw_rad(self.a.start_heading_rad)))
+        self._add(_FRAME_POS, mavlink.MAV_CMD_NAV_WAYPOINT, param2=self.acceptance,
+                  param4=yaw, **self._position(east, north))
+
+    def nav_delay(self, release_at: dt.datetime):
+        self._add(_FRAME_CMD, mavlink.MAV_CMD_NAV_DELAY, param1=-1, param2=release_at.hour,
+                  param3=release_at.minute, param4=release_at.second)
+
+    def change_speed(self, speed_m_s: float):
+        self._add(_FRAME_CMD, mavlink.MAV_CMD_DO_CHANGE_SPEED, param1=1, param2=speed_m_s,
+                  param3=-1)
+
+    def loiter_turns(self, a: PlanAircraft, radius_m: float):
+        signed = radius_m if a.orbit.direction == "cw" else -radius_m
+        left = a.orbit.count
+        while left:
+            turns = min(left, MAX_TURNS_PER_ITEM)
+            self._add(_FRAME_POS, mavlink.MAV_CMD_NAV_LOITER_TURNS, param1=turns, param2=1,
+                      param3=signed, param4=1, **self._position(*a.orbit.center_m))
+            left -= turns
+
+    def waypoint(self, east, north, yaw_deg: float):
+        self._add(_FRAME_POS, mavlink.MAV_CMD_NAV_WAYPOINT, param2=self.acceptance,
+                  param4=yaw_deg, **self._position(east, north))
+
+
+def mission_timing(mission: Mission, plan: Plan) -> TimingReport:
+    """Walk the items as the autopilot flies them — NAV_DELAY releases (or, without one, the
+    hold point is left at the release epoch), DO_CHANGE_SPEED sets the ground speed, each
+    NAV_WAYPOINT leg takes length ÷ speed, LOITER_TURNS takes turns · 2π|r| ÷ speed and exits
+    where it was entered — and compare the implied arrival with the plan's."""
+    a = plan.by_id(mission.aircraft_id)
+    items = mission.items[1:] if mission.has_home else mission.items
+    epoch = mission.release_utc
+    clock = speed = None
+    release_offset = 0.0
+    pos = None
+    n_wp = 0
+    has_delay = any(i.command == mavlink.MAV_CMD_NAV_DELAY for i in items)
+    for item in items:
+        if item.command == mavlink.MAV_CMD_NAV_DELAY:
+            release_offset = _time_of_day_offset(epoch, item)
+            clock = release_offset
+        elif item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            speed = item.param2
+        elif item.command == mavlink.MAV_CMD_NAV_LOITER_TURNS:
+            clock += item.param1 * 2 * math.pi * abs(item.param3) / speed
+        elif item.command == mavlink.MAV_CMD_NAV_WAYPOINT:
+            here = _local(plan, item)
+            if clock is None:
+                clock = None if has_delay else 0.0
+            else:
+                clock += math.dist(pos, here) / speed
+                n_wp += 1
+            pos = here
+        else:
+            raise MissionError(f"{a.id}: seq {item.seq}: unexpected command "
+                               f"{item.command} in a timed mission")
+    if clock is None:
+        raise MissionError(f"{a.id}: mission never releases")
+    return TimingReport(aircraft_id=a.id, planned_arrival_s=a.arrival_time_s,
+                        implied_arrival_s=clock, release_offset_s=release_offset,
+                        arrival_offset_m=math.dist(pos, a.arrival_point_m), n_waypoints=n_wp)
+
+
+def _local(plan: Plan, item: MissionItem) -> tuple[float, float]:
+    e, n, _ = geodetic_to_enu(plan.origin, item.x / 1e7, item.y / 1e7)
+    return float(e), float(n)
+
+
+def _time_of_day_offset(epoch: dt.datetime, item: MissionItem) -> float:
+    """Seconds from `epoch` to the NAV_DELAY UTC time of day nearest to it."""
+    day = epoch.replace(hour=0, minute=0, second=0, microsecond=0)
+    at = day + dt.timedelta(hours=item.param2, minutes=item.param3, seconds=item.param4)
+    offset = (at - epoch).total_seconds()
+    return offset - 86400 * round(offset / 86400)

@@ -1,0 +1,221 @@
+"""Dubins seed stage: minimum-turn-radius circles at the funnel apexes joined by tangents.
+
+A circle of radius R = v_max/θ̇_max is placed at each apex of the funnel path so that it passes
+`margin_m` outside the apex; the start pose leaves on a start circle (left or right); the
+final pose is reached by a final circle and a straight final approach of length L along the
+final heading (the gates narrow towards the target, so the approach must be straight). All
+combinations (start side, final side, L) are ranked by length and the shortest one that stays
+in free space (checked with shapely) is the seed. No path through a keep-out is ever returned:
+if none fits, the result is None and the caller tries another corridor. Flight time at v_max.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString
+
+from planner.path import Segment, sample_segments
+
+#: spacing of seed samples [m]; the plan file promises ≤ 1 m.
+SAMPLE_SPACING_M = 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class Seed:
+    """A path of lines and arcs (|curvature| ≤ 1/turn_radius_m) from start pose to final pose.
+
+    length_m: path length [m]; time_s: flight time at v_max [s]; min_clearance_m: smallest
+    distance to any offset keep-out [m]; apexes_m: (A, 2) funnel apexes that got a circle.
+    """
+
+    aircraft_id: str
+    segments: tuple[Segment, ...]
+    turn_radius_m: float
+    length_m: float
+    time_s: float
+    min_clearance_m: float
+    apexes_m: np.ndarray
+
+    def sample(self, spacing_m: float = SAMPLE_SPACING_M) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) poses [x, y, heading_unwrapped] ≤ spacing_m apart and their arc length (N,)."""
+        return sample_segments(self.segments, spacing_m)
+
+    def _locate(self, s: np.ndarray):
+        ends = np.cumsum([seg.length_m for seg in self.segments])
+        idx = np.clip(np.searchsorted(ends, s, side="left"), 0, len(self.segments) - 1)
+        starts = ends - np.array([seg.length_m for seg in self.segments])
+        return idx, s - starts[idx]
+
+    def poses_at(self, s) -> np.ndarray:
+        """(N, 3) poses at arc lengths s [m] along the seed."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length_m)
+        idx, local = self._locate(s)
+        out = np.empty((len(s), 3))
+        for i in np.unique(idx):
+            m = idx == i
+            out[m] = self.segments[i].poses(local[m])
+        return out
+
+    def curvature_at(self, s) -> np.ndarray:
+        """(N,) signed curvature [1/m] at arc lengths s [m]."""
+        idx, _ = self._locate(np.clip(np.asarray(s, dtype=float), 0.0, self.length_m))
+        return np.array([self.segments[i].curvature_1_m for i in idx])
+
+
+@dataclass(frozen=True)
+class _Circle:
+    center: np.ndarray
+    direction: int  # +1 ccw, −1 cw
+
+
+def _left_normal(v: np.ndarray) -> np.ndarray:
+    return np.array([-v[1], v[0]])
+
+
+def _circle_at_pose(x: float, y: float, h: float, direction: int, radius: float) -> _Circle:
+    return _Circle(np.array([x, y]) + direction * radius * np.array([-math.sin(h), math.cos(h)]),
+                   direction)
+
+
+def _point_on(c: _Circle, h: float, radius: float) -> np.ndarray:
+    """Point of circle c where the heading (flying c's direction) is h."""
+    return c.center + c.direction * radius * np.array([math.sin(h), -math.cos(h)])
+
+
+def _tangent(c0: _Circle, c1: _Circle, radius: float) -> tuple[float, float] | None:
+    """Heading φ and length of the line leaving c0 and joining c1, both flown in their own
+    direction; None when the circles are too close for that tangent."""
+    d = c1.center - c0.center
+    rho = float(math.hypot(d[0], d[1]))
+    c = (c0.direction - c1.direction) * radius
+    if rho < abs(c) - 1e-12 or rho < 1e-12:
+        return None
+    psi = math.atan2(d[1], d[0])
+    ratio = max(-1.0, min(1.0, c / rho))
+    return psi + math.asin(ratio), math.sqrt(max(rho * rho - c * c, 0.0))
+
+
+def _turn(direction: int, h_in: float, h_out: float) -> float:
+    """Heading change [rad] ≥ 0 flying from h_in to h_out in the given direction."""
+    delta = (direction * (h_out - h_in)) % (2 * math.pi)
+    return 0.0 if delta > 2 * math.pi - 1e-9 else delta
+
+
+def _chain(start_pose, circles: list[_Circle], final_line: tuple, radius: float,
+           max_apex_turn: float) -> list[Segment] | None:
+    """Arcs on each circle joined by tangents, ending with the final straight (pose, L)."""
+    (qx, qy, hq), final_len = final_line
+    segs: list[Segment] = []
+    pos = np.array(start_pose[:2], dtype=float)
+    h = float(start_pose[2])
+    for i, c in enumerate(circles):
+        if i + 1 < len(circles):
+            tan = _tangent(c, circles[i + 1], radius)
+            if tan is None:
+                return None
+            h_out, line_len = tan
+        else:
+            h_out, line_len = hq, 0.0
+        turn = _turn(c.direction, h, h_out)
+        if 0 < i < len(circles) - 1 and turn > max_apex_turn:
+            return None
+        k = c.direction / radius
+        if turn > 0:
+            segs.append(Segment((float(pos[0]), float(pos[1])), h, turn * radius, k))
+        h = h + c.direction * turn
+        pos = _point_on(c, h_out, radius)
+        if line_len > 0:
+            segs.append(Segment((float(pos[0]), float(pos[1])), h, line_len, 0.0))
+            pos = pos + line_len * np.array([math.cos(h), math.sin(h)])
+    if np.hypot(pos[0] - qx, pos[1] - qy) > 1e-6 * max(1.0, radius):
+        return None
+    if final_len > 0:
+        segs.append(Segment((float(qx), float(qy)), h, final_len, 0.0))
+    return segs
+
+
+def _apex_circles(funnel_points: np.ndarray, sides: np.ndarray, radius: float,
+                  margin: float) -> list[_Circle]:
+    """A circle of `radius` per funnel corner, passing `margin` outside the corner."""
+    out = []
+    for j, side in enumerate(sides, start=1):
+        a, p, b = funnel_points[j - 1], funnel_points[j], funnel_points[j + 1]
+        d_in = (p - a) / max(np.linalg.norm(p - a), 1e-12)
+        d_out = (b - p) / max(np.linalg.norm(b - p), 1e-12)
+        if abs(d_in[0] * d_out[1] - d_in[1] * d_out[0]) < 1e-9 and d_in @ d_out > 0:
+            continue  # collinear: no turn at this corner
+        m = d_in + d_out
+        m = m / max(np.linalg.norm(m), 1e-12) if np.linalg.norm(m) > 1e-9 else _left_normal(d_in)
+        out.append(_Circle(p + side * (radius - margin) * _left_normal(m), int(side)))
+    return out
+
+
+def build_seed(aircraft_id: str, start_pose, final_pose, corridor, free_space, keepouts, *,
+               radius_m: float, v_max_m_s: float, margin_m: float = 0.1,
+               approach_step_m: float | None = None) -> Seed | None:
+    """Shortest collision-free Dubins-style seed through the corridor, or None.
+
+    start_pose, final_pose: (x [m], y [m], heading [rad]); free_space: prepared shapely
+    geometry the path must stay in; keepouts: offset keep-outs (for the clearance figure).
+    """
+    from planner.funnel import string_pull
+
+    xf, yf, hf = final_pose
+    u = np.array([math.cos(hf), math.sin(hf)])
+    step = approach_step_m or radius_m / 4
+    coords = corridor.coords_m
+    candidates = []
+    for n in range(0, 64):
+        L = n * step
+        q = np.array([xf, yf]) - L * u
+        k = _last_triangle_holding(coords, q)
+        if k < 0:
+            if n:
+                break
+            k = len(coords) - 1
+        funnel = string_pull(_truncate(corridor, k), start_pose[:2], q)
+        apexes = _apex_circles(funnel.points_m, funnel.sides, radius_m, margin_m)
+        for ds in (1, -1):
+            for df in (1, -1):
+                circles = [_circle_at_pose(*start_pose, ds, radius_m), *apexes,
+                           _circle_at_pose(q[0], q[1], hf, df, radius_m)]
+                segs = _chain(start_pose, circles, ((q[0], q[1], hf), L), radius_m,
+                              max_apex_turn=math.pi)
+                if segs:
+                    length = sum(s.length_m for s in segs)
+                    candidates.append((length, n, ds, df, segs, funnel))
+    candidates.sort(key=lambda c: c[:4])
+    for length, _, _, _, segs, funnel in candidates:
+        poses, _ = sample_segments(segs, SAMPLE_SPACING_M)
+        poses[-1, :2] = xf, yf  # the arrival point lies on the free-space boundary exactly
+        line = LineString(poses[:, :2])
+        if not free_space.covers(line):
+            continue
+        clearance = float(shapely.distance(line, keepouts)) if not keepouts.is_empty \
+            else math.inf
+        return Seed(aircraft_id, tuple(segs), radius_m, float(length),
+                    float(length / v_max_m_s), clearance, funnel.points_m[1:-1].copy())
+    return None
+
+
+def _last_triangle_holding(coords: np.ndarray, q: np.ndarray) -> int:
+    """Largest corridor index whose triangle (K, 3, 2) holds point q; −1 if none."""
+    a, b, c = coords[:, 0], coords[:, 1], coords[:, 2]
+    det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+    l1 = ((q[0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (q[1] - a[:, 1])) / det
+    l2 = ((b[:, 0] - a[:, 0]) * (q[1] - a[:, 1]) - (q[0] - a[:, 0]) * (b[:, 1] - a[:, 1])) / det
+    inside = np.flatnonzero((l1 >= -1e-9) & (l2 >= -1e-9) & (1 - l1 - l2 >= -1e-9))
+    return int(inside[-1]) if len(inside) else -1
+
+
+def _truncate(corridor, k: int):
+    """The corridor's first k+1 triangles."""
+    from dataclasses import replace
+
+    return replace(corridor, triangles=corridor.triangles[:k + 1],
+                   coords_m=corridor.coords_m[:k + 1], portals_m=corridor.portals_m[:k],
+                   opposite=corridor.opposite[:k])

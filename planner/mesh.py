@@ -1,0 +1,134 @@
+"""Mesh stage: constrained Delaunay triangulation of the free space (shapely ≥ 2.1).
+
+Free space = domain − offset keep-outs − target; only the connected component(s) holding the
+starts count. Boundary edges are densified first so that long walls do not produce fans of
+slivers (a sliver is a corridor no aircraft can fly along). Target edges are not densified: each
+target edge stays one mesh edge, so the triangle an aircraft arrives from has the arrival point
+on one of its edges.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Point, Polygon
+from shapely.prepared import PreparedGeometry, prep
+from shapely.strtree import STRtree
+
+from salvo.scenario import Scenario
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """Triangulated free space.
+
+    vertices: (V, 2) metres; triangles: (T, 3) vertex indices, counter-clockwise;
+    neighbors: (T, 3) triangle across the edge opposite vertex k, −1 on the boundary.
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    neighbors: np.ndarray
+    free_space: Polygon | MultiPolygon
+    _tree: STRtree = field(repr=False)
+
+    @cached_property
+    def free_tolerant(self) -> PreparedGeometry:
+        """Free space grown by 1 µm, prepared: paths ending exactly on a target edge pass."""
+        return prep(self.free_space.buffer(1e-6, quad_segs=1))
+
+    @property
+    def coords(self) -> np.ndarray:
+        """(T, 3, 2) triangle vertex coordinates [m]."""
+        return self.vertices[self.triangles]
+
+    def locate(self, point, heading_rad: float | None = None) -> int:
+        """Triangle holding `point` [m]; −1 outside the mesh.
+
+        A point on an edge or vertex belongs to the triangle its heading points into.
+        """
+        p = np.asarray(point, dtype=float)
+        if heading_rad is not None:
+            probe = p + 1e-6 * np.array([np.cos(heading_rad), np.sin(heading_rad)])
+            hit = self._locate_strict(probe)
+            if hit >= 0:
+                return hit
+        return self._locate_strict(p)
+
+    def _locate_strict(self, p: np.ndarray) -> int:
+        cand = self._tree.query(Point(p), predicate="intersects")
+        best, best_score = -1, -np.inf
+        for t in sorted(int(c) for c in cand):
+            lam = barycentric(self.coords[t], p)
+            score = lam.min()
+            if score > best_score:
+                best, best_score = t, score
+        return best if best_score >= -1e-9 else -1
+
+
+def barycentric(tri: np.ndarray, p) -> np.ndarray:
+    """Barycentric weights (3,) of point p [m] in triangle tri (3, 2) [m]."""
+    (ax, ay), (bx, by), (cx, cy) = tri
+    det = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
+    l1 = ((p[0] - ax) * (cy - ay) - (cx - ax) * (p[1] - ay)) / det
+    l2 = ((bx - ax) * (p[1] - ay) - (p[0] - ax) * (by - ay)) / det
+    return np.array([1.0 - l1 - l2, l1, l2])
+
+
+def triangulate(scenario: Scenario, *, max_edge_m: float | None = None) -> Mesh:
+    """Constrained Delaunay triangulation of the scenario's free space.
+
+    max_edge_m: boundary densification length [m]; default the minimum turn radius.
+    """
+    if max_edge_m is None:
+        max_edge_m = scenario.limits.min_turn_radius_m
+    walls = shapely.segmentize(scenario.domain.difference(scenario.keepout_union), max_edge_m)
+    free = _start_components(walls.difference(scenario.target), scenario)
+    tris = shapely.constrained_delaunay_triangles(free)
+    verts, tri_idx = _index(tris)
+    return Mesh(verts, tri_idx, _neighbors(tri_idx), free,
+                STRtree(shapely.polygons(verts[tri_idx])))
+
+
+def _start_components(free, scenario: Scenario) -> Polygon | MultiPolygon:
+    """The connected components of `free` that hold at least one start."""
+    starts = [Point(a.start_m) for a in scenario.aircraft]
+    keep = [p for p in getattr(free, "geoms", [free])
+            if isinstance(p, Polygon) and any(p.intersects(s) for s in starts)]
+    return MultiPolygon(keep) if len(keep) > 1 else (keep[0] if keep else Polygon())
+
+
+def _index(tris) -> tuple[np.ndarray, np.ndarray]:
+    """Shared vertex table for shapely's triangle polygons; triangles made counter-clockwise."""
+    coords = shapely.get_coordinates(tris).reshape(-1, 4, 2)[:, :3, :]
+    flat = coords.reshape(-1, 2)
+    verts, inverse = np.unique(flat, axis=0, return_inverse=True)
+    tri_idx = inverse.reshape(-1, 3)
+    v = verts[tri_idx]
+    cross = ((v[:, 1, 0] - v[:, 0, 0]) * (v[:, 2, 1] - v[:, 0, 1])
+             - (v[:, 1, 1] - v[:, 0, 1]) * (v[:, 2, 0] - v[:, 0, 0]))
+    keep = np.abs(cross) > 1e-12
+    tri_idx = tri_idx[keep]
+    cw = cross[keep] < 0
+    tri_idx[cw] = tri_idx[cw][:, [0, 2, 1]]
+    return verts, tri_idx
+
+
+def _neighbors(tri_idx: np.ndarray) -> np.ndarray:
+    """(T, 3) triangle across the edge opposite each vertex; −1 where none."""
+    n = len(tri_idx)
+    nb = -np.ones((n, 3), dtype=np.int64)
+    edges: dict[tuple[int, int], tuple[int, int]] = {}
+    for t, (a, b, c) in enumerate(tri_idx.tolist()):
+        for k, (u, v) in enumerate(((b, c), (c, a), (a, b))):
+            key = (u, v) if u < v else (v, u)
+            other = edges.pop(key, None)
+            if other is None:
+                edges[key] = (t, k)
+            else:
+                nb[t, k] = other[0]
+                nb[other[0], other[1]] = t
+    return nb

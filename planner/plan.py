@@ -1,0 +1,132 @@
+"""Plan stage: the whole pipeline for a scenario, and the versioned plan.json it writes.
+
+scenario → mesh → corridor → funnel → Dubins seed → schedule → trajectory → plan.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+from planner.corridor import Corridor, corridor_along_path, find_corridor
+from planner.dubins import Seed, build_seed
+from planner.mesh import Mesh, triangulate
+from planner.schedule import Schedule, Slot, make_schedule
+from planner.trajectory import Trajectory, seed_trajectory
+from salvo.errors import ScenarioError
+from salvo.scenario import Aircraft, Scenario
+
+SCHEMA = "salvo.plan"
+VERSION = 1
+#: A* width penalties tried in turn, in turn radii (0 = the paper's plain length metric).
+WIDTH_WEIGHTS = (0.0, 0.5, 1.0, 2.0)
+
+
+@dataclass(frozen=True, eq=False)
+class AircraftPlan:
+    """Everything planned for one aircraft (SI units, scenario x/y frame in metres)."""
+
+    aircraft: Aircraft
+    corridor: Corridor
+    seed: Seed
+    slot: Slot
+    trajectory: Trajectory
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A plan for all aircraft; stage "seed" (heuristic) or "optimal" (after planner.ocp).
+
+    status: "ok", or why the optimal stage fell back/failed (see planner.ocp).
+    timings_s: wall time per pipeline stage [s].
+    """
+
+    scenario: Scenario
+    mesh: Mesh
+    stage: str
+    schedule: Schedule
+    aircraft: tuple[AircraftPlan, ...]
+    status: str = "ok"
+    timings_s: dict = field(default_factory=dict)
+
+    @property
+    def arrival_time_s(self) -> float:
+        return self.schedule.arrival_time_s
+
+
+class _Stopwatch:
+    """Accumulates wall time per stage name [s]."""
+
+    def __init__(self):
+        self.totals: dict[str, float] = {}
+
+    def __call__(self, stage: str):
+        watch = self
+
+        class _Lap:
+            def __enter__(self):
+                self.t0 = time.perf_counter()
+
+            def __exit__(self, *exc):
+                watch.totals[stage] = watch.totals.get(stage, 0.0) + \
+                    time.perf_counter() - self.t0
+
+        return _Lap()
+
+
+def plan_heuristic(scenario: Scenario) -> Plan:
+    """The paper's heuristic stage for every aircraft: a flyable seed, orbits, one arrival.
+
+    Raises ScenarioError naming the aircraft when it has no corridor to its target edge, or
+    none wide enough for its turn limits.
+    """
+    lap = _Stopwatch()
+    with lap("mesh"):
+        mesh = triangulate(scenario)
+        goals = {a.id: mesh.locate(a.arrival_point_m, a.final_heading_rad + math.pi)
+                 for a in scenario.aircraft}
+    seeds, corridors, phases = {}, {}, {}
+    for i, a in enumerate(scenario.aircraft):
+        found = _flyable_seed(scenario, mesh, a, goals, lap)
+        if isinstance(found, str):
+            raise ScenarioError(scenario.path, f"aircraft[{i}]", f"{a.id}: {found}")
+        seeds[a.id] = found
+        with lap("corridor"):
+            poses, _ = found.sample()
+            poses[-1, :2] = a.arrival_point_m
+            corridors[a.id], phases[a.id] = corridor_along_path(mesh, a.id, poses[:, :2],
+                                                                a.start_heading_rad)
+    with lap("schedule"):
+        schedule = make_schedule(scenario, {k: s.length_m for k, s in seeds.items()})
+    with lap("trajectory"):
+        plans = tuple(
+            AircraftPlan(a, corridors[a.id], seeds[a.id], schedule.slot(a.id),
+                         seed_trajectory(a, seeds[a.id], schedule.slot(a.id), phases[a.id]))
+            for a in scenario.aircraft)
+    return Plan(scenario, mesh, "seed", schedule, plans, "ok", lap.totals)
+
+
+def _flyable_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, goals: dict, lap) -> Seed | str:
+    """The shortest flyable seed over corridors of growing width penalty, or why none."""
+    radius = scenario.limits.min_turn_radius_m
+    barred = frozenset(g for k, g in goals.items() if k != a.id)
+    for weight in WIDTH_WEIGHTS:
+        with lap("corridor"):
+            corridor = find_corridor(mesh, a.id, a.start_m, a.start_heading_rad, goals[a.id],
+                                     a.arrival_point_m, barred=barred,
+                                     min_width_m=scenario.min_portal_width_m,
+                                     width_weight_m=weight * radius)
+        if corridor is None:
+            if weight == 0.0:
+                return f"no corridor from its start to target edge {a.target_edge}"
+            break
+        with lap("seed"):
+            seed = build_seed(a.id, (*a.start_m, a.start_heading_rad),
+                              (*a.arrival_point_m, a.final_heading_rad), corridor,
+                              mesh.free_tolerant, scenario.keepout_union, radius_m=radius,
+                              v_max_m_s=scenario.limits.v_max_m_s)
+        if seed is not None:
+            return seed
+    return (f"no flyable corridor to target edge {a.target_edge}: every corridor found is "
+            f"too tight for turn radius {radius:.2f} m")

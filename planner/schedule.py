@@ -1,0 +1,113 @@
+"""Schedule stage: a common arrival time, and orbits that burn each aircraft's slack.
+
+The aircraft with the longest transit (aircraft 1 in the paper) sets the arrival time and flies
+no orbit. Every other aircraft n has slack td_n = T − transit_n, consumed by k whole orbits of
+fixed radius r (the minimum turn radius at v_max, so any orbit speed is flyable) through its
+start pose: k is the smallest count with k·ct(v_max) ≤ td_n ≤ k·ct(v_min), ct(v) = 2πr/v, and
+the orbit speed is k·2πr/td_n. Fallback where no k fits (td_n < ct(v_max), or a gap when
+v_min > v_max/2): the largest k with k·ct(v_max) ≤ td_n flown at v_max, and the remainder
+absorbed by flying the transit slower, v = L/(L/v_max + rest) ≥ v_min; if even that fails the
+slot's status says so. The orbit side (left/ccw or right/cw) is the one whose circle lies in
+free space and the domain, left first.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from shapely.geometry import Point
+
+from salvo.scenario import Aircraft, Scenario, orbit_centers
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """k circles through the start pose: centre [m], radius [m], speed [m/s], time [s]."""
+
+    count: int
+    time_s: float
+    center_m: tuple[float, float]
+    radius_m: float
+    direction: str  # "ccw" (left turns) or "cw" (right turns)
+    speed_m_s: float
+
+
+@dataclass(frozen=True)
+class Slot:
+    """One aircraft's timing: orbit, then transit of `transit_length_m` at constant speed."""
+
+    aircraft_id: str
+    orbit: Orbit
+    transit_length_m: float
+    transit_time_s: float
+    transit_speed_m_s: float
+    arrival_time_s: float
+    status: str = "ok"  # "ok", "slow_transit" (fallback used) or "infeasible"
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Common arrival time [s] and one slot per aircraft (scenario order)."""
+
+    arrival_time_s: float
+    lead_id: str
+    slots: tuple[Slot, ...]
+
+    def slot(self, aircraft_id: str) -> Slot:
+        return next(s for s in self.slots if s.aircraft_id == aircraft_id)
+
+
+def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
+                  min_transit_time_s: Mapping[str, float] | None = None,
+                  arrival_time_s: float | None = None) -> Schedule:
+    """Orbit counts and speeds so that every aircraft arrives at one instant.
+
+    transit_length_m: per aircraft id, the transit path length [m]. min_transit_time_s: the
+    shortest transit each aircraft can fly [s] (default length / v_max; the optimal stage
+    passes its minimum-time solutions). arrival_time_s: force a later common arrival [s].
+    """
+    lim = scenario.limits
+    if min_transit_time_s is None:
+        min_transit_time_s = {k: v / lim.v_max_m_s for k, v in transit_length_m.items()}
+    lead = max(scenario.aircraft, key=lambda a: min_transit_time_s[a.id])
+    T = max(min_transit_time_s[lead.id], arrival_time_s or 0.0)
+    radius = lim.min_turn_radius_m
+    slots = tuple(_slot(scenario, a, transit_length_m[a.id], min_transit_time_s[a.id], T,
+                        radius) for a in scenario.aircraft)
+    return Schedule(T, lead.id, slots)
+
+
+def orbit_side(scenario: Scenario, aircraft: Aircraft, radius_m: float) -> tuple[str, tuple]:
+    """(direction, centre) of the orbit circle through the start pose that fits in free space."""
+    centers = orbit_centers(aircraft.start_m, aircraft.start_heading_rad, radius_m)
+    for direction in ("ccw", "cw"):
+        disk = Point(centers[direction]).buffer(radius_m * (1 - 1e-9), quad_segs=32)
+        if scenario.domain.contains(disk) and not disk.intersects(scenario.keepout_union) \
+                and not disk.intersects(scenario.target):
+            return direction, centers[direction]
+    return "none", centers["ccw"]
+
+
+def _slot(scenario: Scenario, a: Aircraft, length: float, t_min: float, T: float,
+          radius: float) -> Slot:
+    lim = scenario.limits
+    slack = max(T - t_min, 0.0)
+    circle = 2 * math.pi * radius
+    ct_fast, ct_slow = circle / lim.v_max_m_s, circle / lim.v_min_m_s
+    direction, center = orbit_side(scenario, a, radius)
+    if slack <= 1e-9:
+        orbit = Orbit(0, 0.0, center, radius, direction, lim.v_max_m_s)
+        return Slot(a.id, orbit, length, t_min, length / t_min, T)
+    k_lo = max(1, math.ceil(slack / ct_slow - 1e-12))
+    if k_lo * ct_fast <= slack + 1e-12 and direction != "none":
+        orbit = Orbit(k_lo, slack, center, radius, direction, k_lo * circle / slack)
+        return Slot(a.id, orbit, length, t_min, length / t_min, T)
+    k = math.floor(slack / ct_fast + 1e-12) if direction != "none" else 0
+    orbit_time = k * ct_fast
+    transit_time = T - orbit_time
+    speed = length / transit_time
+    status = "slow_transit" if speed >= lim.v_min_m_s - 1e-9 else "infeasible"
+    orbit = Orbit(k, orbit_time, center, radius, direction, lim.v_max_m_s)
+    return Slot(a.id, orbit, length, transit_time, speed, T, status)

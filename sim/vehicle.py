@@ -1,0 +1,203 @@
+"""Vehicle stage: the paper's kinematic unicycle, its disturbances and its sensors (SI units).
+
+State (`Unicycle.state`): x, y [m, local ENU], heading θ [rad, 0 = east, CCW], heading rate
+θ̇ [rad/s], airspeed v [m/s], altitude h [m above the scenario origin]. Controls are
+γ = θ̈ [rad/s²] and a = v̇ [m/s²], each saturated to the scenario's limits; θ̇ and v are held
+inside [-θ̇max, θ̇max] and [v_min, v_max]. Within a step the controls are constant, so θ̇, θ
+and v are integrated exactly (polynomials) and the ground track by Simpson's rule (4th order,
+like RK4). Altitude follows a first-order climb model with a rate limit.
+
+The ground velocity is the air velocity v·(cos θ, sin θ) plus the wind (`Wind`: steady plus
+first-order filtered gusts). `Gps` samples the truth with seeded white noise and a latency;
+`Compass` measures heading with seeded noise. Every random draw comes from a generator the
+caller passes in, so a seed fixes the whole disturbance history.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from salvo.scenario import Limits
+
+#: Time constant of the first-order altitude response [s].
+CLIMB_TAU_S = 3.0
+#: Maximum climb or sink rate [m/s].
+CLIMB_RATE_MAX_M_S = 3.0
+
+
+@dataclass(frozen=True)
+class WindSpec:
+    """Steady wind plus first-order (Dryden-like) gusts, ENU [m/s], correlation time [s]."""
+
+    east_m_s: float = 0.0
+    north_m_s: float = 0.0
+    gust_sigma_m_s: float = 0.0
+    gust_tau_s: float = 2.0
+
+    @property
+    def calm(self) -> bool:
+        """True when there is no steady wind and no gusts."""
+        return self.east_m_s == 0.0 and self.north_m_s == 0.0 and self.gust_sigma_m_s == 0.0
+
+
+class Unicycle:
+    """Truth state of one aircraft and its saturated integrator.
+
+    `state` is a list [x, y, θ, θ̇, v, h] in SI units (see module docstring); `ground_velocity`
+    the last ENU ground velocity [m/s] including wind.
+    """
+
+    __slots__ = ("limits", "state", "alt_cmd", "ground_velocity", "climb_rate")
+
+    def __init__(self, limits: Limits, *, x: float, y: float, heading: float, speed: float,
+                 altitude: float):
+        self.limits = limits
+        self.state = [x, y, heading, 0.0, speed, altitude]
+        self.alt_cmd = altitude
+        self.ground_velocity = (speed * math.cos(heading), speed * math.sin(heading))
+        self.climb_rate = 0.0
+
+    def step(self, dt: float, gamma: float, accel: float, wind: tuple[float, float]) -> None:
+        """Advance by dt [s] with θ̈ = gamma [rad/s²], v̇ = accel [m/s²] and wind (e, n) [m/s]."""
+        lim = self.limits
+        x, y, th, om, v, h = self.state
+        gmax = lim.gamma_max_rad_s2
+        gamma = -gmax if gamma < -gmax else (gmax if gamma > gmax else gamma)
+        amax = lim.accel_max_m_s2
+        accel = -amax if accel < -amax else (amax if accel > amax else accel)
+        # Clip the end-of-step rate and speed; the effective control keeps them polynomial.
+        rmax = lim.heading_rate_max_rad_s
+        om1 = om + gamma * dt
+        om1 = -rmax if om1 < -rmax else (rmax if om1 > rmax else om1)
+        gamma = (om1 - om) / dt
+        v1 = v + accel * dt
+        v1 = lim.v_min_m_s if v1 < lim.v_min_m_s else (lim.v_max_m_s if v1 > lim.v_max_m_s
+                                                       else v1)
+        accel = (v1 - v) / dt
+        half = 0.5 * dt
+        th_m = th + om * half + 0.5 * gamma * half * half
+        th1 = th + om * dt + 0.5 * gamma * dt * dt
+        v_m = v + accel * half
+        we, wn = wind
+        c0, s0 = v * math.cos(th), v * math.sin(th)
+        cm, sm = v_m * math.cos(th_m), v_m * math.sin(th_m)
+        c1, s1 = v1 * math.cos(th1), v1 * math.sin(th1)
+        x += dt * ((c0 + 4.0 * cm + c1) / 6.0 + we)
+        y += dt * ((s0 + 4.0 * sm + s1) / 6.0 + wn)
+        climb = (self.alt_cmd - h) / CLIMB_TAU_S
+        climb = max(-CLIMB_RATE_MAX_M_S, min(CLIMB_RATE_MAX_M_S, climb))
+        h += climb * dt
+        self.climb_rate = climb
+        self.ground_velocity = (c1 + we, s1 + wn)
+        self.state = [x, y, math.remainder(th1, 2.0 * math.pi), om1, v1, h]
+
+    def freeze(self) -> None:
+        """Hold the pose (replay hold): ground velocity is the air velocity, no turn, no climb."""
+        _, _, th, _, v, _ = self.state
+        self.state[3] = 0.0
+        self.climb_rate = 0.0
+        self.ground_velocity = (v * math.cos(th), v * math.sin(th))
+
+
+class Wind:
+    """Wind at the aircraft: steady part plus a first-order Gauss-Markov gust per axis [m/s]."""
+
+    __slots__ = ("spec", "rng", "gust_e", "gust_n")
+
+    def __init__(self, spec: WindSpec, rng: np.random.Generator):
+        self.spec = spec
+        self.rng = rng
+        self.gust_e = 0.0
+        self.gust_n = 0.0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Restart the gust process from zero with a new generator."""
+        self.rng = rng
+        self.gust_e = self.gust_n = 0.0
+
+    def step(self, dt: float) -> tuple[float, float]:
+        """Advance the gusts by dt [s]; return the wind (east, north) [m/s]."""
+        s = self.spec
+        if s.gust_sigma_m_s > 0.0:
+            phi = math.exp(-dt / s.gust_tau_s)
+            scale = s.gust_sigma_m_s * math.sqrt(1.0 - phi * phi)
+            ne, nn = self.rng.standard_normal(2)
+            self.gust_e = phi * self.gust_e + scale * ne
+            self.gust_n = phi * self.gust_n + scale * nn
+        return s.east_m_s + self.gust_e, s.north_m_s + self.gust_n
+
+
+@dataclass(frozen=True)
+class GpsFix:
+    """One GPS solution: ENU position [m] and ground velocity [m/s] of time `t_valid_s`."""
+
+    t_valid_s: float
+    x: float
+    y: float
+    vx: float
+    vy: float
+
+
+class Gps:
+    """GPS receiver: samples the truth with white noise and reports it `latency_s` late."""
+
+    __slots__ = ("noise_m", "vel_noise_m_s", "latency_s", "rng", "_history")
+
+    def __init__(self, *, noise_m: float, vel_noise_m_s: float, latency_s: float,
+                 rng: np.random.Generator):
+        if noise_m < 0 or vel_noise_m_s < 0 or latency_s < 0:
+            raise ValueError(f"GPS noise {noise_m} m, {vel_noise_m_s} m/s and latency "
+                             f"{latency_s} s must be >= 0")
+        self.noise_m = noise_m
+        self.vel_noise_m_s = vel_noise_m_s
+        self.latency_s = latency_s
+        self.rng = rng
+        self._history: deque[tuple[float, float, float, float, float]] = deque()
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Forget the truth history and draw from a new generator."""
+        self.rng = rng
+        self._history.clear()
+
+    def record(self, t: float, x: float, y: float, vx: float, vy: float) -> None:
+        """Remember the truth at sim time t [s] for later, delayed sampling."""
+        hist = self._history
+        hist.append((t, x, y, vx, vy))
+        keep = self.latency_s + 0.5
+        while len(hist) > 2 and hist[1][0] <= t - keep:
+            hist.popleft()
+
+    def sample(self, t: float) -> GpsFix:
+        """The fix reported at time t: truth at t - latency plus noise."""
+        want = t - self.latency_s
+        chosen = self._history[0]
+        for rec in reversed(self._history):
+            if rec[0] <= want + 1e-9:
+                chosen = rec
+                break
+        n = self.rng.standard_normal(4)
+        pn, vn = self.noise_m, self.vel_noise_m_s
+        return GpsFix(t_valid_s=chosen[0], x=chosen[1] + pn * n[0], y=chosen[2] + pn * n[1],
+                      vx=chosen[3] + vn * n[2], vy=chosen[4] + vn * n[3])
+
+
+class Compass:
+    """Heading sensor: truth heading plus seeded white noise [rad]."""
+
+    __slots__ = ("noise_rad", "rng")
+
+    def __init__(self, *, noise_rad: float, rng: np.random.Generator):
+        if noise_rad < 0:
+            raise ValueError(f"heading noise {noise_rad} rad must be >= 0")
+        self.noise_rad = noise_rad
+        self.rng = rng
+
+    def measure(self, heading: float) -> float:
+        """Measured heading [rad]."""
+        if self.noise_rad == 0.0:
+            return heading
+        return heading + self.noise_rad * float(self.rng.standard_normal())
