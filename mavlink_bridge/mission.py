@@ -29,7 +29,7 @@ chord stays within `sagitta_m` of every sample in between (on an arc of radius R
 spacing 2·sqrt(2·R·sagitta)), turns at most `max_turn_deg`, is at most `max_spacing_m` long
 and spans a planned-speed change of at most `speed_step_m_s`. Each NAV_WAYPOINT sets its
 acceptance radius (param2, default 1 m, below half the shortest leg) so the autopilot's default
-WP_RADIUS never applies, and param4 = planned NED yaw [deg] (the last one: the arrival heading).
+WP_RADIUS never applies (a leg shorter than four radii gets a quarter of its length), and param4 = planned NED yaw [deg] (the last one: the arrival heading).
 
 Timing: legs are grouped into runs of near-constant planned speed; each run gets one
 DO_CHANGE_SPEED (param1 = 1 ground speed, param2 m/s) = Σ chord / Σ planned leg time, so
@@ -132,10 +132,6 @@ def build_mission(plan: Plan, aircraft_id: str, *, release_utc: dt.datetime,
                            speed_step_m_s=speed_step_m_s, min_leg_m=4 * acceptance_radius_m)
     east, north = b.quantized(x[idx], y[idx])
     chords = np.hypot(np.diff(east), np.diff(north))
-    if np.min(chords) <= 2 * acceptance_radius_m:
-        k = int(np.argmin(chords))
-        raise MissionError(f"{a.id}: leg {k} is {chords[k]:.2f} m, not longer than twice the "
-                           f"acceptance radius {acceptance_radius_m} m")
     runs = _speed_runs(speed, idx, speed_step_m_s)
     run_speed = [float(np.sum(chords[s:e]) / (t[idx[e]] - t[idx[s]])) for s, e in runs]
 
@@ -159,7 +155,8 @@ def build_mission(plan: Plan, aircraft_id: str, *, release_utc: dt.datetime,
     for (s, e), speed in zip(runs, run_speed, strict=True):
         b.change_speed(speed * scale)
         for k in range(s + 1, e + 1):
-            b.waypoint(east[k], north[k], float(yaw_deg[k]))
+            b.waypoint(east[k], north[k], float(yaw_deg[k]),
+                       min(acceptance_radius_m, chords[k - 1] / 4))
     return Mission(aircraft_id=a.id, dialect=dialect, release_utc=release_utc,
                    items=tuple(b.items))
 
@@ -296,8 +293,8 @@ class _Builder:
                       param3=signed, param4=1, **self._position(*a.orbit.center_m))
             left -= turns
 
-    def waypoint(self, east, north, yaw_deg: float):
-        self._add(_FRAME_POS, mavlink.MAV_CMD_NAV_WAYPOINT, param2=self.acceptance,
+    def waypoint(self, east, north, yaw_deg: float, acceptance_m: float):
+        self._add(_FRAME_POS, mavlink.MAV_CMD_NAV_WAYPOINT, param2=acceptance_m,
                   param4=yaw_deg, **self._position(east, north))
 
 

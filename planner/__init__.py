@@ -1,4 +1,4 @@
-"""Planner: scenario → mesh → corridor → funnel → Dubins seed → schedule → (optimal) trajectory → plan.
+"""Planner: scenario → mesh → corridor → funnel → seed → schedule → trajectory → plan.
 
 Knows nothing of MAVLink; every length is metres, time seconds, angle radians.
 """

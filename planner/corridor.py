@@ -28,9 +28,10 @@ class Corridor:
     """A chain of adjacent triangles from start to target edge.
 
     triangles: (K,) mesh triangle ids in flight order; coords_m: (K, 3, 2) their vertices
-    (counter-clockwise) [m]; portals_m: (K−1, 2, 2) the shared edge between triangle k and
-    k+1 [m]; opposite: (K−1, 2) index (0..2) of the vertex opposite that shared edge in
-    triangle k and in triangle k+1 (its barycentric weight is 0 on the portal).
+    (counter-clockwise) [m]; portals_m: (K−1, 2, 2) the edge shared by triangles k and k+1,
+    as (right, left) endpoints seen flying along the corridor [m]; opposite: (K−1, 2) index
+    (0..2) of the vertex opposite that edge in triangle k and in triangle k+1 (its
+    barycentric weight is 0 on the portal).
     """
 
     aircraft_id: str
@@ -50,22 +51,16 @@ class Corridor:
 def corridor_from_triangles(mesh: Mesh, aircraft_id: str, triangles) -> Corridor:
     """Build the Corridor record for a chain of adjacent mesh triangles."""
     tris = np.asarray(triangles, dtype=np.int64)
-    portals, opposite = [], []
-    for t0, t1 in zip(tris[:-1], tris[1:], strict=True):
-        k0 = int(np.flatnonzero(mesh.neighbors[t0] == t1)[0])
-        k1 = int(np.flatnonzero(mesh.neighbors[t1] == t0)[0])
-        a, b = _edge_vertices(mesh, t0, k0)
-        portals.append(mesh.vertices[[a, b]])
-        opposite.append((k0, k1))
-    return Corridor(aircraft_id, tris, mesh.coords[tris],
-                    np.array(portals, dtype=float).reshape(-1, 2, 2),
-                    np.array(opposite, dtype=np.int64).reshape(-1, 2))
-
-
-def _edge_vertices(mesh: Mesh, t: int, k: int) -> tuple[int, int]:
-    """Vertex ids of the edge of triangle t opposite its vertex k."""
-    tri = mesh.triangles[t]
-    return int(tri[(k + 1) % 3]), int(tri[(k + 2) % 3])
+    _, _, nbrs = mesh.lists
+    chain = tris.tolist()
+    opposite = [(nbrs[t0].index(t1), nbrs[t1].index(t0))
+                for t0, t1 in zip(chain[:-1], chain[1:], strict=True)]
+    opp = np.array(opposite, dtype=np.int64).reshape(-1, 2)
+    coords = mesh.coords[tris]
+    k0 = opp[:, 0]
+    idx = np.arange(len(k0))
+    portals = np.stack([coords[idx, (k0 + 1) % 3], coords[idx, (k0 + 2) % 3]], axis=1)
+    return Corridor(aircraft_id, tris, coords, portals.reshape(-1, 2, 2), opp)
 
 
 def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: float,
@@ -79,13 +74,14 @@ def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: floa
     start_tri = mesh.locate(start_m, start_heading_rad)
     if start_tri < 0 or goal_tri < 0:
         return None
-    goal = np.asarray(goal_point_m, dtype=float)
-    start = np.asarray(start_m, dtype=float)
-    verts = mesh.vertices
+    verts, tris, nbrs = mesh.lists
+    gx, gy = float(goal_point_m[0]), float(goal_point_m[1])
+    start = (float(start_m[0]), float(start_m[1]))
+    w2 = width_weight_m ** 2
     best_g = {start_tri: 0.0}
     parent: dict[int, int] = {}
     point = {start_tri: start}
-    heap = [(float(np.linalg.norm(goal - start)), 0.0, start_tri)]
+    heap = [(math.hypot(gx - start[0], gy - start[1]), 0.0, start_tri)]
     while heap:
         _, g, t = heapq.heappop(heap)
         if t == goal_tri:
@@ -96,42 +92,45 @@ def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: floa
         if g > best_g.get(t, math.inf):
             continue
         here = point[t]
+        tri = tris[t]
         for k in range(3):
-            n = int(mesh.neighbors[t, k])
+            n = nbrs[t][k]
             if n < 0 or (n in barred and n != goal_tri):
                 continue
-            a, b = _edge_vertices(mesh, t, k)
-            pa, pb = verts[a], verts[b]
-            width = float(np.linalg.norm(pb - pa))
+            pa, pb = verts[tri[(k + 1) % 3]], verts[tri[(k + 2) % 3]]
+            width = math.hypot(pb[0] - pa[0], pb[1] - pa[1])
             if width < min_width_m:
                 continue
-            p = _closest_on_segment(here, goal, pa, pb)
-            step = float(np.linalg.norm(p - here))
-            if width_weight_m > 0:
-                step += width_weight_m ** 2 / max(width, 1e-9)
+            p = _portal_point(here, (gx, gy), pa, pb)
+            step = math.hypot(p[0] - here[0], p[1] - here[1])
+            if w2 > 0:
+                step += w2 / max(width, 1e-9)
             ng = g + step
             if ng < best_g.get(n, math.inf):
                 best_g[n] = ng
                 parent[n] = t
                 point[n] = p
-                heapq.heappush(heap, (ng + float(np.linalg.norm(goal - p)), ng, n))
+                heapq.heappush(heap, (ng + math.hypot(gx - p[0], gy - p[1]), ng, n))
     return None
 
 
-def _closest_on_segment(p, q, a, b) -> np.ndarray:
-    """Portal point: where segment p→q crosses portal a–b, else the nearer portal end,
-    pulled 10 % inwards so consecutive portal points never sit on a shared vertex."""
-    d = b - a
-    r = q - p
-    den = r[0] * d[1] - r[1] * d[0]
+def _portal_point(p, q, a, b) -> tuple[float, float]:
+    """Where segment p→q crosses portal a–b, else the portal end nearer that line; clamped
+    to the middle 80 % so consecutive portal points never sit on a shared vertex."""
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    rx, ry = q[0] - p[0], q[1] - p[1]
+    den = rx * dy - ry * dx
+    u = None
     if abs(den) > 1e-12:
-        u = ((a[0] - p[0]) * r[1] - (a[1] - p[1]) * r[0]) / den
-        s = ((a[0] - p[0]) * d[1] - (a[1] - p[1]) * d[0]) / den
+        s = ((a[0] - p[0]) * dy - (a[1] - p[1]) * dx) / den
         if 0.0 <= s <= 1.0:
-            return a + float(np.clip(u, 0.1, 0.9)) * d
-    u = 0.1 if np.linalg.norm(a - p) + np.linalg.norm(a - q) <= \
-        np.linalg.norm(b - p) + np.linalg.norm(b - q) else 0.9
-    return a + u * d
+            u = ((a[0] - p[0]) * ry - (a[1] - p[1]) * rx) / den
+    if u is None:
+        da = math.hypot(a[0] - p[0], a[1] - p[1]) + math.hypot(a[0] - q[0], a[1] - q[1])
+        db = math.hypot(b[0] - p[0], b[1] - p[1]) + math.hypot(b[0] - q[0], b[1] - q[1])
+        u = 0.0 if da <= db else 1.0
+    u = min(max(u, 0.1), 0.9)
+    return a[0] + u * dx, a[1] + u * dy
 
 
 def corridor_along_path(mesh: Mesh, aircraft_id: str, points_m: np.ndarray,
@@ -147,18 +146,20 @@ def corridor_along_path(mesh: Mesh, aircraft_id: str, points_m: np.ndarray,
         raise ValueError(f"{aircraft_id}: path start {points_m[0]} is outside the mesh")
     chain = [t]
     phase = np.ones(len(points_m), dtype=np.int64)
-    coords = mesh.coords
-    for i, (p, q) in enumerate(zip(points_m[:-1], points_m[1:], strict=True), start=1):
-        for _ in range(len(mesh.triangles)):
+    coords = mesh.coords.tolist()
+    _, _, nbrs = mesh.lists
+    pts = points_m.tolist()
+    for i, (p, q) in enumerate(zip(pts[:-1], pts[1:], strict=True), start=1):
+        for _ in range(len(coords)):
             lq = barycentric(coords[t], q)
-            if lq.min() >= -1e-9:
+            if min(lq) >= -1e-9:
                 break
             lp = barycentric(coords[t], p)
             exits = [(lp[k] / (lp[k] - lq[k]), k) for k in range(3) if lq[k] < -1e-12
-                     and mesh.neighbors[t, k] >= 0]
+                     and nbrs[t][k] >= 0]
             if not exits:
                 raise ValueError(f"{aircraft_id}: path leaves the free space near {q}")
-            t = int(mesh.neighbors[t, min(exits)[1]])
+            t = nbrs[t][min(exits)[1]]
             chain.append(t)
         phase[i] = len(chain)
     return corridor_from_triangles(mesh, aircraft_id, chain), phase

@@ -68,35 +68,32 @@ class Seed:
 
 @dataclass(frozen=True)
 class _Circle:
-    center: np.ndarray
+    cx: float
+    cy: float
     direction: int  # +1 ccw, −1 cw
 
 
-def _left_normal(v: np.ndarray) -> np.ndarray:
-    return np.array([-v[1], v[0]])
-
-
 def _circle_at_pose(x: float, y: float, h: float, direction: int, radius: float) -> _Circle:
-    return _Circle(np.array([x, y]) + direction * radius * np.array([-math.sin(h), math.cos(h)]),
+    return _Circle(x - direction * radius * math.sin(h), y + direction * radius * math.cos(h),
                    direction)
 
 
-def _point_on(c: _Circle, h: float, radius: float) -> np.ndarray:
+def _point_on(c: _Circle, h: float, radius: float) -> tuple[float, float]:
     """Point of circle c where the heading (flying c's direction) is h."""
-    return c.center + c.direction * radius * np.array([math.sin(h), -math.cos(h)])
+    return (c.cx + c.direction * radius * math.sin(h),
+            c.cy - c.direction * radius * math.cos(h))
 
 
 def _tangent(c0: _Circle, c1: _Circle, radius: float) -> tuple[float, float] | None:
     """Heading φ and length of the line leaving c0 and joining c1, both flown in their own
     direction; None when the circles are too close for that tangent."""
-    d = c1.center - c0.center
-    rho = float(math.hypot(d[0], d[1]))
+    dx, dy = c1.cx - c0.cx, c1.cy - c0.cy
+    rho = math.hypot(dx, dy)
     c = (c0.direction - c1.direction) * radius
     if rho < abs(c) - 1e-12 or rho < 1e-12:
         return None
-    psi = math.atan2(d[1], d[0])
     ratio = max(-1.0, min(1.0, c / rho))
-    return psi + math.asin(ratio), math.sqrt(max(rho * rho - c * c, 0.0))
+    return math.atan2(dy, dx) + math.asin(ratio), math.sqrt(max(rho * rho - c * c, 0.0))
 
 
 def _turn(direction: int, h_in: float, h_out: float) -> float:
@@ -108,33 +105,32 @@ def _turn(direction: int, h_in: float, h_out: float) -> float:
 def _chain(start_pose, circles: list[_Circle], final_line: tuple, radius: float,
            max_apex_turn: float) -> list[Segment] | None:
     """Arcs on each circle joined by tangents, ending with the final straight (pose, L)."""
-    (qx, qy, hq), final_len = final_line
+    (qx, qy, _), final_len = final_line
     segs: list[Segment] = []
-    pos = np.array(start_pose[:2], dtype=float)
-    h = float(start_pose[2])
+    x, y, h = (float(v) for v in start_pose)
+    last = len(circles) - 1
     for i, c in enumerate(circles):
-        if i + 1 < len(circles):
+        if i < last:
             tan = _tangent(c, circles[i + 1], radius)
             if tan is None:
                 return None
             h_out, line_len = tan
         else:
-            h_out, line_len = hq, 0.0
+            h_out, line_len = final_line[0][2], 0.0
         turn = _turn(c.direction, h, h_out)
-        if 0 < i < len(circles) - 1 and turn > max_apex_turn:
+        if 0 < i < last and turn > max_apex_turn:
             return None
-        k = c.direction / radius
         if turn > 0:
-            segs.append(Segment((float(pos[0]), float(pos[1])), h, turn * radius, k))
-        h = h + c.direction * turn
-        pos = _point_on(c, h_out, radius)
+            segs.append(Segment((x, y), h, turn * radius, c.direction / radius))
+        h += c.direction * turn
+        x, y = _point_on(c, h_out, radius)
         if line_len > 0:
-            segs.append(Segment((float(pos[0]), float(pos[1])), h, line_len, 0.0))
-            pos = pos + line_len * np.array([math.cos(h), math.sin(h)])
-    if np.hypot(pos[0] - qx, pos[1] - qy) > 1e-6 * max(1.0, radius):
+            segs.append(Segment((x, y), h, line_len, 0.0))
+            x, y = x + line_len * math.cos(h), y + line_len * math.sin(h)
+    if math.hypot(x - qx, y - qy) > 1e-6 * max(1.0, radius):
         return None
     if final_len > 0:
-        segs.append(Segment((float(qx), float(qy)), h, final_len, 0.0))
+        segs.append(Segment((qx, qy), h, final_len, 0.0))
     return segs
 
 
@@ -142,15 +138,20 @@ def _apex_circles(funnel_points: np.ndarray, sides: np.ndarray, radius: float,
                   margin: float) -> list[_Circle]:
     """A circle of `radius` per funnel corner, passing `margin` outside the corner."""
     out = []
-    for j, side in enumerate(sides, start=1):
-        a, p, b = funnel_points[j - 1], funnel_points[j], funnel_points[j + 1]
-        d_in = (p - a) / max(np.linalg.norm(p - a), 1e-12)
-        d_out = (b - p) / max(np.linalg.norm(b - p), 1e-12)
-        if abs(d_in[0] * d_out[1] - d_in[1] * d_out[0]) < 1e-9 and d_in @ d_out > 0:
+    pts = funnel_points.tolist()
+    for j, side in enumerate(sides.tolist(), start=1):
+        (ax, ay), (px, py), (bx, by) = pts[j - 1], pts[j], pts[j + 1]
+        n_in = math.hypot(px - ax, py - ay) or 1e-12
+        n_out = math.hypot(bx - px, by - py) or 1e-12
+        ix, iy = (px - ax) / n_in, (py - ay) / n_in
+        ox, oy = (bx - px) / n_out, (by - py) / n_out
+        if abs(ix * oy - iy * ox) < 1e-9 and ix * ox + iy * oy > 0:
             continue  # collinear: no turn at this corner
-        m = d_in + d_out
-        m = m / max(np.linalg.norm(m), 1e-12) if np.linalg.norm(m) > 1e-9 else _left_normal(d_in)
-        out.append(_Circle(p + side * (radius - margin) * _left_normal(m), int(side)))
+        mx, my = ix + ox, iy + oy
+        norm = math.hypot(mx, my)
+        mx, my = (mx / norm, my / norm) if norm > 1e-9 else (-iy, ix)
+        d = side * (radius - margin)
+        out.append(_Circle(px - d * my, py + d * mx, int(side)))
     return out
 
 
@@ -161,24 +162,30 @@ def build_seed(aircraft_id: str, start_pose, final_pose, corridor, free_space, k
 
     start_pose, final_pose: (x [m], y [m], heading [rad]); free_space: prepared shapely
     geometry the path must stay in; keepouts: offset keep-outs (for the clearance figure).
+    Final-approach lengths L are tried in increasing order until L plus the funnel length to
+    the approach's start (a lower bound on any seed through the corridor) cannot beat the best
+    seed found.
     """
     from planner.funnel import string_pull
 
-    xf, yf, hf = final_pose
-    u = np.array([math.cos(hf), math.sin(hf)])
+    xf, yf, hf = (float(v) for v in final_pose)
+    ux, uy = math.cos(hf), math.sin(hf)
     step = approach_step_m or radius_m / 4
     coords = corridor.coords_m
-    candidates = []
-    for n in range(0, 64):
+    best = None
+    for n in range(0, 256):
         L = n * step
-        q = np.array([xf, yf]) - L * u
+        q = np.array([xf - L * ux, yf - L * uy])
         k = _last_triangle_holding(coords, q)
         if k < 0:
             if n:
                 break
             k = len(coords) - 1
         funnel = string_pull(_truncate(corridor, k), start_pose[:2], q)
+        if best is not None and L + funnel.length_m >= best[0]:
+            break
         apexes = _apex_circles(funnel.points_m, funnel.sides, radius_m, margin_m)
+        options = []
         for ds in (1, -1):
             for df in (1, -1):
                 circles = [_circle_at_pose(*start_pose, ds, radius_m), *apexes,
@@ -186,20 +193,22 @@ def build_seed(aircraft_id: str, start_pose, final_pose, corridor, free_space, k
                 segs = _chain(start_pose, circles, ((q[0], q[1], hf), L), radius_m,
                               max_apex_turn=math.pi)
                 if segs:
-                    length = sum(s.length_m for s in segs)
-                    candidates.append((length, n, ds, df, segs, funnel))
-    candidates.sort(key=lambda c: c[:4])
-    for length, _, _, _, segs, funnel in candidates:
-        poses, _ = sample_segments(segs, SAMPLE_SPACING_M)
-        poses[-1, :2] = xf, yf  # the arrival point lies on the free-space boundary exactly
-        line = LineString(poses[:, :2])
-        if not free_space.covers(line):
-            continue
-        clearance = float(shapely.distance(line, keepouts)) if not keepouts.is_empty \
-            else math.inf
-        return Seed(aircraft_id, tuple(segs), radius_m, float(length),
-                    float(length / v_max_m_s), clearance, funnel.points_m[1:-1].copy())
-    return None
+                    options.append((sum(g.length_m for g in segs), ds, df, segs))
+        for length, _, _, segs in sorted(options, key=lambda o: o[:3]):
+            if best is not None and length >= best[0]:
+                break
+            poses, _ = sample_segments(segs, SAMPLE_SPACING_M)
+            poses[-1, :2] = xf, yf  # the arrival point lies on the free-space boundary exactly
+            line = LineString(poses[:, :2])
+            if free_space.covers(line):
+                best = (length, segs, funnel, line)
+                break
+    if best is None:
+        return None
+    length, segs, funnel, line = best
+    clearance = float(shapely.distance(line, keepouts)) if not keepouts.is_empty else math.inf
+    return Seed(aircraft_id, tuple(segs), radius_m, float(length), float(length / v_max_m_s),
+                clearance, funnel.points_m[1:-1].copy())
 
 
 def _last_triangle_holding(coords: np.ndarray, q: np.ndarray) -> int:

@@ -40,7 +40,12 @@ class Mesh:
         """Free space grown by 1 µm, prepared: paths ending exactly on a target edge pass."""
         return prep(self.free_space.buffer(1e-6, quad_segs=1))
 
-    @property
+    @cached_property
+    def lists(self) -> tuple[list, list, list]:
+        """(vertices, triangles, neighbors) as Python lists, for scalar inner loops."""
+        return self.vertices.tolist(), self.triangles.tolist(), self.neighbors.tolist()
+
+    @cached_property
     def coords(self) -> np.ndarray:
         """(T, 3, 2) triangle vertex coordinates [m]."""
         return self.vertices[self.triangles]
@@ -62,20 +67,19 @@ class Mesh:
         cand = self._tree.query(Point(p), predicate="intersects")
         best, best_score = -1, -np.inf
         for t in sorted(int(c) for c in cand):
-            lam = barycentric(self.coords[t], p)
-            score = lam.min()
+            score = min(barycentric(self.coords[t], p))
             if score > best_score:
                 best, best_score = t, score
         return best if best_score >= -1e-9 else -1
 
 
-def barycentric(tri: np.ndarray, p) -> np.ndarray:
-    """Barycentric weights (3,) of point p [m] in triangle tri (3, 2) [m]."""
+def barycentric(tri, p) -> tuple[float, float, float]:
+    """Barycentric weights of point p [m] in triangle tri ((3, 2) array or lists) [m]."""
     (ax, ay), (bx, by), (cx, cy) = tri
     det = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
     l1 = ((p[0] - ax) * (cy - ay) - (cx - ax) * (p[1] - ay)) / det
     l2 = ((bx - ax) * (p[1] - ay) - (p[0] - ax) * (by - ay)) / det
-    return np.array([1.0 - l1 - l2, l1, l2])
+    return 1.0 - l1 - l2, l1, l2
 
 
 def triangulate(scenario: Scenario, *, max_edge_m: float | None = None) -> Mesh:

@@ -130,3 +130,37 @@ def _flyable_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, goals: dict, lap)
             return seed
     return (f"no flyable corridor to target edge {a.target_edge}: every corridor found is "
             f"too tight for turn radius {radius:.2f} m")
+
+
+def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None = None,
+         fallback: str = "none") -> Plan:
+    """Heuristic stage, then (optimal=True) the optimal-control stage of planner.ocp.
+
+    fallback="seed" returns the heuristic plan, with the failure in `status`, when optimal
+    control fails; otherwise the failure raises PlanningError.
+    """
+    heuristic = plan_heuristic(scenario)
+    if not optimal:
+        return heuristic
+    try:
+        from planner import ocp
+    except ModuleNotFoundError as exc:
+        if exc.name != "planner.ocp":
+            raise
+        return _fallback(heuristic, "optimal stage not available", fallback)
+    result = ocp.optimize(heuristic, time_limit_s=time_limit_s)
+    if result.status == "ok":
+        return result.plan
+    return _fallback(heuristic, "; ".join(result.failures) or result.status, fallback)
+
+
+class PlanningError(ScenarioError):
+    """The optimal stage failed and no fallback was requested."""
+
+
+def _fallback(heuristic: Plan, why: str, fallback: str) -> Plan:
+    if fallback == "seed":
+        from dataclasses import replace
+
+        return replace(heuristic, status=f"optimal stage failed, seed plan kept: {why}")
+    raise PlanningError(heuristic.scenario.path, "optimal stage", why)

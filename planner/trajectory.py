@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.dubins import Seed
-from planner.path import circle_segment, sample_segments
+from planner.path import circle_segment
 from planner.schedule import Slot
 from salvo.scenario import Aircraft
 

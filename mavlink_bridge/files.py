@@ -1,0 +1,286 @@
+"""File stage: missions as QGC WPL 110 (`.waypoints`) and QGroundControl `.plan`, setpoint
+streams as CSV — readers and writers with an exact round trip, written atomically.
+
+On disk both mission formats carry the float-coordinate frames MAVProxy, Mission Planner and
+QGroundControl expect (MAV_FRAME_GLOBAL_RELATIVE_ALT = 3 etc.), latitude/longitude in degrees
+with 7 decimals; in records items are MISSION_ITEM_INT (frame 6 etc., degE7). Floats are written
+as the shortest text that reads back to the same float32, so the same mission gives
+byte-identical files.
+
+`.plan`: QGC puts the ArduPilot home in `plannedHomePosition`, not in `items`; the reader
+rebuilds the home item for firmwareType ArduPilot (3). For px4 (12) / generic (0) missions
+`plannedHomePosition` is the hold point at altitude 0 and is not an item.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+from mavlink_bridge.stream import KINDS, Setpoint, SetpointStream
+from mavlink_bridge.wire import GLOBAL_FRAMES, MissionItem, mavlink
+from salvo.errors import SalvoError
+
+WPL_HEADER = "QGC WPL 110"
+#: MISSION_ITEM_INT frame → the float frame written to files (and back).
+_TO_FILE_FRAME = {
+    mavlink.MAV_FRAME_GLOBAL_INT: mavlink.MAV_FRAME_GLOBAL,
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+}
+_FROM_FILE_FRAME = {v: k for k, v in _TO_FILE_FRAME.items() if v != mavlink.MAV_FRAME_GLOBAL}
+DIALECT_FIRMWARE = {"ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                    "px4": mavlink.MAV_AUTOPILOT_PX4, "generic": mavlink.MAV_AUTOPILOT_GENERIC}
+FIRMWARE_DIALECT = {v: k for k, v in DIALECT_FIRMWARE.items()}
+STREAM_COLUMNS = ("t_s", "lat_e7", "lon_e7", "alt_m", "vn_m_s", "ve_m_s", "vd_m_s", "yaw_rad",
+                  "yaw_rate_rad_s")
+#: Decimals per stream column (ints have none).
+_STREAM_DECIMALS = {"t_s": 3, "alt_m": 3, "vn_m_s": 3, "ve_m_s": 3, "vd_m_s": 3, "yaw_rad": 6,
+                    "yaw_rate_rad_s": 6}
+
+
+class MissionFileError(SalvoError):
+    """A mission or stream file is malformed; the message names the file and the line/item."""
+
+    def __init__(self, path: str, where: str, message: str):
+        super().__init__(f"{path}: {where}: {message}")
+
+
+def write_atomic(path: str | Path, text: str) -> Path:
+    """Write `text` to `path` via a temp file in the same directory and os.replace."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return path
+
+
+def _f32_text(value: float) -> str:
+    """Shortest decimal text that reads back to the same float32."""
+    return np.format_float_positional(np.float32(value), unique=True, trim="-")
+
+
+def _coord_text(item: MissionItem, value: int) -> str:
+    return f"{value / 1e7:.7f}" if item.frame in GLOBAL_FRAMES else str(value)
+
+
+def _coord_value(frame: int, value: float) -> int:
+    return round(value * 1e7) if frame in GLOBAL_FRAMES else int(value)
+
+
+# --- QGC WPL 110 ----------------------------------------------------------------------------
+
+
+def waypoints_text(items: tuple[MissionItem, ...]) -> str:
+    """QGC WPL 110 text: seq current frame command p1-p4 lat lon alt autocontinue, tab-separated."""
+    lines = [WPL_HEADER]
+    for it in items:
+        cols = [it.seq, it.current, _TO_FILE_FRAME.get(it.frame, it.frame), it.command,
+                *(_f32_text(p) for p in (it.param1, it.param2, it.param3, it.param4)),
+                _coord_text(it, it.x), _coord_text(it, it.y), _f32_text(it.z), it.autocontinue]
+        lines.append("\t".join(str(c) for c in cols))
+    return "\n".join(lines) + "\n"
+
+
+def parse_waypoints(text: str, *, source: str = "<waypoints>") -> tuple[MissionItem, ...]:
+    """QGC WPL 110 text → items."""
+    lines = text.splitlines()
+    if not lines or lines[0].strip() != WPL_HEADER:
+        raise MissionFileError(source, "line 1", f"expected header {WPL_HEADER!r}")
+    items = []
+    for n, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cols = line.split("\t") if "\t" in line else line.split()
+        if len(cols) != 12:
+            raise MissionFileError(source, f"line {n}", f"expected 12 columns, got {len(cols)}")
+        try:
+            frame = _FROM_FILE_FRAME.get(int(cols[2]), int(cols[2]))
+            item = MissionItem(seq=int(cols[0]), current=int(cols[1]), frame=frame,
+                               command=int(cols[3]), param1=float(cols[4]),
+                               param2=float(cols[5]), param3=float(cols[6]),
+                               param4=float(cols[7]), x=_coord_value(frame, float(cols[8])),
+                               y=_coord_value(frame, float(cols[9])), z=float(cols[10]),
+                               autocontinue=int(cols[11]))
+        except ValueError as exc:
+            raise MissionFileError(source, f"line {n}", f"bad number: {exc}") from None
+        items.append(item)
+    _check_seq(items, source)
+    return tuple(items)
+
+
+def _check_seq(items, source):
+    for k, it in enumerate(items):
+        if it.seq != k:
+            raise MissionFileError(source, f"item {k}", f"seq {it.seq}, expected {k}")
+
+
+def write_waypoints(path: str | Path, items: tuple[MissionItem, ...]) -> Path:
+    """Write a `.waypoints` file atomically."""
+    return write_atomic(path, waypoints_text(items))
+
+
+def read_waypoints(path: str | Path) -> tuple[MissionItem, ...]:
+    """Read a `.waypoints` file."""
+    return parse_waypoints(_read(path), source=str(path))
+
+
+# --- QGroundControl .plan -------------------------------------------------------------------
+
+
+def plan_text(items: tuple[MissionItem, ...], *, dialect: str) -> str:
+    """QGroundControl .plan JSON (fileType "Plan", version 1, mission version 2)."""
+    has_home = dialect == "ardupilot"
+    body = items[1:] if has_home else items
+    anchor = items[0] if has_home else next(i for i in items if i.frame in GLOBAL_FRAMES)
+    home = [anchor.x / 1e7, anchor.y / 1e7, float(_f32_text(anchor.z)) if has_home else 0.0]
+    speeds = [i.param2 for i in items if i.command == mavlink.MAV_CMD_DO_CHANGE_SPEED]
+    doc = {
+        "fileType": "Plan",
+        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "groundStation": "salvo",
+        "mission": {
+            "cruiseSpeed": float(_f32_text(speeds[0])) if speeds else 15.0,
+            "firmwareType": DIALECT_FIRMWARE[dialect],
+            "globalPlanAltitudeMode": 1,
+            "hoverSpeed": 5,
+            "items": [_plan_item(i) for i in body],
+            "plannedHomePosition": home,
+            "vehicleType": mavlink.MAV_TYPE_FIXED_WING,
+            "version": 2,
+        },
+        "rallyPoints": {"points": [], "version": 2},
+        "version": 1,
+    }
+    return json.dumps(doc, indent=4) + "\n"
+
+
+def _plan_item(it: MissionItem) -> dict:
+    is_global = it.frame in GLOBAL_FRAMES
+    out = {"autoContinue": bool(it.autocontinue), "command": it.command,
+           "doJumpId": it.seq + 1, "frame": _TO_FILE_FRAME.get(it.frame, it.frame),
+           "params": [float(_f32_text(p)) for p in (it.param1, it.param2, it.param3, it.param4)]
+           + [it.x / 1e7 if is_global else it.x, it.y / 1e7 if is_global else it.y,
+              float(_f32_text(it.z))],
+           "type": "SimpleItem"}
+    if is_global:
+        out.update({"AMSLAltAboveTerrain": None, "Altitude": out["params"][6],
+                    "AltitudeMode": 1})
+    return out
+
+
+def parse_plan_file(text: str, *,
+                    source: str = "<plan>") -> tuple[str, tuple[MissionItem, ...]]:
+    """QGroundControl .plan JSON → (dialect, items)."""
+    try:
+        doc = json.loads(text)
+        if doc["fileType"] != "Plan" or doc["version"] != 1:
+            raise MissionFileError(source, "fileType", "not a QGC Plan file version 1")
+        mission = doc["mission"]
+        dialect = FIRMWARE_DIALECT.get(mission["firmwareType"], "generic")
+        items = []
+        if dialect == "ardupilot":
+            lat, lon, alt = mission["plannedHomePosition"]
+            items.append(MissionItem(seq=0, frame=mavlink.MAV_FRAME_GLOBAL,
+                                     command=mavlink.MAV_CMD_NAV_WAYPOINT, x=round(lat * 1e7),
+                                     y=round(lon * 1e7), z=alt))
+        for k, raw in enumerate(mission["items"]):
+            if raw.get("type") != "SimpleItem":
+                raise MissionFileError(source, f"item {k}", f"unsupported type {raw.get('type')}")
+            frame = _FROM_FILE_FRAME.get(raw["frame"], raw["frame"])
+            p = raw["params"]
+            items.append(MissionItem(
+                seq=len(items), frame=frame, command=raw["command"],
+                autocontinue=int(raw["autoContinue"]), param1=p[0], param2=p[1], param3=p[2],
+                param4=p[3], x=_coord_value(frame, p[4]), y=_coord_value(frame, p[5]),
+                z=p[6]))
+    except json.JSONDecodeError as exc:
+        raise MissionFileError(source, "file", f"not JSON: {exc}") from None
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise MissionFileError(source, "mission", f"malformed: {exc!r}") from None
+    return dialect, tuple(items)
+
+
+def write_plan_file(path: str | Path, items: tuple[MissionItem, ...], *, dialect: str) -> Path:
+    """Write a QGC `.plan` file atomically."""
+    return write_atomic(path, plan_text(items, dialect=dialect))
+
+
+def read_plan_file(path: str | Path) -> tuple[str, tuple[MissionItem, ...]]:
+    """Read a QGC `.plan` file → (dialect, items)."""
+    return parse_plan_file(_read(path), source=str(path))
+
+
+# --- setpoint stream CSV --------------------------------------------------------------------
+
+
+def stream_text(stream: SetpointStream) -> str:
+    """CSV: a `# salvo stream` comment line (aircraft, kind, rate), a header, one row each."""
+    out = io.StringIO()
+    out.write(f"# salvo stream aircraft={stream.aircraft_id} kind={stream.kind} "
+              f"rate_hz={stream.rate_hz!r}\n")
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(STREAM_COLUMNS)
+    for sp in stream.setpoints:
+        w.writerow(_stream_cell(name, getattr(sp, name)) for name in STREAM_COLUMNS)
+    return out.getvalue()
+
+
+def _stream_cell(name: str, value) -> str:
+    digits = _STREAM_DECIMALS.get(name)
+    return str(value) if digits is None else f"{value:.{digits}f}"
+
+
+def parse_stream(text: str, *, source: str = "<stream>") -> SetpointStream:
+    """Stream CSV → SetpointStream."""
+    lines = text.splitlines()
+    meta = dict(kv.split("=", 1) for kv in lines[0].split()[3:]) if lines else {}
+    if not lines or not lines[0].startswith("# salvo stream") or \
+            set(meta) != {"aircraft", "kind", "rate_hz"} or meta["kind"] not in KINDS:
+        raise MissionFileError(source, "line 1", "expected '# salvo stream aircraft=.. kind=.. "
+                                                 "rate_hz=..'")
+    rows = list(csv.reader(lines[1:]))
+    if not rows or tuple(rows[0]) != STREAM_COLUMNS:
+        raise MissionFileError(source, "line 2", f"expected header {','.join(STREAM_COLUMNS)}")
+    types = {f.name: f.type for f in fields(Setpoint)}
+    setpoints = []
+    for n, row in enumerate(rows[1:], start=3):
+        try:
+            values = {name: int(cell) if types[name] == "int" else float(cell)
+                      for name, cell in zip(STREAM_COLUMNS, row, strict=True)}
+        except ValueError as exc:
+            raise MissionFileError(source, f"line {n}", f"bad row: {exc}") from None
+        setpoints.append(Setpoint(**values))
+    return SetpointStream(aircraft_id=meta["aircraft"], kind=meta["kind"],
+                          rate_hz=float(meta["rate_hz"]), setpoints=tuple(setpoints))
+
+
+def write_stream(path: str | Path, stream: SetpointStream) -> Path:
+    """Write a stream CSV atomically."""
+    return write_atomic(path, stream_text(stream))
+
+
+def read_stream(path: str | Path) -> SetpointStream:
+    """Read a stream CSV."""
+    return parse_stream(_read(path), source=str(path))
+
+
+def _read(path: str | Path) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionFileError(str(path), "file", f"cannot read: {exc}") from None

@@ -1,0 +1,183 @@
+"""Link stage: one pymavlink connection with a receive thread, demultiplexed by system id.
+
+A `Link` owns a connection string (e.g. ``udpin:0.0.0.0:14550``); several vehicles may share
+it (one UDP port, several system ids). Each vehicle is reached through a `Channel`: its
+transactional records (mission protocol, COMMAND_ACK) are queued, its telemetry (heartbeat,
+position, UTC clock) is kept as the latest value. The link sends a GCS heartbeat at 1 Hz to
+every vehicle it has heard.
+"""
+
+from __future__ import annotations
+
+import queue
+import select
+import threading
+import time
+from dataclasses import dataclass, replace
+
+from mavlink_bridge import wire
+from mavlink_bridge.wire import mavutil
+from salvo.errors import SalvoError
+
+#: Records queued for the protocol clients; everything else is telemetry.
+_TRANSACTIONAL = (wire.MissionRequest, wire.MissionCount, wire.MissionAck, wire.MissionItem,
+                  wire.CommandAck)
+HEARTBEAT_PERIOD_S = 1.0
+POLL_S = 0.02
+
+
+class LinkError(SalvoError):
+    """A connection cannot be opened or a vehicle was not heard."""
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """Latest telemetry from one vehicle; times are local `time.monotonic()` [s]."""
+
+    heartbeat: wire.Heartbeat | None = None
+    heartbeat_at: float | None = None
+    position: wire.GlobalPosition | None = None
+    position_at: float | None = None
+    clock_offset_s: float | None = None
+    mission_seq: int | None = None
+    last_rx_at: float | None = None
+
+
+class Channel:
+    """The link to one vehicle (system id, autopilot component)."""
+
+    def __init__(self, link: Link, sysid: int, compid: int = 1):
+        self.link = link
+        self.sysid = sysid
+        self.compid = compid
+        self.records: queue.Queue = queue.Queue()
+        self.telemetry = Telemetry()
+
+    def send(self, msg) -> None:
+        """Send a pymavlink message built by `wire` to this vehicle."""
+        self.link.send(self.sysid, msg)
+
+    def get(self, timeout_s: float):
+        """Next transactional record, or None after `timeout_s` [s]."""
+        try:
+            return self.records.get(timeout=max(timeout_s, 0.0))
+        except queue.Empty:
+            return None
+
+    def drain(self) -> None:
+        """Forget queued records (stale answers of an earlier transaction)."""
+        while True:
+            try:
+                self.records.get_nowait()
+            except queue.Empty:
+                return
+
+
+class Link:
+    """One MAVLink connection shared by the channels of the vehicles behind it."""
+
+    def __init__(self, url: str, *, source_system: int = 255, source_component: int = 190):
+        self.url = url
+        try:
+            self.conn = mavutil.mavlink_connection(url, source_system=source_system,
+                                                   source_component=source_component)
+        except (OSError, ValueError) as exc:
+            raise LinkError(f"cannot open {url!r}: {exc}") from None
+        self._lock = threading.Lock()
+        self._channels: dict[int, Channel] = {}
+        self._addresses: dict[int, tuple] = {}
+        self._heard = threading.Condition()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"link {url}", daemon=True)
+        self._thread.start()
+
+    @property
+    def local_port(self) -> int:
+        """The UDP port this link is bound to (udpin), e.g. after binding port 0."""
+        return self.conn.port.getsockname()[1]
+
+    def channel(self, sysid: int) -> Channel:
+        with self._heard:
+            if sysid not in self._channels:
+                self._channels[sysid] = Channel(self, sysid)
+            return self._channels[sysid]
+
+    def wait_vehicle(self, *, sysid: int | None = None, timeout_s: float = 10.0) -> Channel:
+        """Channel of the vehicle `sysid` (or of the first vehicle heard) once a heartbeat
+        arrived; LinkError after `timeout_s` [s]."""
+        deadline = time.monotonic() + timeout_s
+        with self._heard:
+            while True:
+                heard = [c for c in self._channels.values() if c.telemetry.heartbeat is not None
+                         and (sysid is None or c.sysid == sysid)]
+                if heard:
+                    return heard[0]
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    who = "any vehicle" if sysid is None else f"system {sysid}"
+                    raise LinkError(f"no heartbeat from {who} on {self.url} within "
+                                    f"{timeout_s:g} s")
+                self._heard.wait(left)
+
+    def send(self, sysid: int, msg) -> None:
+        with self._lock:
+            if sysid in self._addresses:
+                self.conn.last_address = self._addresses[sysid]
+            self.conn.mav.send(msg)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.conn.close()
+
+    def _run(self) -> None:
+        next_beat = 0.0
+        fd = self.conn.port.fileno() if hasattr(self.conn, "port") else None
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now >= next_beat:
+                next_beat = now + HEARTBEAT_PERIOD_S
+                for sysid in list(self._addresses):
+                    self.send(sysid, wire.heartbeat_message())
+            if fd is not None:
+                ready, _, _ = select.select([fd], [], [], POLL_S)
+                if not ready:
+                    continue
+            while True:  # a datagram may carry several messages
+                with self._lock:
+                    try:
+                        msg = self.conn.recv_msg()
+                    except OSError:  # e.g. ICMP port unreachable on UDP: keep listening
+                        msg = None
+                    address = getattr(self.conn, "last_address", None)
+                if msg is None:
+                    break
+                self._dispatch(msg, address)
+            if fd is None:
+                time.sleep(POLL_S)
+
+    def _dispatch(self, msg, address) -> None:
+        decoded = wire.decode(msg)
+        if decoded is None:
+            return
+        sysid, _compid, record = decoded
+        now = time.monotonic()
+        if address is not None and getattr(self.conn, "udp_server", False):
+            self._addresses[sysid] = address
+        ch = self.channel(sysid)
+        t = ch.telemetry
+        if isinstance(record, _TRANSACTIONAL):
+            ch.records.put(record)
+            ch.telemetry = replace(t, last_rx_at=now)
+            return
+        if isinstance(record, wire.Heartbeat):
+            with self._heard:
+                ch.telemetry = replace(t, heartbeat=record, heartbeat_at=now, last_rx_at=now)
+                self._heard.notify_all()
+        elif isinstance(record, wire.GlobalPosition):
+            ch.telemetry = replace(t, position=record, position_at=now, last_rx_at=now)
+        elif isinstance(record, wire.SystemTime) and record.unix_s > 0:
+            ch.telemetry = replace(t, clock_offset_s=record.unix_s - time.time(),
+                                    last_rx_at=now)
+        elif isinstance(record, wire.MissionCurrent):
+            ch.telemetry = replace(t, mission_seq=record.seq, last_rx_at=now)

@@ -1,0 +1,63 @@
+"""`salvo plan SCENARIO [-o DIR]`: plan.json, plan.png and the paper's table."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", type=Path, help="scenario file (scenarios/*.toml)")
+    parser.add_argument("-o", "--out", type=Path, default=Path("out"),
+                        help="output folder (default: out)")
+    parser.add_argument("--seed-only", action="store_true",
+                        help="keep the heuristic (Dubins seed) plan; skip optimal control")
+    parser.add_argument("--fallback", choices=("none", "seed"), default="none",
+                        help="if optimal control fails: 'seed' writes the heuristic plan")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
+                        help="wall-time bound on the optimal-control solve [s]")
+    parser.add_argument("--no-figure", action="store_true", help="skip plan.png")
+
+
+def seed_table(plan) -> str:
+    """The paper's first table: seed time, orbits, orbit time, transit time, arrival [s]."""
+    rows = [("aircraft", "seed [s]", "orbits", "orbit [s]", "orbit v [m/s]", "transit [s]",
+             "arrival [s]")]
+    for ap in plan.aircraft:
+        o = ap.slot.orbit
+        rows.append((ap.aircraft.id, f"{ap.seed.time_s:.2f}", str(o.count), f"{o.time_s:.2f}",
+                     f"{o.speed_m_s:.2f}" if o.count else "-", f"{ap.slot.transit_time_s:.2f}",
+                     f"{ap.slot.arrival_time_s:.2f}"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True))
+                     for r in rows)
+
+
+def run(args: argparse.Namespace) -> int:
+    from planner.figures import write_plan_figure
+    from planner.plan import plan
+    from planner.planjson import dumps_plan
+    from salvo.atomic import write_atomic
+    from salvo.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    for warning in scenario.warnings:
+        print(f"warning: {warning}")
+    result = plan(scenario, optimal=not args.seed_only, time_limit_s=args.time_limit,
+                  fallback=args.fallback)
+    out = Path(args.out)
+    write_atomic(out / "plan.json", dumps_plan(result))
+    print(seed_table(result))
+    written = [out / "plan.json"]
+    if not args.no_figure:
+        written.append(write_plan_figure(result, out / "plan.png"))
+    if result.stage == "optimal":
+        from planner import ocp
+
+        print()
+        print(ocp.table(result))
+        if not args.no_figure:
+            written.extend(ocp.figures.write_figures(result, out))
+    print(f"{result.stage} plan, common arrival {result.arrival_time_s:.3f} s; wrote "
+          + ", ".join(str(p) for p in written))
+    return 0

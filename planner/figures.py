@@ -1,0 +1,97 @@
+"""Plan figure: the map as in the paper's figures — mesh, keep-outs with their offsets,
+corridors, seeds with turn circles, orbits, starts, the target and each arrival edge."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+from planner.plan import Plan  # noqa: E402
+
+COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+          "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+
+
+def aircraft_color(i: int) -> str:
+    return COLORS[i % len(COLORS)]
+
+
+def draw_map(ax, plan: Plan, *, mesh: bool = True) -> None:
+    """Domain, mesh, offset keep-outs over raw footprints, target with arrival edges."""
+    sc = plan.scenario
+    ax.plot(*sc.domain.exterior.xy, color="black", lw=0.8)
+    if mesh:
+        v = plan.mesh.vertices
+        ax.triplot(v[:, 0], v[:, 1], plan.mesh.triangles, lw=0.25, color="0.75", zorder=1)
+    for poly in sc.keepouts:
+        for ring in getattr(poly, "geoms", [poly]):
+            ax.fill(*ring.exterior.xy, color="0.55", alpha=0.45, lw=0, zorder=2)
+    for poly in sc.footprints:
+        ax.fill(*poly.exterior.xy, color="0.25", lw=0, zorder=3)
+    ax.fill(*sc.target.exterior.xy, color="gold", alpha=0.6, zorder=3, label="target")
+
+
+def draw_plan(ax, plan: Plan) -> None:
+    """Corridors, seed paths, orbits, starts and arrival headings, one colour per aircraft."""
+    for i, ap in enumerate(plan.aircraft):
+        c = aircraft_color(i)
+        for tri in ap.corridor.coords_m:
+            ax.fill(tri[:, 0], tri[:, 1], color=c, alpha=0.12, lw=0, zorder=4)
+        a, orbit = ap.aircraft, ap.slot.orbit
+        if orbit.count:
+            ax.add_patch(Circle(orbit.center_m, orbit.radius_m, fill=False, ls="--", color=c,
+                                lw=1.0, zorder=5))
+        poses, _ = ap.seed.sample()
+        ax.plot(poses[:, 0], poses[:, 1], color=c, lw=1.8, zorder=6,
+                label=f"{a.id}: {ap.seed.time_s:.2f} s seed, {orbit.count} orbit(s)")
+        for seg in ap.seed.segments:
+            if seg.kind == "arc":
+                x, y, h = seg.start_m[0], seg.start_m[1], seg.start_heading_rad
+                r = 1.0 / abs(seg.curvature_1_m)
+                sign = math.copysign(1.0, seg.curvature_1_m)
+                center = (x - sign * r * math.sin(h), y + sign * r * math.cos(h))
+                ax.add_patch(Circle(center, r, fill=False, color=c, lw=0.4, alpha=0.6,
+                                    zorder=5))
+        (ex0, ey0), (ex1, ey1) = a.edge_m
+        ax.plot([ex0, ex1], [ey0, ey1], color=c, lw=3.5, zorder=7, solid_capstyle="butt")
+        ax.plot(*a.start_m, marker="o", color=c, ms=6, zorder=8, mec="black")
+        px, py = a.arrival_point_m
+        ax.annotate("", xy=(px, py), xytext=(px - 6 * math.cos(a.final_heading_rad),
+                                             py - 6 * math.sin(a.final_heading_rad)),
+                    arrowprops={"arrowstyle": "->", "color": "black", "lw": 1.2}, zorder=9)
+
+
+def write_plan_figure(plan: Plan, path: Path) -> Path:
+    """plan.png: the whole map and a zoom on the target's gates side by side."""
+    sc = plan.scenario
+    fig, (ax, zoom) = plt.subplots(1, 2, figsize=(15, 7.5),
+                                   gridspec_kw={"width_ratios": [1.25, 1]})
+    for axis in (ax, zoom):
+        draw_map(axis, plan)
+        draw_plan(axis, plan)
+        axis.set_aspect("equal")
+        axis.set_xlabel("east [m]")
+        axis.set_ylabel("north [m]")
+    minx, miny, maxx, maxy = sc.domain.bounds
+    ax.set_xlim(minx, maxx)
+    ax.set_ylim(miny, maxy)
+    cx, cy = np.asarray(sc.target.centroid.coords[0])
+    half = max(8.0 * plan.scenario.limits.min_turn_radius_m, 3 * math.sqrt(sc.target.area))
+    zoom.set_xlim(cx - half, cx + half)
+    zoom.set_ylim(cy - half, cy + half)
+    zoom.set_title("approach to the target")
+    ax.set_title(f"{sc.name}: {plan.stage} plan, common arrival {plan.arrival_time_s:.2f} s")
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    return path

@@ -1,0 +1,122 @@
+"""plan.json writer: the versioned, SI-unit, byte-deterministic plan file (docs/plan_schema.md)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from planner.plan import SCHEMA, VERSION, AircraftPlan, Plan
+from planner.trajectory import ARRAYS, Trajectory
+
+#: decimals kept for lengths [m] (1 µm) and other values (times, angles, speeds)
+_M, _X = 6, 9
+
+
+def _r(x, nd=_X):
+    """Round for stable output; -0.0 is written as 0.0."""
+    return np.round(np.asarray(x, dtype=float), nd) + 0.0
+
+
+def _list(x, nd=_X):
+    return _r(x, nd).tolist()
+
+
+def plan_to_dict(plan: Plan) -> dict:
+    """The plan as a JSON-ready dict following schema salvo.plan v1."""
+    sc = plan.scenario
+    lim = sc.limits
+    return {
+        "schema": SCHEMA,
+        "version": VERSION,
+        "stage": plan.stage,
+        "status": plan.status,
+        "arrival_time_s": float(_r(plan.arrival_time_s)),
+        "lead_id": plan.schedule.lead_id,
+        "scenario": {
+            "name": sc.name,
+            "path": sc.path,
+            "units_in_file": sc.units,
+            "origin": {"lat_deg": sc.origin.lat_deg, "lon_deg": sc.origin.lon_deg,
+                       "alt_m": sc.origin.alt_m},
+            "limits": {k: float(_r(getattr(lim, k))) for k in
+                       ("v_min_m_s", "v_max_m_s", "heading_rate_max_rad_s", "gamma_max_rad_s2",
+                        "accel_max_m_s2")},
+            "building_offset_m": float(_r(sc.building_offset_m, _M)),
+            "target_m": _list(np.asarray(sc.target.exterior.coords)[:-1], _M),
+        },
+        "aircraft": [_aircraft(ap) for ap in plan.aircraft],
+    }
+
+
+def _aircraft(ap: AircraftPlan) -> dict:
+    a, seed, slot, orbit = ap.aircraft, ap.seed, ap.slot, ap.slot.orbit
+    poses, s = seed.sample()
+    poses[-1, :2] = a.arrival_point_m
+    orbit_poses, orbit_t = _orbit_samples(ap)
+    t_transit = orbit.time_s + s / slot.transit_speed_m_s
+    samples = np.vstack([orbit_poses, poses]) if len(orbit_poses) else poses
+    samples_t = np.concatenate([orbit_t, t_transit]) if len(orbit_t) else t_transit
+    return {
+        "id": a.id,
+        "altitude_m": float(_r(a.altitude_m, _M)),
+        "start": {"x_m": float(_r(a.start_m[0], _M)), "y_m": float(_r(a.start_m[1], _M)),
+                  "heading_rad": float(_r(a.start_heading_rad)),
+                  "speed_m_s": float(_r(a.start_speed_m_s))},
+        "target_edge": {"index": a.target_edge, "a_m": _list(a.edge_m[0], _M),
+                        "b_m": _list(a.edge_m[1], _M)},
+        "arrival_point_m": _list(a.arrival_point_m, _M),
+        "arrival_heading_rad": float(_r(a.final_heading_rad)),
+        "arrival_time_s": float(_r(slot.arrival_time_s)),
+        "orbit": {"count": orbit.count, "time_s": float(_r(orbit.time_s)),
+                  "center_m": _list(orbit.center_m, _M), "radius_m": float(_r(orbit.radius_m, _M)),
+                  "direction": orbit.direction, "speed_m_s": float(_r(orbit.speed_m_s))},
+        "transit": {"time_s": float(_r(slot.transit_time_s)),
+                    "speed_m_s": float(_r(slot.transit_speed_m_s)),
+                    "length_m": float(_r(slot.transit_length_m, _M)), "status": slot.status},
+        "seed": {
+            "length_m": float(_r(seed.length_m, _M)),
+            "time_s": float(_r(seed.time_s)),
+            "turn_radius_m": float(_r(seed.turn_radius_m, _M)),
+            "min_clearance_m": float(_r(seed.min_clearance_m, _M)),
+            "segments": [{"kind": g.kind, "start_m": _list(g.start_m, _M),
+                          "start_heading_rad": float(_r(g.start_heading_rad)),
+                          "length_m": float(_r(g.length_m, _M)),
+                          "curvature_1_m": float(_r(g.curvature_1_m))} for g in seed.segments],
+            "samples": np.column_stack([_r(samples[:, :2], _M), _r(samples[:, 2])]).tolist(),
+            "samples_t_s": _list(samples_t),
+        },
+        "corridor": {"triangles_m": _list(ap.corridor.coords_m, _M)},
+        "trajectory": _trajectory(ap.trajectory),
+    }
+
+
+def _orbit_samples(ap: AircraftPlan) -> tuple[np.ndarray, np.ndarray]:
+    """Orbit poses (N, 3) ≤ 0.5 m apart (last one excluded: it is the transit's first) and
+    their times [s]."""
+    from planner.path import circle_segment, sample_segments
+
+    a, orbit = ap.aircraft, ap.slot.orbit
+    if not orbit.count:
+        return np.zeros((0, 3)), np.zeros(0)
+    seg = circle_segment((*a.start_m, a.start_heading_rad), orbit.radius_m, orbit.direction,
+                         orbit.count)
+    poses, s = sample_segments([seg], 0.5)
+    return poses[:-1], s[:-1] / orbit.speed_m_s
+
+
+def _trajectory(tr: Trajectory) -> dict:
+    out = {"source": tr.source}
+    for name in ARRAYS:
+        arr = getattr(tr, name)
+        nd = _M if name in ("x_m", "y_m") else _X
+        out[name] = arr.astype(int).tolist() if name == "phase" else _list(arr, nd)
+    if tr.stats:
+        out["stats"] = tr.stats
+    return out
+
+
+def dumps_plan(plan: Plan) -> str:
+    """plan.json text: sorted keys, fixed rounding, so equal plans are equal bytes."""
+    return json.dumps(plan_to_dict(plan), sort_keys=True, separators=(",", ":"),
+                      allow_nan=False) + "\n"

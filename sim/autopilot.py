@@ -1,0 +1,824 @@
+"""Autopilot stage: ArduPlane-like modes, parameters, mission executor and guidance (SI units).
+
+Modes (ArduPlane custom modes): MANUAL 0 (wings level), CIRCLE 1 (steady turn at the loiter
+radius), AUTO 10 (mission), RTL 11 (loiter over home), LOITER 12 (loiter where entered),
+GUIDED 15 (SET_POSITION_TARGET tracking). Lateral guidance is L1 on legs (Park/Deyst/How,
+as ArduPilot's NAVL1_PERIOD/NAVL1_DAMPING) and a vector field with curvature feed-forward on
+circles; both give a heading-rate demand, which a rate loop turns into γ = θ̈. The speed loop
+holds the demanded ground speed (DO_CHANGE_SPEED type 1, wind from the estimator) or airspeed
+(type 0), within the limits. Altitude demands go to the first-order climb model.
+
+Missions follow ArduPilot conventions: item 0 is home and never flown; execution starts at
+seq 1; DO items between two NAV items run when the first NAV item completes (so
+DO_CHANGE_SPEED after waypoint k sets the speed of the leg k → k+1). NAV_WAYPOINT is
+reached inside its acceptance radius (param2, else WP_RADIUS) or past the line through it
+normal to the leg (always pass-through). NAV_LOITER_TURNS (whole turns of param1, radius
+|param3|, clockwise when param3 > 0) and NAV_LOITER_TIME count from reaching the circle.
+NAV_DELAY waits param1 seconds, or with param1 = -1 until UTC hour:min:sec (param2..4, -1 to
+ignore hour or minute) of the sim clock. After the last item the vehicle loiters at the last
+position. MISSION_ITEM_REACHED is emitted for every item, including DO items and the last.
+
+Replay hold: while `held`, the world freezes the vehicle at its start pose; the executor still
+runs DO items and NAV_DELAY timers, and the vehicle is released when a NAV_DELAY expires or on
+MISSION_START. `next_event_time()` lets the world split a physics step at a release instant.
+
+The autopilot talks to the link through return codes (MAV_RESULT / MAV_MISSION_RESULT values)
+and `events` (tuples the link turns into MISSION_ITEM_REACHED, MISSION_CURRENT, STATUSTEXT).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from enum import IntEnum
+
+from mavlink_bridge.wire import MissionItem, mavlink
+from salvo.geodesy import geodetic_to_enu
+from salvo.scenario import Limits, Origin
+from sim.estimator import NavState
+
+TWO_PI = 2.0 * math.pi
+#: Heading-rate loop gain: γ = K_RATE·(θ̇_demand − θ̇) [1/s].
+K_RATE = 2.5
+#: Speed loop gain: a = K_SPEED·(v_demand − v) [1/s].
+K_SPEED = 2.0
+#: Circle vector field: course convergence gain [1/s] and radial gain [-].
+K_COURSE = 0.8
+K_ORBIT = 2.0
+#: GUIDED position gain [1/s] and setpoint timeout [s, wall clock].
+K_GUIDED = 0.3
+GUIDED_TIMEOUT_S = 3.0
+#: Largest mission the vehicle stores (ArduPilot SITL stores several hundred).
+MAX_MISSION_ITEMS = 1000
+
+CMD = mavlink
+NAV_WAYPOINT = CMD.MAV_CMD_NAV_WAYPOINT
+NAV_LOITER_UNLIM = CMD.MAV_CMD_NAV_LOITER_UNLIM
+NAV_LOITER_TURNS = CMD.MAV_CMD_NAV_LOITER_TURNS
+NAV_LOITER_TIME = CMD.MAV_CMD_NAV_LOITER_TIME
+NAV_RETURN_TO_LAUNCH = CMD.MAV_CMD_NAV_RETURN_TO_LAUNCH
+NAV_TAKEOFF = CMD.MAV_CMD_NAV_TAKEOFF
+NAV_DELAY = CMD.MAV_CMD_NAV_DELAY
+DO_JUMP = CMD.MAV_CMD_DO_JUMP
+DO_CHANGE_SPEED = CMD.MAV_CMD_DO_CHANGE_SPEED
+#: NAV commands whose item position is a location (lat/lon/alt).
+POSITION_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS,
+                               NAV_LOITER_TIME, NAV_TAKEOFF, CMD.MAV_CMD_NAV_LAND})
+#: Frames with an AMSL altitude, and frames with an altitude above home.
+AMSL_FRAMES = frozenset({CMD.MAV_FRAME_GLOBAL, CMD.MAV_FRAME_GLOBAL_INT})
+RELATIVE_FRAMES = frozenset({CMD.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                             CMD.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                             CMD.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                             CMD.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
+KNOWN_COMMANDS = frozenset(CMD.enums["MAV_CMD"])
+KNOWN_FRAMES = frozenset(CMD.enums["MAV_FRAME"])
+
+R_ACCEPTED = CMD.MAV_RESULT_ACCEPTED
+R_DENIED = CMD.MAV_RESULT_DENIED
+R_FAILED = CMD.MAV_RESULT_FAILED
+R_TEMP_REJECTED = CMD.MAV_RESULT_TEMPORARILY_REJECTED
+
+
+class Mode(IntEnum):
+    """ArduPlane custom mode numbers."""
+
+    MANUAL = 0
+    CIRCLE = 1
+    AUTO = 10
+    RTL = 11
+    LOITER = 12
+    GUIDED = 15
+
+
+class MissionState(IntEnum):
+    """MAVLink MISSION_STATE values reported in MISSION_CURRENT."""
+
+    NO_MISSION = 1
+    NOT_STARTED = 2
+    ACTIVE = 3
+    PAUSED = 4
+    COMPLETE = 5
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: default, inclusive range, unit; read-only ones refuse PARAM_SET."""
+
+    default: float
+    lo: float
+    hi: float
+    unit: str
+    read_only: bool = False
+
+
+class Params:
+    """The vehicle's parameter table (ArduPlane names where one exists)."""
+
+    def __init__(self, specs: dict[str, ParamSpec]):
+        self.specs = specs
+        self.names = tuple(specs)
+        self.values = {name: spec.default for name, spec in specs.items()}
+
+    def __getitem__(self, name: str) -> float:
+        return self.values[name]
+
+    def set(self, name: str, value: float) -> str | None:
+        """Set a parameter; return None, or why it was refused (naming value and limit)."""
+        spec = self.specs.get(name)
+        if spec is None:
+            return f"unknown parameter {name!r}"
+        if spec.read_only:
+            return f"{name} is read-only ({self.values[name]:g} {spec.unit})"
+        if not math.isfinite(value) or not spec.lo <= value <= spec.hi:
+            return f"{name} {value:g} outside [{spec.lo:g}, {spec.hi:g}] {spec.unit}"
+        if name == "WP_LOITER_RAD" and abs(value) < self.min_turn_radius():
+            return (f"WP_LOITER_RAD {value:g} m tighter than the minimum turn radius "
+                    f"{self.min_turn_radius():.2f} m")
+        self.values[name] = float(value)
+        return None
+
+    def min_turn_radius(self) -> float:
+        """v_max / θ̇max at the parameterised maximum airspeed [m]."""
+        return self["AIRSPEED_MAX"] / math.radians(self["SIM_HDG_RATE_MAX"])
+
+
+def default_params(limits: Limits, *, sysid: int, cruise_m_s: float) -> Params:
+    """Parameter table for one vehicle of a scenario."""
+    r_min = limits.min_turn_radius_m
+    loiter = math.ceil(1.5 * r_min)
+    vlo, vhi = limits.v_min_m_s, limits.v_max_m_s
+    return Params({
+        "SYSID_THISMAV": ParamSpec(sysid, 1, 255, "", read_only=True),
+        "AIRSPEED_CRUISE": ParamSpec(cruise_m_s, vlo, vhi, "m/s"),
+        "AIRSPEED_MIN": ParamSpec(vlo, vlo, vhi, "m/s"),
+        "AIRSPEED_MAX": ParamSpec(vhi, vlo, vhi, "m/s"),
+        "WP_RADIUS": ParamSpec(5.0, 0.1, 1000.0, "m"),
+        "WP_LOITER_RAD": ParamSpec(loiter, -1000.0, 1000.0, "m"),
+        "RTL_RADIUS": ParamSpec(0.0, -1000.0, 1000.0, "m"),
+        "NAVL1_PERIOD": ParamSpec(12.0, 4.0, 60.0, "s"),
+        "NAVL1_DAMPING": ParamSpec(0.75, 0.6, 1.0, ""),
+        "SIM_HDG_RATE_MAX": ParamSpec(math.degrees(limits.heading_rate_max_rad_s), 0, 1e3,
+                                      "deg/s", read_only=True),
+        "SIM_HDG_ACC_MAX": ParamSpec(math.degrees(limits.gamma_max_rad_s2), 0, 1e4,
+                                     "deg/s/s", read_only=True),
+        "SIM_ACCEL_MAX": ParamSpec(limits.accel_max_m_s2, 0, 1e3, "m/s/s", read_only=True),
+    })
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A committed mission: the items and their local positions (x, y [m], alt above home [m],
+    NaN where an item has no position or keeps the current altitude)."""
+
+    items: tuple[MissionItem, ...]
+    local: tuple[tuple[float, float, float], ...]
+
+    @property
+    def runnable(self) -> bool:
+        """True if there is anything after the home item."""
+        return len(self.items) > 1
+
+
+EMPTY_MISSION = Mission((), ())
+
+
+def validate_item(item: MissionItem) -> tuple[int, str | None]:
+    """MAV_MISSION_RESULT for one uploaded item, and a reason when it is not accepted."""
+    if item.command not in KNOWN_COMMANDS:
+        return CMD.MAV_MISSION_UNSUPPORTED, f"item {item.seq}: unknown command {item.command}"
+    if item.frame not in KNOWN_FRAMES:
+        return CMD.MAV_MISSION_UNSUPPORTED_FRAME, f"item {item.seq}: unknown frame {item.frame}"
+    if item.seq == 0 or item.command not in POSITION_COMMANDS:
+        return CMD.MAV_MISSION_ACCEPTED, None
+    if item.frame not in AMSL_FRAMES | RELATIVE_FRAMES:
+        return (CMD.MAV_MISSION_UNSUPPORTED_FRAME,
+                f"item {item.seq}: frame {item.frame} is not a global frame")
+    if not -900_000_000 <= item.x <= 900_000_000:
+        return CMD.MAV_MISSION_INVALID_PARAM5_X, f"item {item.seq}: latitude {item.x} degE7"
+    if not -1_800_000_000 <= item.y <= 1_800_000_000:
+        return CMD.MAV_MISSION_INVALID_PARAM6_Y, f"item {item.seq}: longitude {item.y} degE7"
+    if math.isinf(item.z) or abs(item.z) > 1e5:
+        return CMD.MAV_MISSION_INVALID_PARAM7, f"item {item.seq}: altitude {item.z}"
+    return CMD.MAV_MISSION_ACCEPTED, None
+
+
+def localise(items: tuple[MissionItem, ...], origin: Origin) -> Mission:
+    """Attach local ENU positions to validated items (ArduPilot: lat = lon = 0 means here)."""
+    local = []
+    for item in items:
+        if item.command in POSITION_COMMANDS and item.seq != 0 and (item.x or item.y):
+            e, n, _ = geodetic_to_enu(origin, item.x * 1e-7, item.y * 1e-7)
+            alt = (item.z - origin.alt_m) if item.frame in AMSL_FRAMES else item.z
+            local.append((float(e), float(n), float(alt)))
+        elif item.command in POSITION_COMMANDS:
+            local.append((math.nan, math.nan, item.z))
+        else:
+            local.append((math.nan, math.nan, math.nan))
+    return Mission(tuple(items), tuple(local))
+
+
+@dataclass(frozen=True)
+class Line:
+    """Track from (ax, ay) to (bx, by) [m]."""
+
+    ax: float
+    ay: float
+    bx: float
+    by: float
+
+
+@dataclass(frozen=True)
+class Circle:
+    """Orbit about (cx, cy) [m], radius [m], direction +1 counter-clockwise, -1 clockwise."""
+
+    cx: float
+    cy: float
+    radius: float
+    direction: int
+
+
+@dataclass(frozen=True)
+class GuidedTarget:
+    """GUIDED setpoint: position (x, y [m], alt [m] or NaN) and velocity feed-forward [m/s]
+    (NaN when ignored by type_mask), stamped in sim time and wall time [s]."""
+
+    x: float
+    y: float
+    alt: float
+    vx: float
+    vy: float
+    t_sim: float
+    t_wall: float
+
+    @property
+    def has_position(self) -> bool:
+        return not math.isnan(self.x)
+
+    @property
+    def has_velocity(self) -> bool:
+        return not math.isnan(self.vx)
+
+
+def l1_rate(nav: NavState, line: Line, *, period: float, damping: float) -> float:
+    """L1 heading-rate demand [rad/s, CCW positive] to capture and hold a leg."""
+    vx, vy = nav.vx, nav.vy
+    v = max(math.hypot(vx, vy), 0.1)
+    l1 = max(damping * period * v / math.pi, 1.0)
+    abx, aby = line.bx - line.ax, line.by - line.ay
+    ab_len = math.hypot(abx, aby)
+    px, py = nav.x - line.ax, nav.y - line.ay
+    if ab_len < 0.1:
+        eta = _angle_to(vx, vy, line.bx - nav.x, line.by - nav.y)
+    else:
+        ux, uy = abx / ab_len, aby / ab_len
+        along = px * ux + py * uy
+        dist_a = math.hypot(px, py)
+        if dist_a > l1 and along / max(dist_a, 1.0) < -0.7071:
+            eta = _angle_to(vx, vy, -px, -py)
+        elif along > ab_len + 3.0 * v:
+            eta = _angle_to(vx, vy, line.bx - nav.x, line.by - nav.y)
+        else:
+            xtrack = ux * py - uy * px
+            nu2 = math.atan2(ux * vy - uy * vx, ux * vx + uy * vy)
+            nu1 = math.asin(max(-0.7071, min(0.7071, xtrack / l1)))
+            eta = -(nu1 + nu2)
+    eta = max(-0.5 * math.pi, min(0.5 * math.pi, eta))
+    return 4.0 * damping * damping * v * math.sin(eta) / l1
+
+
+def circle_rate(nav: NavState, circle: Circle) -> float:
+    """Vector-field heading-rate demand [rad/s] onto an orbit, with curvature feed-forward."""
+    dx, dy = nav.x - circle.cx, nav.y - circle.cy
+    d = math.hypot(dx, dy)
+    r, lam = circle.radius, circle.direction
+    v = max(math.hypot(nav.vx, nav.vy), 0.1)
+    phi = math.atan2(dy, dx)
+    chi_d = phi + lam * (0.5 * math.pi + math.atan(K_ORBIT * (d - r) / r))
+    ff = lam * v / max(d, 0.5 * r) if d < 2.0 * r else 0.0
+    return ff + K_COURSE * math.remainder(chi_d - nav.course, TWO_PI)
+
+
+def course_rate(nav: NavState, chi_d: float) -> float:
+    """Heading-rate demand [rad/s] to turn the course onto chi_d [rad]."""
+    return K_COURSE * math.remainder(chi_d - nav.course, TWO_PI)
+
+
+def _angle_to(vx: float, vy: float, tx: float, ty: float) -> float:
+    """Signed angle from vector v to vector t [rad, CCW positive]."""
+    return math.atan2(vx * ty - vy * tx, vx * tx + vy * ty)
+
+
+def delay_release_time(item: MissionItem, *, now_s: float, started_s: float,
+                       epoch_utc_s: float) -> float:
+    """Sim time [s] at which a NAV_DELAY item releases (relative or absolute UTC form)."""
+    p1 = item.param1 if math.isfinite(item.param1) else 0.0
+    if p1 >= 0:
+        return started_s + p1
+    hour = item.param2 if math.isfinite(item.param2) else -1.0
+    minute = item.param3 if math.isfinite(item.param3) else -1.0
+    sec = item.param4 if math.isfinite(item.param4) else 0.0
+    now_utc = epoch_utc_s + now_s
+    if hour >= 0:
+        period, offset = 86400.0, hour * 3600.0 + max(minute, 0.0) * 60.0 + sec
+    elif minute >= 0:
+        period, offset = 3600.0, minute * 60.0 + sec
+    else:
+        period, offset = 60.0, sec
+    target = math.floor(now_utc / period) * period + offset
+    if target < now_utc - 1e-6:
+        target += period
+    return target - epoch_utc_s
+
+
+class _Active:
+    """Execution state of the current NAV item."""
+
+    __slots__ = ("seq", "kind", "line", "circle", "radius", "reached_circle", "swept",
+                 "last_phi", "t_reached", "release_s", "alt")
+
+    def __init__(self, seq: int, kind: int):
+        self.seq = seq
+        self.kind = kind
+        self.line: Line | None = None
+        self.circle: Circle | None = None
+        self.radius = 0.0
+        self.reached_circle = False
+        self.swept = 0.0
+        self.last_phi = 0.0
+        self.t_reached = 0.0
+        self.release_s = math.inf
+        self.alt = math.nan
+
+
+class Autopilot:
+    """Modes, arming, mission executor and guidance of one simulated ArduPlane.
+
+    `step(t, dt, nav, airspeed, rate)` returns (γ [rad/s²], a [m/s²]) for the next dt;
+    `alt_cmd` [m above home] is the altitude demand. `events` collects
+    ("reached", seq), ("current", seq) and ("text", severity, message) for the link.
+    """
+
+    def __init__(self, *, limits: Limits, origin: Origin, sysid: int,
+                 home: tuple[float, float], altitude_m: float, cruise_m_s: float,
+                 hold: bool, epoch_utc_s: float,
+                 wall_clock: Callable[[], float] = time.monotonic):
+        self.limits = limits
+        self.origin = origin
+        self.params = default_params(limits, sysid=sysid, cruise_m_s=cruise_m_s)
+        self.home = home
+        self.alt_cmd = altitude_m
+        self.epoch_utc_s = epoch_utc_s
+        self.wall_clock = wall_clock
+        self.held = hold
+        self.released_at: float | None = None
+        self.armed = False
+        self.mode = Mode.LOITER
+        self.missions: dict[int, Mission] = {}
+        self.current = 0
+        self.mission_state = MissionState.NO_MISSION
+        self.events: list[tuple] = []
+        self.estimator_ok = False
+        self.speed_is_ground = False
+        self.speed_target = cruise_m_s
+        self._active: _Active | None = None
+        self._leg_origin: tuple[float, float] | None = None
+        self._jumps: dict[int, int] = {}
+        self._loiter: Circle | None = None
+        self._guided: GuidedTarget | None = None
+        self._last_nav: NavState | None = None
+        self._t = 0.0
+
+    # ----------------------------------------------------------------- missions (storage)
+    @property
+    def mission(self) -> Mission:
+        """The active flight mission (mission_type 0)."""
+        return self.missions.get(CMD.MAV_MISSION_TYPE_MISSION, EMPTY_MISSION)
+
+    def stored(self, mission_type: int) -> tuple[MissionItem, ...]:
+        """Items stored for a mission type (mission, fence or rally)."""
+        m = self.missions.get(mission_type)
+        return m.items if m is not None else ()
+
+    def commit_mission(self, mission_type: int, items: tuple[MissionItem, ...]) -> None:
+        """Replace a whole mission at once (after a complete, validated upload or a clear)."""
+        items = tuple(replace(it, seq=k, mission_type=mission_type)
+                      for k, it in enumerate(items))
+        self.missions[mission_type] = localise(items, self.origin)
+        if mission_type != CMD.MAV_MISSION_TYPE_MISSION:
+            return
+        self._active = None
+        self._jumps = {}
+        if not self.mission.runnable:
+            self.current = 0
+            self.mission_state = MissionState.NO_MISSION
+            if self.mode == Mode.AUTO:
+                self._enter_loiter_here()
+                self.mode = Mode.LOITER
+                self._text(4, "mission cleared in AUTO: LOITER")
+        else:
+            if not 1 <= self.current < len(items):
+                self.current = 1
+            self.mission_state = (MissionState.ACTIVE if self.mode == Mode.AUTO
+                                  else MissionState.NOT_STARTED)
+        self.events.append(("current", self.current))
+
+    # ----------------------------------------------------------------- commands
+    def arm(self, arm: bool, *, force: bool) -> tuple[int, str | None]:
+        """COMPONENT_ARM_DISARM: arming needs a converged estimator unless forced."""
+        if not arm:
+            self.armed = False
+            return R_ACCEPTED, None
+        if self.armed:
+            return R_ACCEPTED, None
+        if not self.estimator_ok and not force:
+            return R_FAILED, "PreArm: navigation estimator not converged"
+        self.armed = True
+        return R_ACCEPTED, None
+
+    def set_mode(self, mode: int) -> tuple[int, str | None]:
+        """Change mode; AUTO needs a mission beyond home."""
+        try:
+            new = Mode(mode)
+        except ValueError:
+            return R_FAILED, f"mode {mode} unknown (modes: {', '.join(str(int(m)) for m in Mode)})"
+        if new == Mode.AUTO and not self.mission.runnable:
+            return R_FAILED, "AUTO refused: no mission (upload items after home, seq 0)"
+        if new == self.mode:
+            return R_ACCEPTED, None
+        self.mode = new
+        nav = self._last_nav
+        if new == Mode.AUTO:
+            self._start_auto()
+        elif self.mission.runnable:
+            self.mission_state = (MissionState.PAUSED if self.mission_state == MissionState.ACTIVE
+                                  else self.mission_state)
+        if new == Mode.LOITER and nav is not None:
+            self._enter_loiter_here()
+        elif new == Mode.RTL:
+            r = self.params["RTL_RADIUS"] or self.params["WP_LOITER_RAD"]
+            self._loiter = Circle(self.home[0], self.home[1], abs(r), -1 if r > 0 else 1)
+        elif new == Mode.GUIDED:
+            self._guided = None
+            self._enter_loiter_here()
+        return R_ACCEPTED, None
+
+    def mission_start(self, first: float, last: float) -> tuple[int, str | None]:
+        """MISSION_START: AUTO from item `first` (0 = current); releases a held vehicle."""
+        n = len(self.mission.items)
+        if not self.mission.runnable:
+            return R_FAILED, "MISSION_START refused: no mission"
+        for name, val in (("first", first), ("last", last)):
+            if not math.isfinite(val) or not 0 <= val < n:
+                return R_DENIED, f"MISSION_START {name} item {val} outside [0, {n - 1}]"
+        if int(first) >= 1:
+            self.current = int(first)
+            self._active = None
+        if self.mode != Mode.AUTO:
+            self.mode = Mode.AUTO
+            self._start_auto()
+        elif self.mission_state == MissionState.COMPLETE:
+            self._start_auto()
+        self._release()
+        return R_ACCEPTED, None
+
+    def set_current(self, seq: float) -> tuple[int, str | None]:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT."""
+        n = len(self.mission.items)
+        if not self.mission.runnable:
+            return R_DENIED, "no mission to set the current item of"
+        if not math.isfinite(seq) or not 0 <= seq < n:
+            return R_DENIED, f"mission item {seq} outside [0, {n - 1}]"
+        self.current = max(1, int(seq))
+        self._active = None
+        self._leg_origin = None
+        if self.mission_state == MissionState.COMPLETE:
+            self.mission_state = (MissionState.ACTIVE if self.mode == Mode.AUTO
+                                  else MissionState.NOT_STARTED)
+        self.events.append(("current", self.current))
+        return R_ACCEPTED, None
+
+    def change_speed(self, kind: float, speed: float) -> tuple[int, str | None]:
+        """DO_CHANGE_SPEED as a command: type 0 airspeed, 1 ground speed [m/s]."""
+        if not math.isfinite(kind) or int(kind) not in (0, 1, 2, 3):
+            return R_DENIED, f"DO_CHANGE_SPEED speed type {kind} not 0..3"
+        if int(kind) >= 2:
+            return R_ACCEPTED, None  # climb/descent speed: altitude model has its own rate
+        if not math.isfinite(speed):
+            return R_DENIED, f"DO_CHANGE_SPEED speed {speed} is not a number"
+        if speed in (-1.0, -2.0):
+            self._apply_speed(int(kind), speed)
+            return R_ACCEPTED, None
+        lo, hi = self.params["AIRSPEED_MIN"], self.params["AIRSPEED_MAX"]
+        if int(kind) == 0 and not lo <= speed <= hi:
+            return R_DENIED, f"airspeed {speed:g} m/s outside [{lo:g}, {hi:g}]"
+        if int(kind) == 1 and not 0 < speed <= hi + 20.0:
+            return R_DENIED, f"ground speed {speed:g} m/s outside (0, {hi + 20.0:g}]"
+        self._apply_speed(int(kind), speed)
+        return R_ACCEPTED, None
+
+    def set_guided_target(self, target: GuidedTarget) -> str | None:
+        """New GUIDED setpoint; None, or why it is ignored."""
+        if self.mode != Mode.GUIDED:
+            return f"setpoint ignored in mode {self.mode.name} (needs GUIDED {int(Mode.GUIDED)})"
+        self._guided = target
+        return None
+
+    # ----------------------------------------------------------------- state helpers
+    def _text(self, severity: int, text: str) -> None:
+        self.events.append(("text", severity, text))
+
+    def _release(self) -> None:
+        if self.held:
+            self.held = False
+            self.released_at = self._t
+
+    def _start_auto(self) -> None:
+        if self.mission_state == MissionState.COMPLETE or not 1 <= self.current < len(
+                self.mission.items):
+            self.current = 1
+            self._jumps = {}
+        self._active = None
+        self._leg_origin = None
+        self.mission_state = MissionState.ACTIVE
+        self.events.append(("current", self.current))
+
+    def _apply_speed(self, kind: int, speed: float) -> None:
+        if speed == -1.0:
+            return
+        if speed == -2.0 or speed == 0.0:
+            self.speed_is_ground = False
+            self.speed_target = self.params["AIRSPEED_CRUISE"]
+            return
+        self.speed_is_ground = kind == 1
+        self.speed_target = speed
+
+    def _loiter_radius(self, p3: float) -> tuple[float, int]:
+        """Radius [m] and direction (+1 CCW) for a loiter item's param3 (0 = WP_LOITER_RAD)."""
+        r = p3 if math.isfinite(p3) and p3 != 0.0 else self.params["WP_LOITER_RAD"]
+        return max(abs(r), 1.0), (-1 if r > 0 else 1)
+
+    def _enter_loiter_here(self) -> None:
+        """Loiter on the circle tangent to the current pose (default direction)."""
+        nav = self._last_nav
+        if nav is None:
+            return
+        r, lam = self._loiter_radius(0.0)
+        chi = nav.course if nav.ground_speed > 0.5 else nav.heading
+        self._loiter = Circle(nav.x - lam * r * math.sin(chi), nav.y + lam * r * math.cos(chi),
+                              r, lam)
+
+    # ----------------------------------------------------------------- executor
+    def next_event_time(self) -> float:
+        """Sim time [s] of the next pending NAV_DELAY release, or +inf."""
+        a = self._active
+        if a is not None and a.kind == NAV_DELAY and self._auto_running():
+            return a.release_s
+        return math.inf
+
+    def _auto_running(self) -> bool:
+        return (self.mode == Mode.AUTO and self.armed and self.mission.runnable
+                and self.mission_state == MissionState.ACTIVE)
+
+    def _run_mission(self, t: float, nav: NavState) -> None:
+        items = self.mission.items
+        for _ in range(4 * len(items) + 4):
+            if self.mission_state != MissionState.ACTIVE:
+                return
+            if self._active is None and not self._start_item(t, nav):
+                continue
+            if not self._item_done(t, nav):
+                return
+            self._advance(t, nav)
+
+    def _start_item(self, t: float, nav: NavState) -> bool:
+        """Begin item `current`; return False when it completed at once (DO items)."""
+        items, local = self.mission.items, self.mission.local
+        seq = self.current
+        item = items[seq]
+        cmd = item.command
+        if cmd == DO_JUMP:
+            self._do_jump(seq, item)
+            return False
+        if cmd == DO_CHANGE_SPEED:
+            kind = int(item.param1) if math.isfinite(item.param1) else 0
+            if math.isfinite(item.param2) and kind in (0, 1):
+                lo, hi = self.params["AIRSPEED_MIN"], self.params["AIRSPEED_MAX"]
+                spd = item.param2 if item.param2 < 0 else (
+                    item.param2 if kind == 1 else min(max(item.param2, lo), hi))
+                self._apply_speed(kind, spd)
+            self._complete(seq)
+            return False
+        if cmd not in POSITION_COMMANDS and cmd not in (NAV_DELAY, NAV_RETURN_TO_LAUNCH):
+            self._text(4, f"mission item {seq}: command {cmd} not flown by the sim, skipped")
+            self._complete(seq)
+            return False
+        if self.held and cmd != NAV_DELAY:
+            return True  # wait for MISSION_START; _item_done holds it
+        a = _Active(seq, cmd)
+        x, y, alt = local[seq]
+        if math.isnan(x):
+            x, y = nav.x, nav.y
+        if math.isfinite(alt) and cmd != NAV_DELAY:
+            a.alt = alt
+            self.alt_cmd = alt
+        origin = self._leg_origin or (nav.x, nav.y)
+        if cmd in (NAV_WAYPOINT, NAV_TAKEOFF, CMD.MAV_CMD_NAV_LAND):
+            a.line = Line(origin[0], origin[1], x, y)
+            p2 = item.param2
+            a.radius = p2 if math.isfinite(p2) and p2 > 0 else self.params["WP_RADIUS"]
+        elif cmd in (NAV_LOITER_TURNS, NAV_LOITER_TIME, NAV_LOITER_UNLIM):
+            r, lam = self._loiter_radius(item.param3)
+            a.circle = Circle(x, y, r, lam)
+        elif cmd == NAV_RETURN_TO_LAUNCH:
+            r = self.params["RTL_RADIUS"] or self.params["WP_LOITER_RAD"]
+            a.circle = Circle(self.home[0], self.home[1], abs(r), -1 if r > 0 else 1)
+        elif cmd == NAV_DELAY:
+            a.release_s = delay_release_time(item, now_s=t, started_s=t,
+                                             epoch_utc_s=self.epoch_utc_s)
+            self._enter_loiter_here()
+        self._active = a
+        self.events.append(("current", seq))
+        return True
+
+    def _item_done(self, t: float, nav: NavState) -> bool:
+        a = self._active
+        if a is None:
+            return False  # held before a NAV item
+        if a.kind == NAV_DELAY:
+            if t >= a.release_s:
+                self._release()
+                return True
+            return False
+        if self.held:
+            return False
+        if a.kind in (NAV_WAYPOINT, NAV_TAKEOFF, CMD.MAV_CMD_NAV_LAND):
+            ln = a.line
+            dx, dy = ln.bx - nav.x, ln.by - nav.y
+            if dx * dx + dy * dy <= a.radius * a.radius:
+                return True
+            lx, ly = ln.bx - ln.ax, ln.by - ln.ay
+            return lx * dx + ly * dy < 0.0 and (lx * lx + ly * ly) > 0.01
+        if a.kind in (NAV_LOITER_TURNS, NAV_LOITER_TIME):
+            return self._loiter_done(t, nav, a)
+        return False  # LOITER_UNLIM, RTL
+
+    def _loiter_done(self, t: float, nav: NavState, a: _Active) -> bool:
+        c = a.circle
+        dx, dy = nav.x - c.cx, nav.y - c.cy
+        phi = math.atan2(dy, dx)
+        if not a.reached_circle:
+            if math.hypot(dx, dy) <= c.radius + max(2.0, 0.05 * c.radius):
+                a.reached_circle = True
+                a.t_reached = t
+                a.last_phi = phi
+            return False
+        a.swept += c.direction * math.remainder(phi - a.last_phi, TWO_PI)
+        a.last_phi = phi
+        item = self.mission.items[a.seq]
+        if a.kind == NAV_LOITER_TIME:
+            done = t - a.t_reached >= (item.param1 if math.isfinite(item.param1) else 0.0)
+        else:
+            turns = math.floor(item.param1) if math.isfinite(item.param1) else 0
+            done = a.swept >= turns * TWO_PI - 1e-9
+        if done and math.isfinite(item.param2) and item.param2 >= 1.0:
+            nxt = self._next_position(a.seq)
+            if nxt is not None:
+                bearing = math.atan2(nxt[1] - nav.y, nxt[0] - nav.x)
+                done = abs(math.remainder(bearing - nav.course, TWO_PI)) < math.radians(10)
+        return done
+
+    def _next_position(self, seq: int) -> tuple[float, float] | None:
+        for x, y, _ in self.mission.local[seq + 1:]:
+            if not math.isnan(x):
+                return x, y
+        return None
+
+    def _complete(self, seq: int) -> None:
+        """Report item `seq` reached and move to the next one (or finish)."""
+        self.events.append(("reached", seq))
+        if seq + 1 < len(self.mission.items):
+            self.current = seq + 1
+        else:
+            self.mission_state = MissionState.COMPLETE
+            self._enter_end_loiter()
+
+    def _advance(self, t: float, nav: NavState) -> None:
+        a = self._active
+        self._active = None
+        if a.circle is not None and a.kind != NAV_RETURN_TO_LAUNCH:
+            self._leg_origin = (nav.x, nav.y)
+        elif a.line is not None:
+            self._leg_origin = (a.line.bx, a.line.by)
+        else:
+            self._leg_origin = None
+        self._complete(a.seq)
+
+    def _do_jump(self, seq: int, item: MissionItem) -> None:
+        n = len(self.mission.items)
+        target = int(item.param1) if math.isfinite(item.param1) else -1
+        repeat = int(item.param2) if math.isfinite(item.param2) else 0
+        left = self._jumps.get(seq, repeat)
+        if 1 <= target < n and (repeat < 0 or left > 0):
+            self._jumps[seq] = left - 1 if repeat >= 0 else -1
+            self.events.append(("reached", seq))
+            self.current = target
+        else:
+            self._complete(seq)
+
+    def _enter_end_loiter(self) -> None:
+        for x, y, _ in reversed(self.mission.local):
+            if not math.isnan(x):
+                r, lam = self._loiter_radius(0.0)
+                self._loiter = Circle(x, y, r, lam)
+                return
+        self._enter_loiter_here()
+
+    # ----------------------------------------------------------------- guidance
+    def step(self, t: float, dt: float, nav: NavState, airspeed: float,
+             rate: float) -> tuple[float, float]:
+        """Run modes, mission and guidance at sim time t; return (γ, a) for the next dt."""
+        self._t = t
+        self._last_nav = nav
+        if self._loiter is None:
+            self._enter_loiter_here()
+        if self._auto_running():
+            self._run_mission(t, nav)
+        if self.held:
+            return 0.0, 0.0
+        omega = self._rate_demand(nav)
+        speed = self._speed_demand(nav)
+        rmax = self.limits.heading_rate_max_rad_s
+        omega = max(-rmax, min(rmax, omega))
+        gamma = K_RATE * (omega - rate)
+        return gamma, K_SPEED * (speed - airspeed)
+
+    def _rate_demand(self, nav: NavState) -> float:
+        mode = self.mode
+        p = self.params
+        if mode == Mode.MANUAL:
+            return 0.0
+        if mode == Mode.CIRCLE:
+            r, lam = self._loiter_radius(0.0)
+            return lam * nav.ground_speed / r
+        if mode == Mode.AUTO and self._auto_running():
+            a = self._active
+            if a is not None and a.kind != NAV_DELAY:
+                if a.circle is not None:
+                    return circle_rate(nav, a.circle)
+                return l1_rate(nav, a.line, period=p["NAVL1_PERIOD"],
+                               damping=p["NAVL1_DAMPING"])
+        if mode == Mode.GUIDED:
+            g = self._guided
+            if g is not None and self.wall_clock() - g.t_wall <= GUIDED_TIMEOUT_S:
+                return self._guided_rate(nav, g)
+            if g is not None and g.has_position:
+                self._guided = None
+                r, lam = self._loiter_radius(0.0)
+                self._loiter = Circle(g.x, g.y, r, lam)
+            elif g is not None:
+                self._guided = None
+                self._enter_loiter_here()
+        return circle_rate(nav, self._loiter)
+
+    def _guided_rate(self, nav: NavState, g: GuidedTarget) -> float:
+        vx, vy = self._guided_velocity(nav, g)
+        if g.has_position and not g.has_velocity:
+            d = math.hypot(g.x - nav.x, g.y - nav.y)
+            r, lam = self._loiter_radius(0.0)
+            if d < 2.0 * r:
+                return circle_rate(nav, Circle(g.x, g.y, r, lam))
+        return course_rate(nav, math.atan2(vy, vx))
+
+    def _guided_velocity(self, nav: NavState, g: GuidedTarget) -> tuple[float, float]:
+        """Desired ground velocity [m/s]: feed-forward plus position correction."""
+        vx = g.vx if g.has_velocity else 0.0
+        vy = g.vy if g.has_velocity else 0.0
+        if g.has_position:
+            lead = self._t - g.t_sim
+            tx, ty = g.x + vx * lead, g.y + vy * lead
+            if g.has_velocity:
+                vx += K_GUIDED * (tx - nav.x)
+                vy += K_GUIDED * (ty - nav.y)
+            else:
+                dx, dy = tx - nav.x, ty - nav.y
+                d = max(math.hypot(dx, dy), 1e-6)
+                s = self.speed_target
+                vx, vy = s * dx / d, s * dy / d
+        return vx, vy
+
+    def _speed_demand(self, nav: NavState) -> float:
+        """Airspeed demand [m/s] within AIRSPEED_MIN..MAX."""
+        p = self.params
+        lo, hi = p["AIRSPEED_MIN"], p["AIRSPEED_MAX"]
+        ground, target = self.speed_is_ground, self.speed_target
+        if self.mode == Mode.GUIDED and self._guided is not None and self._guided.has_velocity:
+            gx, gy = self._guided_velocity(nav, self._guided)
+            ground, target = True, math.hypot(gx, gy)
+        if ground:
+            chi = nav.course if nav.ground_speed > 0.5 else nav.heading
+            ax = target * math.cos(chi) - nav.wind_e
+            ay = target * math.sin(chi) - nav.wind_n
+            target = math.hypot(ax, ay)
+        return max(lo, min(hi, target))
