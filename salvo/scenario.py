@@ -160,7 +160,7 @@ class _Reader:
         if pts[0] == pts[-1]:
             pts = pts[:-1]
         poly = Polygon(pts)
-        if len(pts) < 3 or poly.area <= 1e-9:
+        if len(pts) < 3 or poly.convex_hull.area <= 1e-9:
             raise self.fail(field, "degenerate polygon (zero area)")
         if not poly.is_valid:
             reason = shapely.is_valid_reason(poly)

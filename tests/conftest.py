@@ -1,0 +1,33 @@
+"""Shared fixtures: the reference scenario and small synthetic scenarios (metres)."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "scenarios" / "paper_strike.toml"
+SHARED = ROOT.parent / "shared"
+
+
+@pytest.fixture(scope="session")
+def paper_scenario():
+    from salvo.scenario import load_scenario
+
+    return load_scenario(PAPER)
+
+
+@pytest.fixture(scope="session")
+def paper_plan(paper_scenario):
+    from planner.plan import plan_heuristic
+
+    return plan_heuristic(paper_scenario)
+
+
+@pytest.fixture()
+def paper_dict():
+    """The reference scenario as a mutable TOML table."""
+    return copy.deepcopy(tomllib.loads(PAPER.read_text()))

@@ -1,0 +1,64 @@
+"""`salvo plan`: plan.json schema, SI units, byte-identical reruns, the figure and the table."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import PAPER
+from salvo.scenario import FT
+
+
+@pytest.fixture(scope="module")
+def seed_runs(tmp_path_factory):
+    outs = []
+    for name in ("a", "b"):
+        out = tmp_path_factory.mktemp(name)
+        proc = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", str(PAPER), "-o",
+                               str(out), "--seed-only"], capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        outs.append((out, proc.stdout))
+    return outs
+
+
+def test_plan_json_is_byte_identical(seed_runs):
+    (a, _), (b, _) = seed_runs
+    assert (a / "plan.json").read_bytes() == (b / "plan.json").read_bytes()
+
+
+def test_plan_json_schema_and_units(seed_runs):
+    doc = json.loads((seed_runs[0][0] / "plan.json").read_text())
+    assert doc["schema"] == "salvo.plan" and doc["version"] == 1 and doc["stage"] == "seed"
+    arrival = doc["arrival_time_s"]
+    assert [a["id"] for a in doc["aircraft"]] == ["A1", "A2", "A3"]
+    for a in doc["aircraft"]:
+        assert a["start"]["x_m"] == pytest.approx(60 * FT)
+        assert a["arrival_time_s"] == pytest.approx(arrival, abs=1e-9)
+        assert set(a["orbit"]) >= {"count", "time_s", "center_m", "radius_m", "direction"}
+        seed = a["seed"]
+        assert seed["time_s"] == pytest.approx(seed["length_m"] / (30 * FT))
+        samples = np.array(seed["samples"])
+        steps = np.linalg.norm(np.diff(samples[:, :2], axis=0), axis=1)
+        assert steps.max() <= 1.0
+        assert samples[0, :2] == pytest.approx([60 * FT, 60 * FT])
+        assert samples[-1, :2] == pytest.approx(a["arrival_point_m"])
+        assert seed["samples_t_s"][-1] == pytest.approx(arrival)
+        # samples cover the orbit too: their length is orbit + transit
+        orbit_len = 2 * math.pi * a["orbit"]["radius_m"] * a["orbit"]["count"]
+        assert steps.sum() == pytest.approx(orbit_len + seed["length_m"], rel=1e-3)
+        traj = a["trajectory"]
+        t = np.array(traj["t_s"])
+        assert t[0] == 0.0 and t[-1] == pytest.approx(arrival)
+        assert np.diff(t).max() <= 0.1 + 1e-9
+        assert len({len(traj[k]) for k in traj if isinstance(traj[k], list)}) == 1
+
+
+def test_table_and_figure(seed_runs):
+    out, stdout = seed_runs[0]
+    assert "aircraft" in stdout and "A3" in stdout and "arrival" in stdout
+    png = (out / "plan.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
