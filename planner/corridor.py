@@ -115,8 +115,8 @@ def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: floa
 
 
 def _portal_point(p, q, a, b) -> tuple[float, float]:
-    """Where segment p→q crosses portal a–b, else the portal end nearer that line; clamped
-    to the middle 80 % so consecutive portal points never sit on a shared vertex."""
+    """Where segment p→q crosses portal a–b, else the portal end nearer that line; kept
+    min(10 % of the width, 0.25 m) off the ends so portal points never sit on a vertex."""
     dx, dy = b[0] - a[0], b[1] - a[1]
     rx, ry = q[0] - p[0], q[1] - p[1]
     den = rx * dy - ry * dx
@@ -129,7 +129,9 @@ def _portal_point(p, q, a, b) -> tuple[float, float]:
         da = math.hypot(a[0] - p[0], a[1] - p[1]) + math.hypot(a[0] - q[0], a[1] - q[1])
         db = math.hypot(b[0] - p[0], b[1] - p[1]) + math.hypot(b[0] - q[0], b[1] - q[1])
         u = 0.0 if da <= db else 1.0
-    u = min(max(u, 0.1), 0.9)
+    width = math.hypot(dx, dy)
+    inset = min(0.1, 0.25 / width) if width > 0 else 0.5
+    u = min(max(u, inset), 1.0 - inset)
     return a[0] + u * dx, a[1] + u * dy
 
 

@@ -103,8 +103,12 @@ def _turn(direction: int, h_in: float, h_out: float) -> float:
 
 
 def _chain(start_pose, circles: list[_Circle], final_line: tuple, radius: float,
-           max_apex_turn: float) -> list[Segment] | None:
-    """Arcs on each circle joined by tangents, ending with the final straight (pose, L)."""
+           max_apex_turn: float) -> list[Segment] | int | None:
+    """Arcs on each circle joined by tangents, ending with the final straight (pose, L).
+
+    Returns the segments; or the index of an apex circle that would need a loop (its corner
+    is not touched by the path: drop it and retry); or None when no tangent exists.
+    """
     (qx, qy, _), final_len = final_line
     segs: list[Segment] = []
     x, y, h = (float(v) for v in start_pose)
@@ -119,7 +123,7 @@ def _chain(start_pose, circles: list[_Circle], final_line: tuple, radius: float,
             h_out, line_len = final_line[0][2], 0.0
         turn = _turn(c.direction, h, h_out)
         if 0 < i < last and turn > max_apex_turn:
-            return None
+            return i
         if turn > 0:
             segs.append(Segment((x, y), h, turn * radius, c.direction / radius))
         h += c.direction * turn
@@ -157,30 +161,31 @@ def _apex_circles(funnel_points: np.ndarray, sides: np.ndarray, radius: float,
 
 def build_seed(aircraft_id: str, start_pose, final_pose, corridor, free_space, keepouts, *,
                radius_m: float, v_max_m_s: float, margin_m: float = 0.1,
-               approach_step_m: float | None = None) -> Seed | None:
+               approach_step_m: float | None = None,
+               min_approach_m: float | None = None) -> Seed | None:
     """Shortest collision-free Dubins-style seed through the corridor, or None.
 
     start_pose, final_pose: (x [m], y [m], heading [rad]); free_space: prepared shapely
     geometry the path must stay in; keepouts: offset keep-outs (for the clearance figure).
     Final-approach lengths L are tried in increasing order until L plus the funnel length to
     the approach's start (a lower bound on any seed through the corridor) cannot beat the best
-    seed found.
+    seed found. The final straight is at least min_approach_m long (default one turn radius):
+    the aircraft settles on the arrival heading before it crosses the target edge.
     """
     from planner.funnel import string_pull
 
     xf, yf, hf = (float(v) for v in final_pose)
     ux, uy = math.cos(hf), math.sin(hf)
     step = approach_step_m or radius_m / 4
+    first = radius_m if min_approach_m is None else min_approach_m
     coords = corridor.coords_m
     best = None
     for n in range(0, 256):
-        L = n * step
+        L = first + n * step
         q = np.array([xf - L * ux, yf - L * uy])
         k = _last_triangle_holding(coords, q)
         if k < 0:
-            if n:
-                break
-            k = len(coords) - 1
+            break
         funnel = string_pull(_truncate(corridor, k), start_pose[:2], q)
         if best is not None and L + funnel.length_m >= best[0]:
             break
@@ -192,6 +197,10 @@ def build_seed(aircraft_id: str, start_pose, final_pose, corridor, free_space, k
                            _circle_at_pose(q[0], q[1], hf, df, radius_m)]
                 segs = _chain(start_pose, circles, ((q[0], q[1], hf), L), radius_m,
                               max_apex_turn=math.pi)
+                while isinstance(segs, int):
+                    del circles[segs]
+                    segs = _chain(start_pose, circles, ((q[0], q[1], hf), L), radius_m,
+                                  max_apex_turn=math.pi)
                 if segs:
                     options.append((sum(g.length_m for g in segs), ds, df, segs))
         for length, _, _, segs in sorted(options, key=lambda o: o[:3]):

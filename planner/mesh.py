@@ -85,10 +85,11 @@ def barycentric(tri, p) -> tuple[float, float, float]:
 def triangulate(scenario: Scenario, *, max_edge_m: float | None = None) -> Mesh:
     """Constrained Delaunay triangulation of the scenario's free space.
 
-    max_edge_m: boundary densification length [m]; default the minimum turn radius.
+    max_edge_m: boundary densification length [m]; default two minimum turn radii (shorter
+    edges cost CDT time, which grows faster than linearly with the vertex count).
     """
     if max_edge_m is None:
-        max_edge_m = scenario.limits.min_turn_radius_m
+        max_edge_m = 2.0 * scenario.limits.min_turn_radius_m
     walls = shapely.segmentize(scenario.domain.difference(scenario.keepout_union), max_edge_m)
     free = _start_components(walls.difference(scenario.target), scenario)
     tris = shapely.constrained_delaunay_triangles(free)
@@ -108,8 +109,9 @@ def _start_components(free, scenario: Scenario) -> Polygon | MultiPolygon:
 def _index(tris) -> tuple[np.ndarray, np.ndarray]:
     """Shared vertex table for shapely's triangle polygons; triangles made counter-clockwise."""
     coords = shapely.get_coordinates(tris).reshape(-1, 4, 2)[:, :3, :]
-    flat = coords.reshape(-1, 2)
-    verts, inverse = np.unique(flat, axis=0, return_inverse=True)
+    flat = np.ascontiguousarray(coords.reshape(-1, 2))
+    keys, inverse = np.unique(flat.view(np.complex128).ravel(), return_inverse=True)
+    verts = np.column_stack([keys.real, keys.imag])
     tri_idx = inverse.reshape(-1, 3)
     v = verts[tri_idx]
     cross = ((v[:, 1, 0] - v[:, 0, 0]) * (v[:, 2, 1] - v[:, 0, 1])
@@ -124,15 +126,16 @@ def _index(tris) -> tuple[np.ndarray, np.ndarray]:
 def _neighbors(tri_idx: np.ndarray) -> np.ndarray:
     """(T, 3) triangle across the edge opposite each vertex; −1 where none."""
     n = len(tri_idx)
-    nb = -np.ones((n, 3), dtype=np.int64)
-    edges: dict[tuple[int, int], tuple[int, int]] = {}
-    for t, (a, b, c) in enumerate(tri_idx.tolist()):
-        for k, (u, v) in enumerate(((b, c), (c, a), (a, b))):
-            key = (u, v) if u < v else (v, u)
-            other = edges.pop(key, None)
-            if other is None:
-                edges[key] = (t, k)
-            else:
-                nb[t, k] = other[0]
-                nb[other[0], other[1]] = t
-    return nb
+    # edge k of triangle t joins the two vertices other than vertex k
+    u = tri_idx[:, [1, 2, 0]].ravel()
+    v = tri_idx[:, [2, 0, 1]].ravel()
+    lo, hi = np.minimum(u, v), np.maximum(u, v)
+    key = lo * (int(tri_idx.max()) + 1) + hi
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    same = np.flatnonzero(ks[1:] == ks[:-1])
+    nb = -np.ones(3 * n, dtype=np.int64)
+    a, b = order[same], order[same + 1]
+    nb[a] = b // 3
+    nb[b] = a // 3
+    return nb.reshape(n, 3)

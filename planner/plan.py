@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 from planner.corridor import Corridor, corridor_along_path, find_corridor
 from planner.dubins import Seed, build_seed
+from planner.funnel import string_pull
 from planner.mesh import Mesh, triangulate
 from planner.schedule import Schedule, Slot, make_schedule
 from planner.trajectory import Trajectory, seed_trajectory
@@ -20,7 +21,7 @@ from salvo.scenario import Aircraft, Scenario
 SCHEMA = "salvo.plan"
 VERSION = 1
 #: A* width penalties tried in turn, in turn radii (0 = the paper's plain length metric).
-WIDTH_WEIGHTS = (0.0, 0.5, 1.0, 2.0)
+WIDTH_WEIGHTS = (0.0, 1.0, 2.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,28 +109,39 @@ def plan_heuristic(scenario: Scenario) -> Plan:
 
 
 def _flyable_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, goals: dict, lap) -> Seed | str:
-    """The shortest flyable seed over corridors of growing width penalty, or why none."""
+    """The shortest flyable seed over the corridors A* finds with each width penalty, or why
+    there is none. Corridors are tried in order of their funnel (shortest-path) length, a
+    lower bound on any seed through them, until that bound cannot beat the best seed."""
     radius = scenario.limits.min_turn_radius_m
     barred = frozenset(g for k, g in goals.items() if k != a.id)
-    for weight in WIDTH_WEIGHTS:
-        with lap("corridor"):
+    candidates = {}
+    with lap("corridor"):
+        for weight in WIDTH_WEIGHTS:
             corridor = find_corridor(mesh, a.id, a.start_m, a.start_heading_rad, goals[a.id],
                                      a.arrival_point_m, barred=barred,
                                      min_width_m=scenario.min_portal_width_m,
                                      width_weight_m=weight * radius)
-        if corridor is None:
-            if weight == 0.0:
+            if corridor is None:
                 return f"no corridor from its start to target edge {a.target_edge}"
+            key = tuple(corridor.triangles.tolist())
+            if key not in candidates:
+                bound = string_pull(corridor, a.start_m, a.arrival_point_m).length_m
+                candidates[key] = (bound, len(candidates), corridor)
+    best = None
+    for bound, _, corridor in sorted(candidates.values(), key=lambda c: c[:2]):
+        if best is not None and bound >= best.length_m:
             break
         with lap("seed"):
             seed = build_seed(a.id, (*a.start_m, a.start_heading_rad),
                               (*a.arrival_point_m, a.final_heading_rad), corridor,
                               mesh.free_tolerant, scenario.keepout_union, radius_m=radius,
                               v_max_m_s=scenario.limits.v_max_m_s)
-        if seed is not None:
-            return seed
-    return (f"no flyable corridor to target edge {a.target_edge}: every corridor found is "
-            f"too tight for turn radius {radius:.2f} m")
+        if seed is not None and (best is None or seed.length_m < best.length_m):
+            best = seed
+    if best is None:
+        return (f"no flyable corridor to target edge {a.target_edge}: every corridor found is "
+                f"too tight for turn radius {radius:.2f} m")
+    return best
 
 
 def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None = None,

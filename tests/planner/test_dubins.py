@@ -24,7 +24,9 @@ def test_seed_length_equals_closed_form(start_x, target_x):
     sc = _u_turn_scenario(start_x, target_x)
     seed = plan_heuristic(sc).aircraft[0].seed
     r = sc.limits.min_turn_radius_m
-    expected = math.pi * r + math.hypot(D - 2 * r, 10.0)
+    # half a turn on the two circles, the tangent between them, and the final straight of
+    # one turn radius (the shortest approach the planner allows)
+    expected = math.pi * r + math.hypot(D - 2 * r, r - 10.0) + r
     assert seed.length_m == pytest.approx(expected, abs=1e-6)
     turns = [np.sign(g.curvature_1_m) for g in seed.segments if g.kind == "arc"]
     assert turns == ([-1, -1] if start_x < target_x else [1, 1])
@@ -58,7 +60,7 @@ def test_paper_strike_seeds(paper_scenario, paper_plan):
 def test_final_approach_is_straight_and_aligned(paper_plan):
     for ap in paper_plan.aircraft:
         last = ap.seed.segments[-1]
-        assert last.kind == "line" and last.length_m > 1.0
+        assert last.kind == "line" and last.length_m >= ap.seed.turn_radius_m - 1e-9
         assert math.cos(last.start_heading_rad - ap.aircraft.final_heading_rad) > 1 - 1e-9
 
 
