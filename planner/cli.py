@@ -34,15 +34,17 @@ def seed_table(plan) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from planner.figures import write_plan_figure
-    from planner.plan import plan
-    from planner.planjson import dumps_plan
-    from salvo.atomic import write_atomic
     from salvo.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     for warning in scenario.warnings:
         print(f"warning: {warning}")
+
+    from planner.figures import write_plan_figure
+    from planner.plan import plan
+    from planner.planjson import dumps_plan
+    from salvo.atomic import write_atomic
+
     result = plan(scenario, optimal=not args.seed_only, time_limit_s=args.time_limit,
                   fallback=args.fallback)
     out = Path(args.out)

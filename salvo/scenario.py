@@ -137,7 +137,7 @@ class _Reader:
         if not math.isfinite(value):
             raise self.fail(field, f"must be finite, got {value}")
         if abs(value) > 1e9:
-            raise self.fail(field, f"implausibly large value {value}")
+            raise self.fail(field, f"implausibly large value {value:g}")
         return float(value)
 
     def positive(self, value: Any, field: str) -> float:
@@ -164,6 +164,10 @@ class _Reader:
             raise self.fail(field, "degenerate polygon (zero area)")
         if not poly.is_valid:
             reason = shapely.is_valid_reason(poly)
+            where = reason[reason.find("[") + 1:reason.find("]")].split() if "[" in reason else []
+            if len(where) == 2:
+                x, y = (float(v) / scale for v in where)
+                reason = f"{reason[:reason.find('[')].lower()} at ({x:g}, {y:g})"
             raise self.fail(field, f"invalid polygon: {reason}")
         return poly
 
@@ -240,7 +244,8 @@ def parse_scenario(data: dict, *, path: str = "<scenario>", base_dir: Path | Non
     union = shapely.union_all(keepouts) if keepouts else Polygon()
 
     limits = _read_limits(r, data["limits"], s)
-    aircraft, warns = _read_aircraft(r, data["aircraft"], s, domain, target, union, limits)
+    aircraft, warns = _read_aircraft(r, data["aircraft"], s, domain, target, union, limits,
+                                     footprints)
     return Scenario(
         name=name, path=path, units=units, origin=origin, domain=domain, target=target,
         footprints=footprints, keepouts=keepouts, keepout_union=union,
@@ -350,7 +355,7 @@ def inward_heading(target: Polygon, k: int) -> float:
 
 
 def _read_aircraft(r: _Reader, spec: Any, s: float, domain: Polygon, target: Polygon,
-                   keepouts: BaseGeometry, limits: Limits):
+                   keepouts: BaseGeometry, limits: Limits, footprints=()):
     if not isinstance(spec, list) or not spec:
         raise r.fail("aircraft", "expected at least one [[aircraft]] entry")
     n_edges = len(target.exterior.coords) - 1
@@ -405,8 +410,10 @@ def _read_aircraft(r: _Reader, spec: Any, s: float, domain: Polygon, target: Pol
             raise r.fail(f"{f}.start", f"({_fmt(start[0] / s)}, {_fmt(start[1] / s)}) is "
                                        "outside the domain")
         if keepouts.intersects(p):
+            what = "a building footprint" if any(fp.intersects(p) for fp in footprints) \
+                else "a building's safety offset"
             raise r.fail(f"{f}.start", f"({_fmt(start[0] / s)}, {_fmt(start[1] / s)}) is "
-                                       "inside a keep-out (building + offset)")
+                                       f"inside {what}")
         if target.intersects(p):
             raise r.fail(f"{f}.start", f"({_fmt(start[0] / s)}, {_fmt(start[1] / s)}) is "
                                        "inside the target")

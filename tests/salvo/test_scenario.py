@@ -56,13 +56,13 @@ CASES = [
     (("limits", "v_max"), float("inf"), r"limits.v_max: must be finite, got inf"),
     (("limits", "v_max"), "fast", r"limits.v_max: expected a number, got 'fast'"),
     (("target", "polygon"), [[0, 0], [10, 10], [10, 0], [0, 10]],
-     r"target.polygon: invalid polygon: Self-intersection"),
+     r"target.polygon: invalid polygon: self-intersection at \(5, 5\)"),
     (("target", "polygon"), [[0, 0], [10, 10], [20, 20]],
      r"target.polygon: degenerate polygon \(zero area\)"),
     (("target", "polygon"), [[500, 530], [474.019, 485]],
      r"target.polygon: expected a list of at least 3"),
     (("aircraft", 0, "start"), [160, 160], r"aircraft\[0\].start: \(160, 160\) is inside a "
-                                           r"keep-out"),
+                                           r"building footprint"),
     (("aircraft", 0, "start"), [-5, 60], r"aircraft\[0\].start: \(-5, 60\) is outside the "
                                          r"domain"),
     (("aircraft", 1, "target_edge"), 2, r"aircraft\[1\].target_edge: edge 2 already assigned "
