@@ -18,7 +18,7 @@ COMMANDS = {
     "sim": ("sim.cli", "run simulated MAVLink fixed-wing vehicles"),
     "check": ("salvo.check_cli", "plan, fly in the simulator and judge simultaneous arrival"),
     "montecarlo": ("salvo.montecarlo_cli", "randomised closed-loop checks"),
-    "linkem": ("mavlink_bridge.cli_linkem", "UDP relay with loss, duplication, reordering"),
+    "linkem": ("salvo.linkem", "UDP relay with loss, duplication, reordering, delay"),
 }
 
 
