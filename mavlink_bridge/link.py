@@ -52,6 +52,12 @@ class Channel:
         self.compid = compid
         self.records: queue.Queue = queue.Queue()
         self.telemetry = Telemetry()
+        self.positions: list[wire.GlobalPosition] | None = None
+
+    def record_positions(self) -> list[wire.GlobalPosition]:
+        """Keep every GLOBAL_POSITION_INT from now on (the list is returned and filled)."""
+        self.positions = []
+        return self.positions
 
     def send(self, msg) -> None:
         """Send a pymavlink message built by `wire` to this vehicle."""
@@ -120,10 +126,20 @@ class Link:
                 self._heard.wait(left)
 
     def send(self, sysid: int, msg) -> None:
+        """Send to one vehicle. On a udpin port shared by several vehicles pymavlink would
+        send to every client it has heard, so the client set is narrowed to the address
+        this system id was last heard from for the duration of the send."""
         with self._lock:
-            if sysid in self._addresses:
-                self.conn.last_address = self._addresses[sysid]
-            self.conn.mav.send(msg)
+            address = self._addresses.get(sysid)
+            if address is None:
+                self.conn.mav.send(msg)
+                return
+            clients = self.conn.clients
+            self.conn.clients = {address}
+            try:
+                self.conn.mav.send(msg)
+            finally:
+                self.conn.clients = clients
 
     def close(self) -> None:
         self._stop.set()
@@ -137,24 +153,35 @@ class Link:
             now = time.monotonic()
             if now >= next_beat:
                 next_beat = now + HEARTBEAT_PERIOD_S
-                for sysid in list(self._addresses):
+                for sysid in list(self._channels):
                     self.send(sysid, wire.heartbeat_message())
             if fd is not None:
                 ready, _, _ = select.select([fd], [], [], POLL_S)
                 if not ready:
                     continue
-            while True:  # a datagram may carry several messages
-                with self._lock:
-                    try:
-                        msg = self.conn.recv_msg()
-                    except OSError:  # e.g. ICMP port unreachable on UDP: keep listening
-                        msg = None
-                    address = getattr(self.conn, "last_address", None)
-                if msg is None:
-                    break
+            for msg, address in self._read():
                 self._dispatch(msg, address)
             if fd is None:
                 time.sleep(POLL_S)
+
+    def _read(self) -> list:
+        """Messages available now, with their source address on a udpin port (else None).
+
+        On udpin the datagram is read here so each message's source is known (pymavlink
+        keeps only a set of clients); other transports go through `recv_msg`."""
+        out = []
+        with self._lock:
+            if getattr(self.conn, "udp_server", False):
+                try:
+                    data, address = self.conn.port.recvfrom(65535)
+                except OSError:  # nothing there, or ICMP port unreachable: keep listening
+                    return out
+                self.conn.clients.add(address)
+                self.conn.clients_last_alive[address] = time.time()
+                return [(m, address) for m in self.conn.mav.parse_buffer(data) or []]
+            while (msg := self.conn.recv_msg()) is not None:
+                out.append((msg, None))
+        return out
 
     def _dispatch(self, msg, address) -> None:
         decoded = wire.decode(msg)
@@ -162,7 +189,7 @@ class Link:
             return
         sysid, _compid, record = decoded
         now = time.monotonic()
-        if address is not None and getattr(self.conn, "udp_server", False):
+        if address is not None:
             self._addresses[sysid] = address
         ch = self.channel(sysid)
         t = ch.telemetry
@@ -176,6 +203,8 @@ class Link:
                 self._heard.notify_all()
         elif isinstance(record, wire.GlobalPosition):
             ch.telemetry = replace(t, position=record, position_at=now, last_rx_at=now)
+            if ch.positions is not None:
+                ch.positions.append(record)
         elif isinstance(record, wire.SystemTime) and record.unix_s > 0:
             ch.telemetry = replace(t, clock_offset_s=record.unix_s - time.time(),
                                     last_rx_at=now)

@@ -44,9 +44,9 @@ TWO_PI = 2.0 * math.pi
 K_RATE = 2.5
 #: Speed loop gain: a = K_SPEED·(v_demand − v) [1/s].
 K_SPEED = 2.0
-#: Circle vector field: course convergence gain [1/s] and radial gain [-].
-K_COURSE = 0.8
-K_ORBIT = 2.0
+#: Course loop gain [1/s], and the share of γmax it plans to brake with.
+K_COURSE = 1.0
+BRAKE_FRACTION = 0.6
 #: GUIDED position gain [1/s] and setpoint timeout [s, wall clock].
 K_GUIDED = 0.3
 GUIDED_TIMEOUT_S = 3.0
@@ -78,7 +78,6 @@ KNOWN_FRAMES = frozenset(CMD.enums["MAV_FRAME"])
 R_ACCEPTED = CMD.MAV_RESULT_ACCEPTED
 R_DENIED = CMD.MAV_RESULT_DENIED
 R_FAILED = CMD.MAV_RESULT_FAILED
-R_TEMP_REJECTED = CMD.MAV_RESULT_TEMPORARILY_REJECTED
 
 
 class Mode(IntEnum):
@@ -261,48 +260,47 @@ class GuidedTarget:
         return not math.isnan(self.vx)
 
 
-def l1_rate(nav: NavState, line: Line, *, period: float, damping: float) -> float:
-    """L1 heading-rate demand [rad/s, CCW positive] to capture and hold a leg."""
-    vx, vy = nav.vx, nav.vy
-    v = max(math.hypot(vx, vy), 0.1)
-    l1 = max(damping * period * v / math.pi, 1.0)
+def l1_distance(nav: NavState, *, period: float, damping: float) -> float:
+    """L1 look-ahead distance ζ·T·|v_g|/π [m] (ArduPilot's NAVL1_PERIOD/NAVL1_DAMPING)."""
+    return max(damping * period * nav.ground_speed / math.pi, 2.0)
+
+
+def l1_course(nav: NavState, line: Line, l1: float) -> float:
+    """Course demand [rad] towards the L1 reference point on a leg (capturing the leg first
+    from far behind its start, or flying to its end when far past it)."""
     abx, aby = line.bx - line.ax, line.by - line.ay
     ab_len = math.hypot(abx, aby)
     px, py = nav.x - line.ax, nav.y - line.ay
     if ab_len < 0.1:
-        eta = _angle_to(vx, vy, line.bx - nav.x, line.by - nav.y)
-    else:
-        ux, uy = abx / ab_len, aby / ab_len
-        along = px * ux + py * uy
-        dist_a = math.hypot(px, py)
-        if dist_a > l1 and along / max(dist_a, 1.0) < -0.7071:
-            eta = _angle_to(vx, vy, -px, -py)
-        elif along > ab_len + 3.0 * v:
-            eta = _angle_to(vx, vy, line.bx - nav.x, line.by - nav.y)
-        else:
-            xtrack = ux * py - uy * px
-            nu2 = math.atan2(ux * vy - uy * vx, ux * vx + uy * vy)
-            nu1 = math.asin(max(-0.7071, min(0.7071, xtrack / l1)))
-            eta = -(nu1 + nu2)
-    eta = max(-0.5 * math.pi, min(0.5 * math.pi, eta))
-    return 4.0 * damping * damping * v * math.sin(eta) / l1
+        return math.atan2(line.by - nav.y, line.bx - nav.x)
+    ux, uy = abx / ab_len, aby / ab_len
+    along = px * ux + py * uy
+    dist_a = math.hypot(px, py)
+    if dist_a > l1 and along / max(dist_a, 1.0) < -0.7071:
+        return math.atan2(-py, -px)
+    if along > ab_len + l1:
+        return math.atan2(line.by - nav.y, line.bx - nav.x)
+    xtrack = ux * py - uy * px
+    return math.atan2(uy, ux) - math.asin(max(-0.7071, min(0.7071, xtrack / l1)))
 
 
-def circle_rate(nav: NavState, circle: Circle) -> float:
-    """Vector-field heading-rate demand [rad/s] onto an orbit, with curvature feed-forward."""
+def circle_course(nav: NavState, circle: Circle, l1: float) -> tuple[float, float]:
+    """Course demand [rad] and curvature feed-forward rate [rad/s] onto an orbit: a vector
+    field whose radial convergence length is the L1 distance."""
     dx, dy = nav.x - circle.cx, nav.y - circle.cy
     d = math.hypot(dx, dy)
     r, lam = circle.radius, circle.direction
-    v = max(math.hypot(nav.vx, nav.vy), 0.1)
-    phi = math.atan2(dy, dx)
-    chi_d = phi + lam * (0.5 * math.pi + math.atan(K_ORBIT * (d - r) / r))
-    ff = lam * v / max(d, 0.5 * r) if d < 2.0 * r else 0.0
-    return ff + K_COURSE * math.remainder(chi_d - nav.course, TWO_PI)
+    chi_d = math.atan2(dy, dx) + lam * (0.5 * math.pi + math.atan((d - r) / l1))
+    ff = lam * nav.ground_speed / r if d < 2.0 * r else 0.0
+    return chi_d, ff
 
 
-def course_rate(nav: NavState, chi_d: float) -> float:
-    """Heading-rate demand [rad/s] to turn the course onto chi_d [rad]."""
-    return K_COURSE * math.remainder(chi_d - nav.course, TWO_PI)
+def course_rate(nav: NavState, chi_d: float, ff: float, gamma_max: float) -> float:
+    """Heading-rate demand [rad/s] turning the course onto chi_d [rad]: proportional near
+    it, and never faster than the heading acceleration limit can stop without overshoot."""
+    e = math.remainder(chi_d - nav.course, TWO_PI)
+    mag = min(K_COURSE * abs(e), math.sqrt(2.0 * BRAKE_FRACTION * gamma_max * abs(e)))
+    return ff + math.copysign(mag, e)
 
 
 def _angle_to(vx: float, vy: float, tx: float, ty: float) -> float:
@@ -326,17 +324,18 @@ def delay_release_time(item: MissionItem, *, now_s: float, started_s: float,
         period, offset = 3600.0, minute * 60.0 + sec
     else:
         period, offset = 60.0, sec
-    target = math.floor(now_utc / period) * period + offset
-    if target < now_utc - 1e-6:
-        target += period
-    return target - epoch_utc_s
+    # whole periods minus the epoch first: exact when the epoch is whole seconds
+    release = (math.floor(now_utc / period) * period - epoch_utc_s) + offset
+    if release < now_s - 1e-6:
+        release += period
+    return release
 
 
 class _Active:
     """Execution state of the current NAV item."""
 
     __slots__ = ("seq", "kind", "line", "circle", "radius", "reached_circle", "swept",
-                 "last_phi", "t_reached", "release_s", "alt")
+                 "last_phi", "t_reached", "release_s")
 
     def __init__(self, seq: int, kind: int):
         self.seq = seq
@@ -349,7 +348,6 @@ class _Active:
         self.last_phi = 0.0
         self.t_reached = 0.0
         self.release_s = math.inf
-        self.alt = math.nan
 
 
 class Autopilot:
@@ -621,7 +619,6 @@ class Autopilot:
         if math.isnan(x):
             x, y = nav.x, nav.y
         if math.isfinite(alt) and cmd != NAV_DELAY:
-            a.alt = alt
             self.alt_cmd = alt
         origin = self._leg_origin or (nav.x, nav.y)
         if cmd in (NAV_WAYPOINT, NAV_TAKEOFF, CMD.MAV_CMD_NAV_LAND):
@@ -756,40 +753,39 @@ class Autopilot:
 
     def _rate_demand(self, nav: NavState) -> float:
         mode = self.mode
-        p = self.params
         if mode == Mode.MANUAL:
             return 0.0
         if mode == Mode.CIRCLE:
             r, lam = self._loiter_radius(0.0)
             return lam * nav.ground_speed / r
+        p = self.params
+        l1 = l1_distance(nav, period=p["NAVL1_PERIOD"], damping=p["NAVL1_DAMPING"])
+        gmax = self.limits.gamma_max_rad_s2
+        circle = self._loiter
         if mode == Mode.AUTO and self._auto_running():
             a = self._active
             if a is not None and a.kind != NAV_DELAY:
-                if a.circle is not None:
-                    return circle_rate(nav, a.circle)
-                return l1_rate(nav, a.line, period=p["NAVL1_PERIOD"],
-                               damping=p["NAVL1_DAMPING"])
-        if mode == Mode.GUIDED:
+                if a.circle is None:
+                    return course_rate(nav, l1_course(nav, a.line, l1), 0.0, gmax)
+                circle = a.circle
+        elif mode == Mode.GUIDED:
             g = self._guided
             if g is not None and self.wall_clock() - g.t_wall <= GUIDED_TIMEOUT_S:
-                return self._guided_rate(nav, g)
-            if g is not None and g.has_position:
-                self._guided = None
+                vx, vy = self._guided_velocity(nav, g)
                 r, lam = self._loiter_radius(0.0)
-                self._loiter = Circle(g.x, g.y, r, lam)
+                if g.has_velocity or math.hypot(g.x - nav.x, g.y - nav.y) > 2.0 * r:
+                    return course_rate(nav, math.atan2(vy, vx), 0.0, gmax)
+                circle = Circle(g.x, g.y, r, lam)
             elif g is not None:
                 self._guided = None
-                self._enter_loiter_here()
-        return circle_rate(nav, self._loiter)
-
-    def _guided_rate(self, nav: NavState, g: GuidedTarget) -> float:
-        vx, vy = self._guided_velocity(nav, g)
-        if g.has_position and not g.has_velocity:
-            d = math.hypot(g.x - nav.x, g.y - nav.y)
-            r, lam = self._loiter_radius(0.0)
-            if d < 2.0 * r:
-                return circle_rate(nav, Circle(g.x, g.y, r, lam))
-        return course_rate(nav, math.atan2(vy, vx))
+                if g.has_position:
+                    r, lam = self._loiter_radius(0.0)
+                    self._loiter = Circle(g.x, g.y, r, lam)
+                else:
+                    self._enter_loiter_here()
+                circle = self._loiter
+        chi_d, ff = circle_course(nav, circle, l1)
+        return course_rate(nav, chi_d, ff, gmax)
 
     def _guided_velocity(self, nav: NavState, g: GuidedTarget) -> tuple[float, float]:
         """Desired ground velocity [m/s]: feed-forward plus position correction."""

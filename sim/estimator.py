@@ -78,6 +78,7 @@ class NavEstimator:
         self.fixes = 0
         self._since_fix = 0.0
         self.initialised = False
+        self.converged = False
 
     def reset(self, *, x: float, y: float, heading: float, pos_sigma_m: float,
               heading_sigma_rad: float, wind_sigma_m_s: float, converged: bool) -> None:
@@ -88,6 +89,7 @@ class NavEstimator:
         self.fixes = CONVERGED_MIN_FIXES if converged else 0
         self._since_fix = 0.0
         self.initialised = True
+        self._judge()
 
     def propagate(self, dt: float, rate: float, airspeed: float) -> None:
         """Dead-reckon the mean by dt [s] with gyro rate [rad/s] and airspeed [m/s]."""
@@ -139,20 +141,14 @@ class NavEstimator:
                      float(x[3]), float(x[4])]
         self.fixes += 1
         self._since_fix = 0.0
+        self._judge()
 
-    @property
-    def converged(self) -> bool:
-        """True once the position and heading uncertainties are small (arming check)."""
-        if self.fixes < CONVERGED_MIN_FIXES:
-            return False
+    def _judge(self) -> None:
+        """Update `converged`: enough fixes and small position and heading uncertainty."""
         P = self.ekf.P
-        return (math.sqrt(P[0, 0] + P[1, 1]) < CONVERGED_POS_SIGMA_M
-                and math.sqrt(P[2, 2]) < CONVERGED_HEADING_SIGMA_RAD)
-
-    def position_sigma_m(self) -> float:
-        """Current 1-σ horizontal position uncertainty [m]."""
-        P = self.ekf.P
-        return math.sqrt(P[0, 0] + P[1, 1])
+        self.converged = (self.fixes >= CONVERGED_MIN_FIXES
+                          and math.sqrt(P[0, 0] + P[1, 1]) < CONVERGED_POS_SIGMA_M
+                          and math.sqrt(P[2, 2]) < CONVERGED_HEADING_SIGMA_RAD)
 
     def nav(self) -> NavState:
         """The current navigation solution."""

@@ -1,0 +1,203 @@
+"""Closed-loop stage: fly a plan in the simulator over real MAVLink/UDP and judge the arrival.
+
+The one place that joins the planner, the MAVLink bridge and the simulator: the plan goes out
+as plan.json data through the bridge's mission (or setpoint-stream) builder, is uploaded with
+the bridge's verified protocol client to simulated vehicles listening on UDP, and the verdict
+is taken from the telemetry the vehicles send back (arrival instants) and from the simulator's
+truth (building entries).
+
+Time: the simulator runs accelerated in lockstep; the release is a whole sim second (NAV_DELAY
+carries whole UTC seconds on the vehicles' sim clock) and t = 0 of the plan is that instant.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from salvo.errors import SalvoError
+from salvo.geodesy import geodetic_to_enu
+from salvo.scenario import Scenario
+from salvo.verdict import Limits, Track, Verdict, judge
+
+
+class CheckError(SalvoError):
+    """Infrastructure failure of a closed-loop run (no vehicle, upload refused, timeout)."""
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """Disturbances of one run: wind blowing towards `wind_to_rad` (math convention) at
+    `wind_m_s`, gusts σ [m/s], GPS noise σ [m], and per-aircraft start skew [s] (the vehicle's
+    clock behind by that much, so its release and schedule are late by it)."""
+
+    wind_m_s: float = 0.0
+    wind_to_rad: float = 0.0
+    gust_sigma_m_s: float = 0.0
+    gps_noise_m: float = 0.0
+    start_skew_s: dict = field(default_factory=dict)
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """How to fly: `mode` "mission" or "stream", sim acceleration, limits.
+
+    lead_wall_s: wall time [s] allowed for upload and start before the release; the release
+    is that far ahead in sim time (at least 3 sim seconds). A NAV_DELAY time that has already
+    passed would hold a vehicle until the next day, as on ArduPilot.
+    """
+
+    mode: str = "mission"
+    stream_kind: str = "position"
+    speedup: float = 40.0
+    lead_wall_s: float = 2.0
+    margin_s: float = 4.0
+    limits: Limits = Limits()
+    signing_key: bytes | None = None
+    timeout_s: float = 120.0
+
+
+@dataclass(frozen=True, eq=False)
+class FlownRun:
+    """The verdict of one run and what it was judged on (tracks from release, metres)."""
+
+    verdict: Verdict
+    tracks: dict[str, Track]
+    release_sim_s: float
+    wall_s: float
+
+
+def free_udp_ports(count: int) -> int:
+    """A base port with `count` consecutive free UDP ports on loopback."""
+    for _ in range(200):
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        probe.bind(("127.0.0.1", 0))
+        base = probe.getsockname()[1]
+        probe.close()
+        if base + count >= 65535:
+            continue
+        socks = []
+        try:
+            for i in range(count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("0.0.0.0", base + i))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise CheckError("no free block of UDP ports on loopback")
+
+
+def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditions(),
+        config: RunConfig = RunConfig(),
+        progress: Callable[[float, dict], None] | None = None) -> FlownRun:
+    """Fly `plan_doc` (plan.json as a dict) in the simulator and judge it.
+
+    progress(t_from_release_s, {aircraft: distance_to_arrival_m}) is called while flying.
+    """
+    from mavlink_bridge.fleet import Fleet, parse_connect
+    from mavlink_bridge.mission import build_missions
+    from mavlink_bridge.planfile import parse_plan
+    from sim.vehicle import WindSpec
+    from sim.world import World
+
+    wall0 = time.monotonic()
+    bridge_plan = parse_plan(plan_doc, source="plan")
+    wind = WindSpec(east_m_s=conditions.wind_m_s * math.cos(conditions.wind_to_rad),
+                    north_m_s=conditions.wind_m_s * math.sin(conditions.wind_to_rad),
+                    gust_sigma_m_s=conditions.gust_sigma_m_s)
+    n = len(scenario.aircraft)
+    world = World.from_scenario(scenario, seed=conditions.seed, speedup=config.speedup,
+                                hold=True, wind=wind, gps_noise_m=conditions.gps_noise_m,
+                                base_port=free_udp_ports(n))
+    world.start()
+    try:
+        specs = [parse_connect(f"{ident}={url}")
+                 for ident, _sysid, url, _ in world.connection_strings()]
+        with Fleet(specs, heartbeat_timeout_s=10.0) as fleet:
+            recorded = {aid: ch.record_positions() for aid, ch in fleet.channels.items()}
+            lead = max(3.0, config.lead_wall_s * config.speedup)
+            release = float(math.ceil(world.sim_time + lead))
+            release_utc = dt.datetime.fromtimestamp(world.epoch_utc_s + release, dt.UTC)
+            if config.mode == "mission":
+                missions = build_missions(bridge_plan, release_utc=release_utc)
+                fleet.upload(missions)
+                _wait_sim(world, lambda: _armable(fleet), config.timeout_s)
+                fleet.start(release_by_command=False)
+            else:
+                raise CheckError(f"mode {config.mode!r} is not available")
+            end = release + float(plan_doc["arrival_time_s"]) + config.margin_s
+            _watch(world, end, release, plan_doc, recorded, scenario, progress,
+                   config.timeout_s)
+            tracks = _tracks(recorded, world, release, scenario, plan_doc)
+    finally:
+        world.stop()
+    verdict = judge(plan_doc, tracks, list(scenario.footprints), limits=config.limits,
+                    extra={"mode": config.mode, "conditions": _conditions_dict(conditions)})
+    return FlownRun(verdict, tracks, release, time.monotonic() - wall0)
+
+
+def _conditions_dict(c: Conditions) -> dict:
+    return {"wind_m_s": c.wind_m_s, "wind_to_deg": math.degrees(c.wind_to_rad),
+            "gust_sigma_m_s": c.gust_sigma_m_s, "gps_noise_m": c.gps_noise_m,
+            "start_skew_s": dict(c.start_skew_s), "seed": c.seed}
+
+
+def _armable(fleet) -> bool:
+    return all(ch.telemetry.heartbeat is not None for ch in fleet.channels.values())
+
+
+def _wait_sim(world, ready: Callable[[], bool], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not ready():
+        if time.monotonic() > deadline:
+            raise CheckError(f"vehicles not ready after {timeout_s:.0f} s")
+        time.sleep(0.01)
+
+
+def _watch(world, end_sim_s, release, plan_doc, recorded, scenario, progress, timeout_s):
+    """Wait (wall clock bounded) until the sim reaches end_sim_s, reporting progress."""
+    deadline = time.monotonic() + timeout_s
+    goals = {a["id"]: np.asarray(a["arrival_point_m"]) for a in plan_doc["aircraft"]}
+    while world.sim_time < end_sim_s:
+        if time.monotonic() > deadline:
+            raise CheckError(f"sim reached only {world.sim_time:.1f} s of {end_sim_s:.1f} s "
+                             f"within {timeout_s:.0f} s wall time")
+        if progress is not None:
+            dist = {}
+            for aid, pos in recorded.items():
+                if pos:
+                    e, nn, _ = geodetic_to_enu(scenario.origin, pos[-1].lat_e7 * 1e-7,
+                                               pos[-1].lon_e7 * 1e-7)
+                    dist[aid] = float(np.hypot(e - goals[aid][0], nn - goals[aid][1]))
+            progress(world.sim_time - release, dist)
+        time.sleep(0.05)
+
+
+def _tracks(recorded, world, release, scenario: Scenario, plan_doc) -> dict[str, Track]:
+    """Telemetry (GLOBAL_POSITION_INT) and truth, seconds from release, local ENU metres."""
+    tracks = {}
+    for idx, a in enumerate(scenario.aircraft):
+        pos = sorted(recorded.get(a.id, []), key=lambda p: p.time_boot_s)
+        if not pos:
+            continue
+        t = np.array([p.time_boot_s for p in pos]) - release
+        lat = np.array([p.lat_e7 for p in pos]) * 1e-7
+        lon = np.array([p.lon_e7 for p in pos]) * 1e-7
+        e, nn, _ = geodetic_to_enu(scenario.origin, lat, lon)
+        course = np.arctan2([p.vn_m_s for p in pos], [p.ve_m_s for p in pos])
+        truth = world.truth_log(idx)
+        tracks[a.id] = Track(a.id, t, np.asarray(e), np.asarray(nn), np.unwrap(course),
+                             np.asarray(truth.t) - release,
+                             np.column_stack([truth.x, truth.y]))
+    return tracks

@@ -1,0 +1,871 @@
+"""Link stage: one vehicle's MAVLink 2 endpoint over UDP — the only place the simulator builds
+or parses MAVLink messages.
+
+Identity: system id = vehicle sysid, component id 1, MAV_TYPE_FIXED_WING,
+MAV_AUTOPILOT_ARDUPILOTMEGA, ArduPlane custom modes. By default the vehicle sends to
+127.0.0.1:port (like SITL's GCS output; connect with `udpin:0.0.0.0:port` or MAVSDK
+`udpin://0.0.0.0:port`) and answers on that socket; with `listen` it binds 0.0.0.0:port and
+talks to every peer that has sent it a valid packet (`udpout:127.0.0.1:port`).
+
+Inbound: messages for another system or component are ignored (target 0 = broadcast is
+accepted); bad CRC, unknown ids, truncated frames and out-of-range values are counted in
+`stats` and ignored. Commands (COMMAND_LONG and COMMAND_INT) always get a COMMAND_ACK.
+Mission protocol server for mission, fence and rally types: upload (MISSION_COUNT, partial
+MISSION_WRITE_PARTIAL_LIST), download (no final ACK awaited), MISSION_CLEAR_ALL; an upload is
+committed only when complete and valid, so an interrupted one keeps the old mission. Items
+are re-requested after 1.5 s (wall) and the transfer is cancelled after 5 retries. PARAM
+protocol over the autopilot's table; MAVLink-FTP is refused with a NAK so MAVProxy falls back
+to PARAM_REQUEST_LIST. Streams follow sim time and can be changed with SET_MESSAGE_INTERVAL,
+REQUEST_DATA_STREAM or answered once with REQUEST_MESSAGE.
+
+tlog: every packet in or out, prefixed by its big-endian sim-UTC microsecond stamp, as read by
+pymavlink's `mavlogdump.py`.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from mavlink_bridge.wire import MissionItem, mavlink, mission_item_from_message
+from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu, heading_to_yaw_rad
+from sim.autopilot import (
+    MAX_MISSION_ITEMS,
+    R_ACCEPTED,
+    R_DENIED,
+    GuidedTarget,
+    Mode,
+    validate_item,
+)
+
+if TYPE_CHECKING:
+    from sim.world import SimVehicle
+
+M = mavlink
+G = 9.80665
+#: Mission protocol: item timeout [s, wall] and retries before an upload is cancelled.
+MISSION_TIMEOUT_S = 1.5
+MISSION_RETRIES = 5
+#: Largest datagram the link sends [bytes].
+MAX_DATAGRAM = 1400
+#: Re-anchor the local lat/lon linearisation when this far from its anchor [m].
+ANCHOR_RADIUS_M = 100.0
+FTP_OP_NAK = 129
+FTP_OPEN_FILE_RO = 4
+FTP_ERR_FILE_NOT_FOUND = 10
+FTP_ERR_UNKNOWN_COMMAND = 7
+FORCE_ARM_MAGIC = 21196
+
+#: Default stream intervals [s, sim time].
+DEFAULT_STREAMS = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.1,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.1,
+    M.MAVLINK_MSG_ID_ATTITUDE: 0.1,
+    M.MAVLINK_MSG_ID_VFR_HUD: 0.2,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 0.2,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+}
+#: REQUEST_DATA_STREAM groups (ArduPilot's grouping) → message ids.
+DATA_STREAM_GROUPS = {
+    M.MAV_DATA_STREAM_RAW_SENSORS: (M.MAVLINK_MSG_ID_GPS_RAW_INT,),
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS,
+                                        M.MAVLINK_MSG_ID_MISSION_CURRENT,
+                                        M.MAVLINK_MSG_ID_GPS_RAW_INT),
+    M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                                 M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
+    M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
+    M.MAV_DATA_STREAM_EXTRA2: (M.MAVLINK_MSG_ID_VFR_HUD,),
+    M.MAV_DATA_STREAM_EXTRA3: (M.MAVLINK_MSG_ID_SYSTEM_TIME,
+                               M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE),
+}
+DATA_STREAM_GROUPS[M.MAV_DATA_STREAM_ALL] = tuple(
+    {i for ids in DATA_STREAM_GROUPS.values() for i in ids})
+CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+                | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+#: ArduPlane 4.5.0 official, as AUTOPILOT_VERSION encodes it.
+FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255
+SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+           | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+           | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS
+           | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+           | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+           | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+           | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+           | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK)
+NAV_DEPENDENT = M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK
+GLOBAL_INT_FRAMES = {M.MAV_FRAME_GLOBAL_INT: False, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: True,
+                     M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: True}
+FLOAT_ITEM_GLOBAL_FRAMES = frozenset({M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                      M.MAV_FRAME_GLOBAL_TERRAIN_ALT})
+
+
+@dataclass
+class LinkStats:
+    """Inbound traffic counters: accepted packets and each kind that was ignored."""
+
+    received: int = 0
+    bad_crc: int = 0
+    malformed: int = 0
+    unknown_id: int = 0
+    truncated: int = 0
+    foreign_target: int = 0
+    rejected_value: int = 0
+    send_errors: int = 0
+
+    @property
+    def ignored(self) -> int:
+        """Everything counted and dropped."""
+        return (self.bad_crc + self.malformed + self.unknown_id + self.truncated
+                + self.foreign_target + self.rejected_value)
+
+
+@dataclass
+class _Upload:
+    """A mission upload in progress (full or partial); items are staged, not live."""
+
+    mission_type: int
+    items: list
+    start: int
+    end: int
+    peer: tuple[int, int]
+    expected: int
+    last_wall: float
+    retries: int = 0
+
+
+@dataclass
+class _Projector:
+    """Local ENU → lat/lon by a linearisation re-anchored near the vehicle (exact to well
+    below the degE7 resolution within ANCHOR_RADIUS_M), anchored with salvo.geodesy."""
+
+    origin: object
+    anchor: tuple[float, float] = (math.inf, math.inf)
+    coef: tuple = field(default=())
+
+    def latlon(self, e: float, n: float) -> tuple[float, float]:
+        ae, an = self.anchor
+        if abs(e - ae) > ANCHOR_RADIUS_M or abs(n - an) > ANCHOR_RADIUS_M:
+            self._anchor(e, n)
+            ae, an = self.anchor
+        lat0, lon0, dlat_de, dlat_dn, dlon_de, dlon_dn = self.coef
+        de, dn = e - ae, n - an
+        return lat0 + dlat_de * de + dlat_dn * dn, lon0 + dlon_de * de + dlon_dn * dn
+
+    def _anchor(self, e: float, n: float) -> None:
+        lat, lon, _ = enu_to_geodetic(self.origin, np.array([e, e + 1.0, e]),
+                                      np.array([n, n, n + 1.0]), 0.0)
+        self.anchor = (e, n)
+        self.coef = (float(lat[0]), float(lon[0]), float(lat[1] - lat[0]),
+                     float(lat[2] - lat[0]), float(lon[1] - lon[0]), float(lon[2] - lon[0]))
+
+
+class VehicleLink:
+    """MAVLink endpoint of one `SimVehicle` (see module docstring)."""
+
+    def __init__(self, vehicle: SimVehicle, *, port: int, listen: bool,
+                 tlog_path: str | Path | None, epoch_utc_s: float):
+        self.vehicle = vehicle
+        self.ap = vehicle.autopilot
+        self.sysid = vehicle.sysid
+        self.port = port
+        self.listen = listen
+        self.epoch_utc_s = epoch_utc_s
+        self.origin = vehicle.scenario.origin
+        self.stats = LinkStats()
+        self.tx = M.MAVLink(None, srcSystem=self.sysid, srcComponent=1)
+        self.rx = M.MAVLink(None, srcSystem=self.sysid, srcComponent=1)
+        self.rx.robust_parsing = True
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        if listen:
+            self.sock.bind(("0.0.0.0", port))
+            self.peers: dict[tuple[str, int], None] = {}
+            self.pymavlink_url = f"udpout:127.0.0.1:{port}"
+            self.mavsdk_url = f"udpout://127.0.0.1:{port}"
+        else:
+            self.sock.bind(("127.0.0.1", 0))
+            self.peers = {("127.0.0.1", port): None}
+            self.pymavlink_url = f"udpin:0.0.0.0:{port}"
+            self.mavsdk_url = f"udpin://0.0.0.0:{port}"
+        self.sock.setblocking(False)
+        self._tlog = open(tlog_path, "wb") if tlog_path is not None else None  # noqa: SIM115
+        self.intervals = dict(DEFAULT_STREAMS)
+        self._due = dict.fromkeys(self.intervals, 0.0)
+        self._next_due = 0.0
+        self._upload: _Upload | None = None
+        self._after_ack: list = []
+        self._out = bytearray()
+        self.sent = 0
+        self._snap_t = -1.0
+        self._snap: tuple = ()
+        self._projector = _Projector(self.origin)
+        self._t = 0.0
+        self._builders = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position,
+            M.MAVLINK_MSG_ID_ATTITUDE: self._attitude,
+            M.MAVLINK_MSG_ID_VFR_HUD: self._vfr_hud,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: self._gps_raw,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
+            M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
+        }
+        self._handlers = {
+            "COMMAND_LONG": self._on_command_long,
+            "COMMAND_INT": self._on_command_int,
+            "SET_MODE": self._on_set_mode,
+            "MISSION_COUNT": self._on_mission_count,
+            "MISSION_WRITE_PARTIAL_LIST": self._on_partial_list,
+            "MISSION_ITEM_INT": self._on_mission_item,
+            "MISSION_ITEM": self._on_mission_item,
+            "MISSION_REQUEST_LIST": self._on_request_list,
+            "MISSION_REQUEST_INT": self._on_mission_request,
+            "MISSION_REQUEST": self._on_mission_request,
+            "MISSION_CLEAR_ALL": self._on_clear_all,
+            "MISSION_ACK": self._on_mission_ack,
+            "MISSION_SET_CURRENT": self._on_set_current,
+            "PARAM_REQUEST_LIST": self._on_param_list,
+            "PARAM_REQUEST_READ": self._on_param_read,
+            "PARAM_SET": self._on_param_set,
+            "REQUEST_DATA_STREAM": self._on_request_data_stream,
+            "SET_POSITION_TARGET_GLOBAL_INT": self._on_target_global,
+            "SET_POSITION_TARGET_LOCAL_NED": self._on_target_local,
+            "FILE_TRANSFER_PROTOCOL": self._on_ftp,
+            "TIMESYNC": self._on_timesync,
+        }
+
+    # ----------------------------------------------------------------- transport
+    def sockets(self) -> list[socket.socket]:
+        """Sockets the world's select() waits on."""
+        return [self.sock]
+
+    def close(self) -> None:
+        """Close the socket and the tlog."""
+        self.sock.close()
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None
+
+    def _stamp(self) -> bytes:
+        return struct.pack(">Q", int(round((self.epoch_utc_s + self._t) * 1e6)))
+
+    def _send(self, msg) -> None:
+        """Queue one message; `flush()` sends the queue as one datagram per peer."""
+        tx = self.tx
+        buf = msg.pack(tx)
+        tx.seq = (tx.seq + 1) & 0xFF
+        self.sent += 1
+        out = self._out
+        if len(out) + len(buf) > MAX_DATAGRAM:
+            self.flush()
+        out += buf
+        if self._tlog is not None:
+            self._tlog.write(self._stamp() + buf)
+
+    def flush(self) -> None:
+        """Send the queued frames (several MAVLink frames per datagram, as ArduPilot does)."""
+        if not self._out:
+            return
+        data = bytes(self._out)
+        self._out.clear()
+        for peer in self.peers:
+            try:
+                self.sock.sendto(data, peer)
+            except OSError:
+                self.stats.send_errors += 1
+
+    def poll(self) -> None:
+        """Read and handle every waiting datagram."""
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # ICMP port unreachable from an absent ground station
+                self.stats.send_errors += 1
+                continue
+            self.handle_datagram(data, addr)
+            self.flush()
+
+    def handle_datagram(self, data: bytes, addr: tuple[str, int] | None = None) -> None:
+        """Parse one datagram independently of any other and handle its messages."""
+        try:
+            msgs = self.rx.parse_buffer(data) or []
+        except (M.MAVError, struct.error, ValueError, IndexError):
+            msgs = []
+            self.stats.malformed += 1
+        if self.rx.buf_len() > 0:
+            self.stats.truncated += 1
+        self.rx.buf = bytearray()
+        self.rx.buf_index = 0
+        self.rx.expected_length = M.HEADER_LEN_V1 + 2
+        if self._tlog is not None and msgs:
+            self._tlog.write(self._stamp() + bytes(data))
+        for msg in msgs:
+            self._dispatch(msg, addr)
+
+    def _dispatch(self, msg, addr) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            if "CRC" in msg.reason:
+                self.stats.bad_crc += 1
+            else:
+                self.stats.malformed += 1
+            return
+        if kind.startswith("UNKNOWN_"):
+            self.stats.unknown_id += 1
+            return
+        tsys = getattr(msg, "target_system", 0)
+        tcomp = getattr(msg, "target_component", 0)
+        if tsys not in (0, self.sysid) or tcomp not in (0, 1):
+            self.stats.foreign_target += 1
+            return
+        self.stats.received += 1
+        if self.listen and addr is not None:
+            self.peers[addr] = None
+        handler = self._handlers.get(kind)
+        if handler is not None:
+            handler(msg)
+
+    def _reject(self, text: str) -> None:
+        self.stats.rejected_value += 1
+        self._statustext(M.MAV_SEVERITY_WARNING, text)
+
+    # ----------------------------------------------------------------- outbound
+    def tick(self, t: float) -> None:
+        """At sim time t: forward autopilot events, send due streams, run upload timeouts."""
+        self._t = t
+        if self.ap.events:
+            events, self.ap.events = self.ap.events, []
+            for ev in events:
+                if ev[0] == "reached":
+                    self._send(M.MAVLink_mission_item_reached_message(ev[1]))
+                elif ev[0] == "current":
+                    self._send(self._mission_current())
+                else:
+                    self._statustext(ev[1], ev[2])
+        if self._upload is not None:
+            self._upload_timeout()
+        if t >= self._next_due:
+            nxt = math.inf
+            for mid, due in self._due.items():
+                if t >= due - 1e-9:
+                    self._send(self._builders[mid]())
+                    period = self.intervals[mid]
+                    due = due + period if due + period > t else t + period
+                    self._due[mid] = due
+                if due < nxt:
+                    nxt = due
+            self._next_due = nxt
+        if self._out:
+            self.flush()
+
+    def _set_interval(self, mid: int, interval_s: float | None) -> None:
+        """Stream `mid` every interval_s [s sim]; None stops it."""
+        if interval_s is None:
+            self.intervals.pop(mid, None)
+            self._due.pop(mid, None)
+        else:
+            self.intervals[mid] = interval_s
+            self._due[mid] = self._t
+        self._next_due = min(self._due.values(), default=math.inf)
+
+    def _boot_ms(self) -> int:
+        return int(self._t * 1000.0) & 0xFFFFFFFF
+
+    def _statustext(self, severity: int, text: str) -> None:
+        self._send(M.MAVLink_statustext_message(severity, text[:50].encode()))
+
+    def _heartbeat(self):
+        ap = self.ap
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if ap.mode == Mode.MANUAL:
+            base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        else:
+            base |= (M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
+                     | M.MAV_MODE_FLAG_AUTO_ENABLED)
+        if ap.armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        state = M.MAV_STATE_ACTIVE if ap.armed else M.MAV_STATE_STANDBY
+        return M.MAVLink_heartbeat_message(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                           base, int(ap.mode), state, 3)
+
+    def _sys_status(self):
+        health = SENSORS
+        if not self.ap.estimator_ok:
+            health &= ~NAV_DEPENDENT
+        if self.vehicle.last_fix is None:
+            health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
+        errors = min(self.stats.ignored, 65535)
+        return M.MAVLink_sys_status_message(SENSORS, SENSORS, health, 200, 12600, -1, -1, 0,
+                                            errors, 0, 0, 0, 0)
+
+    def _snapshot(self):
+        """(nav, lat, lon, alt_rel, yaw, climb) of this tick, shared by the position streams."""
+        if self._snap_t != self._t:
+            v = self.vehicle
+            nav = v.nav()
+            lat, lon = self._projector.latlon(nav.x, nav.y)
+            yaw = float(heading_to_yaw_rad(nav.heading))
+            self._snap = (nav, lat, lon, v.body.state[5], yaw, v.body.climb_rate)
+            self._snap_t = self._t
+        return self._snap
+
+    def _global_position(self):
+        nav, lat, lon, alt, yaw, climb = self._snapshot()
+        hdg = int(math.degrees(yaw) * 100) % 36000
+        return M.MAVLink_global_position_int_message(
+            self._boot_ms(), int(round(lat * 1e7)), int(round(lon * 1e7)),
+            int(round((self.origin.alt_m + alt) * 1000)), int(round(alt * 1000)),
+            _cm(nav.vy), _cm(nav.vx), _cm(-climb), hdg)
+
+    def _local_position(self):
+        nav, _, _, alt, _, climb = self._snapshot()
+        return M.MAVLink_local_position_ned_message(self._boot_ms(), nav.y, nav.x, -alt,
+                                                    nav.vy, nav.vx, -climb)
+
+    def _attitude(self):
+        _, _, _, _, yaw, climb = self._snapshot()
+        _, _, _, rate, v, _ = self.vehicle.body.state
+        roll = -math.atan(v * rate / G)
+        yaw = yaw - 2.0 * math.pi if yaw > math.pi else yaw
+        pitch = math.atan2(climb, max(v, 0.1))
+        return M.MAVLink_attitude_message(self._boot_ms(), roll, pitch, yaw, 0.0, 0.0, -rate)
+
+    def _vfr_hud(self):
+        nav, _, _, alt, yaw, climb = self._snapshot()
+        v = self.vehicle.body.state[4]
+        hdg = int(round(math.degrees(yaw))) % 360
+        return M.MAVLink_vfr_hud_message(v, nav.ground_speed, hdg, 50,
+                                         self.origin.alt_m + alt, climb)
+
+    def _gps_raw(self):
+        fix = self.vehicle.last_fix
+        alt = self.vehicle.body.state[5]
+        usec = int((self.epoch_utc_s + self._t) * 1e6)
+        if fix is None:
+            return M.MAVLink_gps_raw_int_message(usec, M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535,
+                                                 65535, 65535, 65535, 0)
+        lat, lon = self._projector.latlon(fix.x, fix.y)
+        cog = math.degrees(float(heading_to_yaw_rad(math.atan2(fix.vy, fix.vx))))
+        eph = min(int(100 * max(self.vehicle.options.gps_noise_m, 0.01) * 2), 65534)
+        return M.MAVLink_gps_raw_int_message(
+            usec, M.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)), int(round(lon * 1e7)),
+            int(round((self.origin.alt_m + alt) * 1000)), eph, eph,
+            _cm(math.hypot(fix.vx, fix.vy)), int(cog * 100) % 36000, 12)
+
+    def _home_position(self):
+        hx, hy = self.ap.home
+        lat, lon, alt = enu_to_geodetic(self.origin, hx, hy, 0.0)
+        return M.MAVLink_home_position_message(
+            deg_e7(lat), deg_e7(lon), int(round(float(alt) * 1000)), hy, hx, 0.0,
+            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int((self.epoch_utc_s + self._t) * 1e6))
+
+    def _extended_sys_state(self):
+        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED,
+                                                    M.MAV_LANDED_STATE_IN_AIR)
+
+    def _system_time(self):
+        return M.MAVLink_system_time_message(int((self.epoch_utc_s + self._t) * 1e6),
+                                             self._boot_ms())
+
+    def _mission_current(self):
+        ap = self.ap
+        total = len(ap.mission.items)
+        return M.MAVLink_mission_current_message(ap.current, total, int(ap.mission_state), 0)
+
+    def _autopilot_version(self):
+        uid = self.sysid
+        return M.MAVLink_autopilot_version_message(
+            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid,
+            [0] * 18)
+
+    # ----------------------------------------------------------------- commands
+    def _ack(self, msg, command: int, result: int, text: str | None = None) -> None:
+        self._send(M.MAVLink_command_ack_message(command, result, 0, 0, msg.get_srcSystem(),
+                                                 msg.get_srcComponent()))
+        for reply in self._after_ack:
+            self._send(reply)
+        self._after_ack.clear()
+        if text:
+            self._statustext(M.MAV_SEVERITY_WARNING if result != R_ACCEPTED
+                             else M.MAV_SEVERITY_INFO, text)
+
+    def _on_command_long(self, msg) -> None:
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                  msg.param7)
+        self._command(msg, msg.command, params)
+
+    def _on_command_int(self, msg) -> None:
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
+                  msg.z)
+        self._command(msg, msg.command, params)
+
+    def _command(self, msg, command: int, p: tuple) -> None:
+        ap = self.ap
+        if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] not in (0.0, 1.0):
+                self._reject(f"ARM_DISARM param1 {p[0]} not 0 or 1")
+                result, text = R_DENIED, None
+            else:
+                result, text = ap.arm(p[0] == 1.0, force=p[1] == FORCE_ARM_MAGIC)
+        elif command == M.MAV_CMD_DO_SET_MODE:
+            result, text = self._set_mode(p[0], p[1])
+        elif command == M.MAV_CMD_MISSION_START:
+            result, text = ap.mission_start(p[0], p[1])
+        elif command == M.MAV_CMD_DO_CHANGE_SPEED:
+            result, text = ap.change_speed(p[0], p[1])
+        elif command == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            result, text = ap.set_current(p[0])
+        elif command == M.MAV_CMD_REQUEST_MESSAGE:
+            result, text = self._request_message(p[0])
+        elif command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result, text = self._message_interval(p[0], p[1])
+        elif command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            result, text = self._request_message(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        elif command == M.MAV_CMD_GET_HOME_POSITION:
+            result, text = self._request_message(M.MAVLINK_MSG_ID_HOME_POSITION)
+        else:
+            result, text = M.MAV_RESULT_UNSUPPORTED, None
+        if result == R_DENIED and text:
+            self.stats.rejected_value += 1
+        self._ack(msg, command, result, text)
+
+    def _set_mode(self, base_mode: float, custom_mode: float) -> tuple[int, str | None]:
+        if not (math.isfinite(base_mode) and math.isfinite(custom_mode)):
+            return R_DENIED, f"set mode {base_mode}/{custom_mode} is not a number"
+        if not int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return R_DENIED, f"base_mode {int(base_mode)} lacks CUSTOM_MODE_ENABLED (1)"
+        return self.ap.set_mode(int(custom_mode))
+
+    def _on_set_mode(self, msg) -> None:
+        result, text = self._set_mode(float(msg.base_mode), float(msg.custom_mode))
+        self._ack(msg, M.MAV_CMD_DO_SET_MODE, result, text)
+
+    def _request_message(self, mid: float) -> tuple[int, str | None]:
+        builder = self._builders.get(int(mid)) if math.isfinite(mid) else None
+        if builder is None:
+            return R_DENIED, f"REQUEST_MESSAGE id {mid} not provided"
+        self._after_ack.append(builder())
+        return R_ACCEPTED, None
+
+    def _message_interval(self, mid: float, interval_us: float) -> tuple[int, str | None]:
+        if not math.isfinite(mid) or int(mid) not in self._builders \
+                or int(mid) == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return R_DENIED, f"SET_MESSAGE_INTERVAL: message id {mid} cannot be streamed"
+        if not math.isfinite(interval_us) or interval_us < -1:
+            return R_DENIED, f"SET_MESSAGE_INTERVAL interval {interval_us} us below -1"
+        mid = int(mid)
+        if interval_us == -1:
+            self._set_interval(mid, None)
+        elif interval_us == 0:
+            self._set_interval(mid, DEFAULT_STREAMS.get(mid))
+        else:
+            self._set_interval(mid, max(interval_us * 1e-6, 0.02))
+        return R_ACCEPTED, None
+
+    def _on_request_data_stream(self, msg) -> None:
+        ids = DATA_STREAM_GROUPS.get(msg.req_stream_id)
+        if ids is None:
+            return
+        rate = msg.req_message_rate
+        for mid in ids:
+            if msg.start_stop == 0 or rate == 0:
+                self._set_interval(mid, None)
+            else:
+                self._set_interval(mid, 1.0 / min(rate, 50))
+
+    # ----------------------------------------------------------------- mission protocol
+    def _mission_ack(self, peer: tuple[int, int], mission_type: int, result: int) -> None:
+        self._send(M.MAVLink_mission_ack_message(peer[0], peer[1], result, mission_type))
+
+    def _request_item(self) -> None:
+        up = self._upload
+        self._send(M.MAVLink_mission_request_int_message(up.peer[0], up.peer[1], up.expected,
+                                                         up.mission_type))
+        up.last_wall = time.monotonic()
+
+    def _on_mission_count(self, msg) -> None:
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = getattr(msg, "mission_type", 0)
+        self._upload = None
+        if mtype not in (0, 1, 2):
+            self._reject(f"MISSION_COUNT mission_type {mtype} not 0..2")
+            self._mission_ack(peer, mtype, M.MAV_MISSION_UNSUPPORTED)
+            return
+        if msg.count > MAX_MISSION_ITEMS:
+            self._reject(f"MISSION_COUNT {msg.count} above {MAX_MISSION_ITEMS} items")
+            self._mission_ack(peer, mtype, M.MAV_MISSION_NO_SPACE)
+            return
+        if msg.count == 0:
+            self.ap.commit_mission(mtype, ())
+            self._mission_ack(peer, mtype, M.MAV_MISSION_ACCEPTED)
+            return
+        self._upload = _Upload(mtype, [None] * msg.count, 0, msg.count - 1, peer, 0, 0.0)
+        self._request_item()
+
+    def _on_partial_list(self, msg) -> None:
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = getattr(msg, "mission_type", 0)
+        stored = list(self.ap.stored(mtype))
+        n = len(stored)
+        start = msg.start_index
+        end = n - 1 if msg.end_index == -1 else msg.end_index
+        if not (0 <= start < n and start <= end < n):
+            self._reject(f"partial write {msg.start_index}..{msg.end_index} outside 0..{n - 1}")
+            self._mission_ack(peer, mtype, M.MAV_MISSION_ERROR)
+            return
+        self._upload = _Upload(mtype, stored, start, end, peer, start, 0.0)
+        self._request_item()
+
+    def _on_mission_item(self, msg) -> None:
+        up = self._upload
+        if up is None or getattr(msg, "mission_type", 0) != up.mission_type:
+            return
+        if msg.seq != up.expected:
+            self._request_item()
+            return
+        item = self._item_from(msg)
+        if item is None:
+            return
+        result, reason = validate_item(item)
+        if result != M.MAV_MISSION_ACCEPTED:
+            self._upload = None
+            self._reject(reason)
+            self._mission_ack(up.peer, up.mission_type, result)
+            return
+        up.items[msg.seq] = item
+        up.expected += 1
+        up.retries = 0
+        if up.expected <= up.end:
+            self._request_item()
+            return
+        self._upload = None
+        self.ap.commit_mission(up.mission_type, tuple(up.items))
+        self._mission_ack(up.peer, up.mission_type, M.MAV_MISSION_ACCEPTED)
+
+    def _item_from(self, msg) -> MissionItem | None:
+        """MISSION_ITEM_INT or MISSION_ITEM → MissionItem; None (counted) if out of range."""
+        if msg.get_type() == "MISSION_ITEM_INT":
+            return mission_item_from_message(msg)
+        x, y = msg.x, msg.y
+        if msg.frame in FLOAT_ITEM_GLOBAL_FRAMES:
+            if not (math.isfinite(x) and math.isfinite(y) and abs(x) <= 90 and abs(y) <= 180):
+                self._upload = None
+                self._reject(f"MISSION_ITEM {msg.seq}: position {x}, {y} out of range")
+                self._mission_ack((msg.get_srcSystem(), msg.get_srcComponent()),
+                                  getattr(msg, "mission_type", 0), M.MAV_MISSION_INVALID_PARAM5_X)
+                return None
+            x, y = deg_e7(x), deg_e7(y)
+        else:
+            x = int(x) if math.isfinite(x) else 0
+            y = int(y) if math.isfinite(y) else 0
+        return MissionItem(seq=msg.seq, frame=msg.frame, command=msg.command,
+                           current=msg.current, autocontinue=msg.autocontinue,
+                           param1=msg.param1, param2=msg.param2, param3=msg.param3,
+                           param4=msg.param4, x=x, y=y, z=msg.z,
+                           mission_type=getattr(msg, "mission_type", 0))
+
+    def _upload_timeout(self) -> None:
+        up = self._upload
+        if time.monotonic() - up.last_wall < MISSION_TIMEOUT_S:
+            return
+        if up.retries >= MISSION_RETRIES:
+            self._upload = None
+            self._statustext(M.MAV_SEVERITY_WARNING, "mission upload timed out; old mission kept")
+            self._mission_ack(up.peer, up.mission_type, M.MAV_MISSION_OPERATION_CANCELLED)
+            return
+        up.retries += 1
+        self._request_item()
+
+    def _on_request_list(self, msg) -> None:
+        mtype = getattr(msg, "mission_type", 0)
+        self._send(M.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                   len(self.ap.stored(mtype)), mtype))
+
+    def _on_mission_request(self, msg) -> None:
+        mtype = getattr(msg, "mission_type", 0)
+        items = self.ap.stored(mtype)
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        if not 0 <= msg.seq < len(items):
+            self._reject(f"mission request {msg.seq} outside 0..{len(items) - 1}")
+            self._mission_ack(peer, mtype, M.MAV_MISSION_INVALID_SEQUENCE)
+            return
+        it = items[msg.seq]
+        cur = 1 if msg.seq == self.ap.current and mtype == 0 else 0
+        if msg.get_type() == "MISSION_REQUEST_INT":
+            out = M.MAVLink_mission_item_int_message(
+                peer[0], peer[1], it.seq, it.frame, it.command, cur, it.autocontinue,
+                it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, mtype)
+        else:
+            glob = it.frame in FLOAT_ITEM_GLOBAL_FRAMES
+            x, y = (it.x * 1e-7, it.y * 1e-7) if glob else (float(it.x), float(it.y))
+            out = M.MAVLink_mission_item_message(
+                peer[0], peer[1], it.seq, it.frame, it.command, cur, it.autocontinue,
+                it.param1, it.param2, it.param3, it.param4, x, y, it.z, mtype)
+        self._send(out)
+
+    def _on_clear_all(self, msg) -> None:
+        mtype = getattr(msg, "mission_type", 0)
+        types = (0, 1, 2) if mtype == M.MAV_MISSION_TYPE_ALL else (mtype,)
+        self._upload = None
+        for t in types:
+            self.ap.commit_mission(t, ())
+        self._mission_ack((msg.get_srcSystem(), msg.get_srcComponent()), mtype,
+                          M.MAV_MISSION_ACCEPTED)
+
+    def _on_mission_ack(self, msg) -> None:
+        up = self._upload
+        if up is not None and msg.type != M.MAV_MISSION_ACCEPTED:
+            self._upload = None  # the ground station gave up: keep the old mission
+
+    def _on_set_current(self, msg) -> None:
+        result, text = self.ap.set_current(float(msg.seq))
+        if result != R_ACCEPTED:
+            self._reject(text)
+        self._send(self._mission_current())
+
+    # ----------------------------------------------------------------- parameters
+    def _param_value(self, index: int):
+        p = self.ap.params
+        name = p.names[index]
+        return M.MAVLink_param_value_message(name.encode(), float(p[name]),
+                                             M.MAV_PARAM_TYPE_REAL32, len(p.names), index)
+
+    def _on_param_list(self, msg) -> None:
+        for i in range(len(self.ap.params.names)):
+            self._send(self._param_value(i))
+
+    def _on_param_read(self, msg) -> None:
+        names = self.ap.params.names
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
+        if msg.param_index >= 0:
+            if msg.param_index >= len(names):
+                self._reject(f"PARAM_REQUEST_READ index {msg.param_index} >= {len(names)}")
+                return
+            self._send(self._param_value(msg.param_index))
+        elif name in names:
+            self._send(self._param_value(names.index(name)))
+        else:
+            self._reject(f"no parameter {name!r}")
+
+    def _on_param_set(self, msg) -> None:
+        names = self.ap.params.names
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
+        if name not in names:
+            self._reject(f"PARAM_SET: no parameter {name!r}")
+            return
+        err = self.ap.params.set(name, float(msg.param_value))
+        self._send(self._param_value(names.index(name)))
+        if err is not None:
+            self._reject(err)
+
+    # ----------------------------------------------------------------- GUIDED setpoints
+    def _on_target_global(self, msg) -> None:
+        relative = GLOBAL_INT_FRAMES.get(msg.coordinate_frame)
+        if relative is None:
+            self._reject(f"position target frame {msg.coordinate_frame} unsupported")
+            return
+        mask = msg.type_mask
+        x = y = alt = math.nan
+        if not mask & 0b11:
+            if not (abs(msg.lat_int) <= 900_000_000 and abs(msg.lon_int) <= 1_800_000_000):
+                self._reject(f"position target {msg.lat_int}, {msg.lon_int} degE7 out of range")
+                return
+            e, n, _ = geodetic_to_enu(self.origin, msg.lat_int * 1e-7, msg.lon_int * 1e-7)
+            x, y = float(e), float(n)
+        if not mask & 0b100:
+            alt = msg.alt if relative else msg.alt - self.origin.alt_m
+        self._set_target(msg, x, y, alt)
+
+    def _on_target_local(self, msg) -> None:
+        frame = msg.coordinate_frame
+        if frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED):
+            self._reject(f"position target frame {frame} unsupported (1 or 7)")
+            return
+        mask = msg.type_mask
+        x = y = alt = math.nan
+        if not mask & 0b11:
+            x, y = msg.y, msg.x
+            if frame == M.MAV_FRAME_LOCAL_OFFSET_NED:
+                nav = self.vehicle.nav()
+                x, y = x + nav.x, y + nav.y
+        if not mask & 0b100:
+            alt = -msg.z
+        self._set_target(msg, x, y, alt)
+
+    def _set_target(self, msg, x: float, y: float, alt: float) -> None:
+        mask = msg.type_mask
+        for f in _used_fields(msg, mask):
+            value = getattr(msg, f)
+            if not math.isfinite(value) or abs(value) > 1e7:
+                self._reject(f"position target {f} = {value} (finite, |value| <= 1e7)")
+                return
+        vx = vy = math.nan
+        if not mask & 0b11000:
+            vx, vy = msg.vy, msg.vx
+        if math.isnan(x) and math.isnan(vx):
+            self._reject(f"position target type_mask {mask:#x} ignores position and velocity")
+            return
+        err = self.ap.set_guided_target(GuidedTarget(x=x, y=y, alt=alt, vx=vx, vy=vy,
+                                                     t_sim=self._t, t_wall=time.monotonic()))
+        if err is not None:
+            self._reject(err)
+        elif not math.isnan(alt):
+            self.ap.alt_cmd = alt
+
+    # ----------------------------------------------------------------- misc
+    def _on_ftp(self, msg) -> None:
+        payload = bytes(msg.payload)
+        seq = payload[0] | (payload[1] << 8)
+        session, opcode = payload[2], payload[3]
+        err = FTP_ERR_FILE_NOT_FOUND if opcode == FTP_OPEN_FILE_RO else FTP_ERR_UNKNOWN_COMMAND
+        reply = struct.pack("<HBBBBBBI", (seq + 1) & 0xFFFF, session, FTP_OP_NAK, 1, opcode,
+                            0, 0, 0) + bytes([err])
+        reply = reply + bytes(251 - len(reply))
+        self._send(M.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(),
+                                                            msg.get_srcComponent(),
+                                                            list(reply)))
+
+    def _on_timesync(self, msg) -> None:
+        if msg.tc1 == 0:
+            self._send(M.MAVLink_timesync_message(int(self._t * 1e9), msg.ts1))
+
+
+def _used_fields(msg, mask: int) -> list[str]:
+    """Float fields of a setpoint that its type_mask does not ignore."""
+    names = []
+    if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+        if not mask & 0b11:
+            names += ["x", "y"]
+        if not mask & 0b100:
+            names.append("z")
+    elif not mask & 0b100:
+        names.append("alt")
+    if not mask & 0b11000:
+        names += ["vx", "vy"]
+    return names
+
+
+def _cm(v: float) -> int:
+    """m/s → cm/s clipped to int16."""
+    return max(-32767, min(32767, int(round(v * 100))))

@@ -1,0 +1,391 @@
+"""World stage: N simulated vehicles on one sim clock, in real time or accelerated lockstep.
+
+Python API (what a harness uses)::
+
+    from salvo.scenario import load_scenario
+    from sim.world import World, WindSpec
+
+    world = World.from_scenario(load_scenario("scenarios/paper_strike.toml"), seed=1,
+                                speedup=50.0, hold=True, base_port=14550)
+    world.start()                      # background thread; or world.run_for(sim_seconds)
+    world.connection_strings()         # per vehicle: id, sysid, pymavlink and MAVSDK URLs
+    world.sim_time                     # [s] since spawn; UTC = world.epoch_utc_s + sim_time
+    log = world.truth_log(0)           # TruthLog: t, x, y, heading, speed, ... arrays
+    world.stop()                       # joins the thread, closes sockets and tlogs
+
+Vehicles spawn airborne at the scenario start poses at the start speed, disarmed, in LOITER
+(circling tangent to the start pose). With `hold=True` each stays frozen at its start pose,
+flying, until its mission releases it (NAV_DELAY expiry or MISSION_START); the physics step
+is split at a NAV_DELAY release so the release happens at that exact sim instant. On release
+every random generator is reseeded from (seed, vehicle index) and the navigation filter is
+re-initialised on the frozen pose, so what a vehicle flies after release depends only on the
+seed, its mission and the release instant: not on wall-clock jitter or how long it was held.
+
+`speedup` K: sim time runs K times wall time; `speedup=math.inf` (or 0) runs as fast as
+possible. Every MAVLink timestamp and the NAV_DELAY UTC clock follow sim time; the mission
+protocol's timeouts and the GUIDED setpoint timeout stay wall clock for outside clients.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import threading
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from salvo.errors import SalvoError
+from salvo.scenario import Aircraft, Scenario
+from sim.autopilot import Autopilot
+from sim.estimator import NavEstimator, NavState
+from sim.link import VehicleLink
+from sim.vehicle import Compass, Gps, Unicycle, Wind, WindSpec
+
+__all__ = ["SimError", "SimVehicle", "TruthLog", "WindSpec", "World"]
+
+#: How often the loop polls sockets while stepping flat out [s, wall].
+POLL_INTERVAL_S = 0.001
+#: Real-time mode drops sim time rather than bursting when it falls this far behind [s].
+MAX_LAG_S = 0.5
+TRUTH_FIELDS = ("t", "x", "y", "heading", "heading_rate", "speed", "ground_speed", "alt")
+
+
+class SimError(SalvoError):
+    """Bad simulator option (value and limit in the message)."""
+
+
+@dataclass(frozen=True)
+class TruthLog:
+    """Truth history of one vehicle: sim time [s], ENU x, y [m], heading [rad, math],
+    heading rate [rad/s], airspeed `speed` and `ground_speed` [m/s], altitude [m above home].
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    heading_rate: np.ndarray
+    speed: np.ndarray
+    ground_speed: np.ndarray
+    alt: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Disturbance and sensor options shared by all vehicles (SI units)."""
+
+    seed: int = 0
+    hold: bool = False
+    wind: WindSpec = WindSpec()
+    gps_noise_m: float = 0.5
+    gps_vel_noise_m_s: float = 0.1
+    gps_latency_s: float = 0.1
+    gps_rate_hz: float = 5.0
+    heading_noise_rad: float = 0.01
+
+
+class SimVehicle:
+    """One aircraft: truth (`body`), sensors, navigation filter and autopilot on a sim clock."""
+
+    def __init__(self, index: int, aircraft: Aircraft, scenario: Scenario, *, sysid: int,
+                 options: SimOptions, epoch_utc_s: float):
+        self.index = index
+        self.ident = aircraft.id
+        self.sysid = sysid
+        self.scenario = scenario
+        self.options = options
+        o = options
+        x, y = aircraft.start_m
+        self.start = (x, y, aircraft.start_heading_rad)
+        self.body = Unicycle(scenario.limits, x=x, y=y, heading=aircraft.start_heading_rad,
+                             speed=aircraft.start_speed_m_s, altitude=aircraft.altitude_m)
+        rw, rg, rc = self._generators(0)
+        self.wind = Wind(o.wind, rw)
+        self.gps = Gps(noise_m=o.gps_noise_m, vel_noise_m_s=o.gps_vel_noise_m_s,
+                       latency_s=o.gps_latency_s, rng=rg)
+        self.compass = Compass(noise_rad=o.heading_noise_rad, rng=rc)
+        self.estimator = NavEstimator(gps_noise_m=o.gps_noise_m,
+                                      gps_vel_noise_m_s=o.gps_vel_noise_m_s,
+                                      heading_noise_rad=o.heading_noise_rad,
+                                      latency_s=o.gps_latency_s)
+        self.autopilot = Autopilot(limits=scenario.limits, origin=scenario.origin, sysid=sysid,
+                                   home=(x, y), altitude_m=aircraft.altitude_m,
+                                   cruise_m_s=aircraft.start_speed_m_s, hold=o.hold,
+                                   epoch_utc_s=epoch_utc_s)
+        self.t = 0.0
+        self.gps_period = 1.0 / o.gps_rate_hz
+        self._next_gps = 0.0
+        self.last_fix = None
+        self._release_seen = False
+        self._nav: NavState | None = None
+        self._truth: list[tuple] = []
+        self._log()
+
+    def _generators(self, phase: int) -> list[np.random.Generator]:
+        seq = np.random.SeedSequence([self.options.seed, self.index, phase])
+        return [np.random.default_rng(s) for s in seq.spawn(3)]
+
+    def nav(self) -> NavState:
+        """What guidance and telemetry see: the filter, or the frozen pose while held."""
+        nav = self._nav
+        if nav is None:
+            if self.autopilot.held:
+                x, y, th, _, v, _ = self.body.state
+                nav = NavState(x=x, y=y, heading=th, vx=v * math.cos(th), vy=v * math.sin(th),
+                               wind_e=0.0, wind_n=0.0)
+            else:
+                nav = self.estimator.nav()
+            self._nav = nav
+        return nav
+
+    def advance(self, t1: float) -> None:
+        """Step to sim time t1 [s], splitting at a pending NAV_DELAY release."""
+        while self.t < t1 - 1e-12:
+            te = self.autopilot.next_event_time()
+            tm = te if self.t + 1e-9 < te < t1 else t1
+            self._segment(tm - self.t)
+
+    def _segment(self, dt: float) -> None:
+        ap, body, est = self.autopilot, self.body, self.estimator
+        t = self.t
+        held = ap.held
+        x, y, th, om0, v0, _ = body.state
+        gvx, gvy = (0.0, 0.0) if held else body.ground_velocity
+        self.gps.record(t, x, y, gvx, gvy)
+        if t >= self._next_gps - 1e-9:
+            self.last_fix = self.gps.sample(t)
+            est.fuse(self.last_fix, self.compass.measure(th))
+            self._next_gps += self.gps_period
+        ap.estimator_ok = est.converged
+        self._nav = None
+        gamma, accel = ap.step(t, dt, self.nav(), v0, om0)
+        if ap.released_at is not None and not self._release_seen:
+            self._on_release(t)
+        if ap.held:
+            body.freeze()
+            est.propagate(dt, 0.0, 0.0)
+        else:
+            body.alt_cmd = ap.alt_cmd
+            body.step(dt, gamma, accel, self.wind.step(dt))
+            _, _, _, om1, v1, _ = body.state
+            est.propagate(dt, 0.5 * (om0 + om1), 0.5 * (v0 + v1))
+        self.t = t + dt
+        self._nav = None
+        self._log()
+
+    def _on_release(self, t: float) -> None:
+        """Reseed the disturbances and pin the filter on the frozen pose at release time t."""
+        self._release_seen = True
+        rw, rg, rc = self._generators(1)
+        self.wind.reset(rw)
+        self.gps.reset(rg)
+        self.compass.rng = rc
+        x, y, th, _, v, _ = self.body.state
+        o = self.options
+        self.estimator.reset(x=x, y=y, heading=th, pos_sigma_m=max(o.gps_noise_m, 0.05),
+                             heading_sigma_rad=max(o.heading_noise_rad, 0.005),
+                             wind_sigma_m_s=2.0, converged=True)
+        self.estimator.airspeed = v
+        self._next_gps = t + self.gps_period
+
+    def _log(self) -> None:
+        x, y, th, om, v, h = self.body.state
+        gvx, gvy = self.body.ground_velocity
+        self._truth.append((self.t, x, y, th, om, v, math.hypot(gvx, gvy), h))
+
+    def truth_rows(self) -> list[tuple]:
+        """Copy of the truth history rows (columns TRUTH_FIELDS)."""
+        return list(self._truth)
+
+    def truth_log(self) -> TruthLog:
+        """Copy of the truth history as arrays."""
+        rows = np.array(self.truth_rows(), dtype=float).reshape(-1, len(TRUTH_FIELDS))
+        return TruthLog(*(rows[:, k].copy() for k in range(len(TRUTH_FIELDS))))
+
+
+class World:
+    """N vehicles and their MAVLink links on one sim clock (see module docstring)."""
+
+    def __init__(self, vehicles: list[SimVehicle], links: list[VehicleLink], *,
+                 speedup: float, physics_hz: float, epoch_utc_s: float):
+        if not vehicles:
+            raise SimError("no vehicles to simulate")
+        self.vehicles = vehicles
+        self.links = links
+        self.speedup = math.inf if speedup == 0 else speedup
+        self.dt = 1.0 / physics_hz
+        self.epoch_utc_s = epoch_utc_s
+        self.steps = 0
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._socks = [s for link in links for s in link.sockets()]
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, *, seed: int = 0, speedup: float = 1.0,
+                      hold: bool = False, wind: WindSpec | None = None,
+                      gps_noise_m: float = 0.5, gps_latency_s: float = 0.1,
+                      gps_rate_hz: float = 5.0, heading_noise_rad: float = 0.01,
+                      vehicles: int | None = None, base_port: int = 14550,
+                      listen: bool = False, physics_hz: float = 50.0,
+                      telemetry: bool = True, tlog_dir: str | Path | None = None,
+                      epoch_utc_s: float | None = None) -> World:
+        """Vehicles at the scenario start poses (or `vehicles` copies of them, cycling).
+
+        Vehicle i gets sysid i+1 and UDP port base_port+i: it sends there (a ground station
+        listens with udpin) or, with `listen`, binds it. `telemetry=False` opens no sockets.
+        `epoch_utc_s` is the UTC time [s] of sim time 0 (default: now, whole seconds).
+        """
+        _check("speedup", speedup, 0.0, math.inf)
+        _check("physics_hz", physics_hz, 50.0, 2000.0)
+        _check("gps_rate_hz", gps_rate_hz, 1.0, physics_hz)
+        _check("gps_noise_m", gps_noise_m, 0.0, 100.0)
+        _check("gps_latency_s", gps_latency_s, 0.0, 1.0)
+        _check("heading_noise_rad", heading_noise_rad, 0.0, 1.0)
+        n = len(scenario.aircraft) if vehicles is None else vehicles
+        _check("vehicles", n, 1, 250)
+        if telemetry:
+            _check("base_port", base_port, 1024, 65535 - n + 1)
+        epoch = float(math.floor(time.time())) if epoch_utc_s is None else float(epoch_utc_s)
+        opts = SimOptions(seed=seed, hold=hold, wind=wind or WindSpec(), gps_noise_m=gps_noise_m,
+                          gps_latency_s=gps_latency_s, gps_rate_hz=gps_rate_hz,
+                          heading_noise_rad=heading_noise_rad)
+        sims = []
+        for i in range(n):
+            ac = scenario.aircraft[i % len(scenario.aircraft)]
+            if i >= len(scenario.aircraft):
+                ac = replace(ac, id=f"{ac.id}-{i + 1}")
+            sims.append(SimVehicle(i, ac, scenario, sysid=i + 1, options=opts,
+                                   epoch_utc_s=epoch))
+        links = []
+        if telemetry:
+            tdir = Path(tlog_dir) if tlog_dir is not None else None
+            if tdir is not None:
+                tdir.mkdir(parents=True, exist_ok=True)
+            for i, sv in enumerate(sims):
+                tlog = tdir / f"{sv.ident}.tlog" if tdir is not None else None
+                links.append(VehicleLink(sv, port=base_port + i, listen=listen,
+                                         tlog_path=tlog, epoch_utc_s=epoch))
+        return cls(sims, links, speedup=speedup, physics_hz=physics_hz, epoch_utc_s=epoch)
+
+    # ----------------------------------------------------------------- clock
+    @property
+    def sim_time(self) -> float:
+        """Sim time [s] since spawn."""
+        return self.vehicles[0].t
+
+    def step(self) -> None:
+        """One physics tick for every vehicle, then telemetry due at the new time."""
+        t1 = (self.steps + 1) * self.dt
+        for v in self.vehicles:
+            v.advance(t1)
+        self.steps += 1
+        for link in self.links:
+            link.tick(t1)
+
+    def poll(self, timeout_s: float = 0.0) -> None:
+        """Handle every datagram waiting on the vehicles' sockets (wait up to timeout_s)."""
+        if not self._socks:
+            if timeout_s > 0:
+                time.sleep(timeout_s)
+            return
+        ready, _, _ = select.select(self._socks, [], [], timeout_s)
+        if ready:
+            for link in self.links:
+                link.poll()
+
+    def run_for(self, sim_seconds: float) -> None:
+        """Advance sim_seconds of sim time in this thread at the world's speedup."""
+        self._run(self.sim_time + sim_seconds)
+
+    def run(self, *, duration_s: float | None = None) -> None:
+        """Run in this thread until `request_stop()` (or for duration_s sim seconds)."""
+        self._run(math.inf if duration_s is None else self.sim_time + duration_s)
+
+    def request_stop(self) -> None:
+        """Ask the running loop to return (safe from signal handlers and other threads)."""
+        self._stop.set()
+
+    def _run(self, t_end: float) -> None:
+        wall0, sim0 = time.perf_counter(), self.sim_time
+        last_poll = wall0
+        while not self._stop.is_set() and self.sim_time < t_end - 1e-9:
+            now = time.perf_counter()
+            if math.isinf(self.speedup):
+                self.step()
+                if now - last_poll >= POLL_INTERVAL_S:
+                    self.poll()
+                    last_poll = now
+                continue
+            target = sim0 + (now - wall0) * self.speedup
+            if target - self.sim_time > MAX_LAG_S * self.speedup + self.dt:
+                wall0, sim0 = now, self.sim_time
+                target = sim0
+            if self.sim_time + self.dt <= target + 1e-12:
+                self.step()
+                if now - last_poll >= POLL_INTERVAL_S:
+                    self.poll()
+                    last_poll = now
+            else:
+                wait = (self.sim_time + self.dt - target) / self.speedup
+                self.poll(min(wait, 0.05))
+                last_poll = time.perf_counter()
+
+    def start(self) -> None:
+        """Run in a background thread until `stop()`."""
+        if self._thread is not None:
+            raise SimError("world already started")
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, args=(math.inf,), name="salvo-sim",
+                                        daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the loop, close sockets and tlogs."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        for link in self.links:
+            link.close()
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # ----------------------------------------------------------------- outputs
+    def vehicle(self, key: int | str) -> SimVehicle:
+        """A vehicle by index or aircraft id."""
+        if isinstance(key, int):
+            return self.vehicles[key]
+        for v in self.vehicles:
+            if v.ident == key:
+                return v
+        raise SimError(f"no vehicle {key!r} (have {', '.join(v.ident for v in self.vehicles)})")
+
+    def truth_log(self, key: int | str) -> TruthLog:
+        """Truth history of one vehicle (index or id)."""
+        return self.vehicle(key).truth_log()
+
+    def connection_strings(self) -> list[tuple[str, int, str, str]]:
+        """Per vehicle: (id, sysid, pymavlink/MAVProxy URL, MAVSDK URL)."""
+        return [(link.vehicle.ident, link.vehicle.sysid, link.pymavlink_url, link.mavsdk_url)
+                for link in self.links]
+
+    def write_truth_csv(self, path: str | Path) -> None:
+        """All vehicles' truth in one CSV: id, sysid and the TruthLog columns."""
+        with open(path, "w", encoding="utf-8") as f:
+            f.write("id,sysid," + ",".join(TRUTH_FIELDS) + "\n")
+            for v in self.vehicles:
+                for row in v.truth_rows():
+                    f.write(f"{v.ident},{v.sysid}," + ",".join(f"{c:.6f}" for c in row) + "\n")
+
+
+def _check(name: str, value: float, lo: float, hi: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or math.isnan(value) \
+            or not lo <= value <= hi:
+        raise SimError(f"{name} {value!r} outside [{lo:g}, {hi:g}]")
