@@ -139,7 +139,7 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
             end = release + float(plan_doc["arrival_time_s"]) + config.margin_s
             _watch(world, end, release, plan_doc, recorded, scenario, progress,
                    config.timeout_s)
-            tracks = _tracks(recorded, world, release, scenario, plan_doc)
+            tracks = _tracks(recorded, world, release, end, scenario)
     finally:
         world.stop()
     verdict = judge(plan_doc, tracks, list(scenario.footprints), limits=config.limits,
@@ -184,11 +184,13 @@ def _watch(world, end_sim_s, release, plan_doc, recorded, scenario, progress, ti
         time.sleep(0.05)
 
 
-def _tracks(recorded, world, release, scenario: Scenario, plan_doc) -> dict[str, Track]:
-    """Telemetry (GLOBAL_POSITION_INT) and truth, seconds from release, local ENU metres."""
+def _tracks(recorded, world, release, end, scenario: Scenario) -> dict[str, Track]:
+    """Telemetry (GLOBAL_POSITION_INT) and truth up to sim time `end`, seconds from release,
+    local ENU metres (the simulator keeps running while they are read)."""
     tracks = {}
     for idx, a in enumerate(scenario.aircraft):
-        pos = sorted(recorded.get(a.id, []), key=lambda p: p.time_boot_s)
+        pos = sorted((p for p in recorded.get(a.id, []) if p.time_boot_s <= end),
+                     key=lambda p: p.time_boot_s)
         if not pos:
             continue
         t = np.array([p.time_boot_s for p in pos]) - release
@@ -197,7 +199,8 @@ def _tracks(recorded, world, release, scenario: Scenario, plan_doc) -> dict[str,
         e, nn, _ = geodetic_to_enu(scenario.origin, lat, lon)
         course = np.arctan2([p.vn_m_s for p in pos], [p.ve_m_s for p in pos])
         truth = world.truth_log(idx)
+        keep = np.asarray(truth.t) <= end
         tracks[a.id] = Track(a.id, t, np.asarray(e), np.asarray(nn), np.unwrap(course),
-                             np.asarray(truth.t) - release,
-                             np.column_stack([truth.x, truth.y]))
+                             np.asarray(truth.t)[keep] - release,
+                             np.column_stack([truth.x, truth.y])[keep])
     return tracks

@@ -15,13 +15,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.corridor import Corridor
+from planner.corridor import Corridor, corridor_from_triangles
 from planner.dubins import Seed
+from planner.mesh import Mesh
 from planner.schedule import Orbit
 from salvo.scenario import Aircraft, Limits
 
 #: default clearance kept from walls and vertices at the collocation points [m]
 WALL_MARGIN_M = 0.3
+#: integration step of the seed tracker [s]
+TRACK_DT_S = 0.1
 #: largest margin as a fraction of a triangle's height (slivers keep some room to fly)
 MAX_MARGIN_FRACTION = 0.2
 
@@ -35,6 +38,21 @@ class State:
     heading_rad: float
     heading_rate_rad_s: float
     speed_m_s: float
+
+
+@dataclass(frozen=True, eq=False)
+class Guess:
+    """Initial guess: a sampled path (N,) — t_s [s], x_m, y_m [m], heading_rad (unwrapped),
+    heading_rate_rad_s, speed_m_s — and breaks_s (K+1,), the time it enters each phase."""
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    heading_rad: np.ndarray
+    heading_rate_rad_s: np.ndarray
+    speed_m_s: np.ndarray
+    breaks_s: np.ndarray
+    source: str  # "seed" (the Dubins seed at v_max) or "tracked" (seed tracked under limits)
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,10 +76,8 @@ class TransitProblem:
     limits: Limits
     alpha_lo: np.ndarray
     alpha_hi: np.ndarray
-    guess: Seed
-    guess_breaks_m: np.ndarray
-    guess_heading_offset_rad: float
-    guess_speed_m_s: float
+    guess: Guess
+    corridor: Corridor
 
     @property
     def phases(self) -> int:
@@ -83,6 +99,38 @@ class OrbitProblem:
     limits: Limits
 
 
+@dataclass(frozen=True)
+class CartesianSpace:
+    """The comparison formulation's free space (bench/ocp_compare.py): convex keep-out pieces,
+    each a tuple of half-planes (nx, ny, b) with the piece = {p : n·p ≤ b}, and the domain box
+    (xmin, ymin, xmax, ymax) [m]."""
+
+    obstacles: tuple[tuple[tuple[float, float, float], ...], ...]
+    box_m: tuple[float, float, float, float]
+
+
+def cartesian_space(scenario, corridor: Corridor, *, near_m: float) -> CartesianSpace:
+    """Keep-outs (and the target) within `near_m` of the corridor, split into triangles."""
+    import shapely
+
+    zone = corridor.polygon.buffer(near_m)
+    pieces = []
+    for poly in (*scenario.keepouts, scenario.target):
+        if not poly.intersects(zone):
+            continue
+        for tri in shapely.get_parts(shapely.constrained_delaunay_triangles(poly)):
+            pts = np.asarray(tri.exterior.coords)[:3]
+            if (pts[1, 0] - pts[0, 0]) * (pts[2, 1] - pts[0, 1]) \
+                    - (pts[1, 1] - pts[0, 1]) * (pts[2, 0] - pts[0, 0]) < 0:
+                pts = pts[::-1]
+            planes = []
+            for a, b in zip(pts, np.roll(pts, -1, axis=0), strict=True):
+                n = np.array([b[1] - a[1], a[0] - b[0]]) / np.hypot(*(b - a))
+                planes.append((float(n[0]), float(n[1]), float(n @ a)))
+            pieces.append(tuple(planes))
+    return CartesianSpace(tuple(pieces), tuple(float(v) for v in scenario.domain.bounds))
+
+
 def to_barycentric(tri_m: np.ndarray, p_m) -> np.ndarray:
     """Weights (..., 3) of points p (..., 2) [m] in triangle tri (3, 2) [m]."""
     e = np.column_stack([tri_m[0] - tri_m[2], tri_m[1] - tri_m[2]])
@@ -98,37 +146,144 @@ def to_cartesian(tri_m: np.ndarray, alpha) -> np.ndarray:
 
 def heights_m(tri_m: np.ndarray) -> np.ndarray:
     """(3,) distance from each vertex to its opposite edge [m]."""
-    area2 = abs(np.cross(tri_m[1] - tri_m[0], tri_m[2] - tri_m[0]))
+    (ux, uy), (wx, wy) = tri_m[1] - tri_m[0], tri_m[2] - tri_m[0]
+    area2 = abs(ux * wy - uy * wx)
     edges = np.linalg.norm(tri_m[[2, 0, 1]] - tri_m[[1, 2, 0]], axis=1)
     return area2 / edges
 
 
 def transit_problem(aircraft: Aircraft, corridor: Corridor, seed: Seed, limits: Limits, *,
+                    mesh: Mesh | None = None,
                     wall_margin_m: float = WALL_MARGIN_M) -> TransitProblem:
-    """The transit OCP of one aircraft: its corridor, its seed as the guess, v_max as the
-    guess speed. Raises ValueError when the corridor does not end on the aircraft's edge."""
+    """The transit OCP of one aircraft. With `mesh`, the seed is first tracked under the real
+    limits (planner.ocp.flyable): when that flyable path stays in free space, its triangles
+    become the phases and it is the guess; otherwise the heuristic corridor with the seed at
+    v_max. Raises ValueError when the corridor does not end on the aircraft's edge."""
+    start = State(*aircraft.start_m, aircraft.start_heading_rad, 0.0, aircraft.start_speed_m_s)
+    path = _seed_path(seed, aircraft, limits)
+    if mesh is not None:
+        tracked = track(seed, start, limits, mesh, corridor)
+        if tracked is not None and tracked[1][-1] == corridor.triangles[-1]:
+            path = tracked[0]
+            corridor = corridor_from_triangles(mesh, aircraft.id, tracked[1])
     tris = np.asarray(corridor.coords_m, dtype=float)
     opposite = np.asarray(corridor.opposite, dtype=np.int64).reshape(-1, 2)
     arrival = _arrival_vertex(tris[-1], aircraft.edge_m)
     if arrival < 0:
         raise ValueError(f"{aircraft.id}: the corridor's last triangle has no edge on target "
                          f"edge {aircraft.target_edge}")
-    start = State(*aircraft.start_m, aircraft.start_heading_rad, 0.0, aircraft.start_speed_m_s)
     lo, hi = _alpha_bounds(tris, opposite, arrival, wall_margin_m)
     lam0 = to_barycentric(tris[0], aircraft.start_m)
     lo[0] = np.minimum(lo[0], np.maximum(lam0 / 2, 0.0))
     hi[0] = np.maximum(hi[0], np.minimum((1 + lam0) / 2, 1.0))
-    poses, s = seed.sample()
-    offset = 2 * math.pi * round((aircraft.start_heading_rad - poses[0, 2]) / (2 * math.pi))
-    end_heading = poses[-1, 2] + offset
     final = aircraft.final_heading_rad + 2 * math.pi * round(
-        (end_heading - aircraft.final_heading_rad) / (2 * math.pi))
+        (path.heading_rad[-1] - aircraft.final_heading_rad) / (2 * math.pi))
+    guess = Guess(*(getattr(path, f) for f in _PATH_FIELDS),
+                  breaks_s=_phase_breaks(tris, opposite, path), source=path.source)
     return TransitProblem(
         aircraft_id=aircraft.id, triangles_m=tris, portal_opposite=opposite,
         arrival_vertex=arrival, start=start, final_heading_rad=final, limits=limits,
-        alpha_lo=lo, alpha_hi=hi, guess=seed, guess_breaks_m=_phase_breaks(tris, opposite,
-                                                                          poses[:, :2], s),
-        guess_heading_offset_rad=offset, guess_speed_m_s=limits.v_max_m_s)
+        alpha_lo=lo, alpha_hi=hi, guess=guess, corridor=corridor)
+
+
+_PATH_FIELDS = ("t_s", "x_m", "y_m", "heading_rad", "heading_rate_rad_s", "speed_m_s")
+
+
+def _seed_path(seed: Seed, aircraft: Aircraft, limits: Limits) -> Guess:
+    """The Dubins seed flown at v_max, heading unwrapped from the start heading (no breaks)."""
+    poses, s = seed.sample()
+    offset = 2 * math.pi * round((aircraft.start_heading_rad - poses[0, 2]) / (2 * math.pi))
+    v = limits.v_max_m_s
+    rate = np.clip(v * seed.curvature_at(s), -limits.heading_rate_max_rad_s,
+                   limits.heading_rate_max_rad_s)
+    return Guess(s / v, poses[:, 0], poses[:, 1], poses[:, 2] + offset, rate,
+                 np.full(len(s), v), np.zeros(0), "seed")
+
+
+def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corridor, *,
+          dt_s: float = TRACK_DT_S, preview_s: float = 1.5) -> tuple[Guess, list[int]] | None:
+    """Fly the seed under the real limits (θ̇, γ, a, v) from `start`.
+
+    The Dubins seed turns instantly; a flyable path starting with θ̇ = 0 swings wider, often
+    through triangles the seed never touches. Path following: the seed's curvature as
+    feed-forward, plus a heading error (towards the seed, cross-track / R) closed along the
+    γ_max braking curve; slow (v_min) where the seed turns within `preview_s`.
+
+    Tracking stops once the path has settled back on the seed inside the heuristic corridor;
+    from there on the seed (at v_max) and the corridor's remaining triangles are kept. Returns
+    the spliced path (no breaks) and its triangle chain (mesh walk: the triangles in the order
+    crossed, a triangle re-entered is a new phase), or None when the tracked part leaves the
+    free space."""
+    poses, s = seed.sample(0.25)
+    kappa = seed.curvature_at(s)
+    lim = limits
+    look = lim.min_turn_radius_m
+    x, y, th, om, v = (start.x_m, start.y_m, start.heading_rad, start.heading_rate_rad_s,
+                       start.speed_m_s)
+    offset = 2 * math.pi * round((th - poses[0, 2]) / (2 * math.pi))
+    tri = mesh.locate((x, y), th)
+    if tri < 0:
+        return None
+    chain, rows, i = [tri], [(0.0, x, y, th, om, v)], 0
+    position = {int(t): k for k, t in enumerate(corridor.triangles)}
+    for step in range(1, int((3 * seed.time_s + 30.0) / dt_s)):
+        win = poses[i:i + 400, :2]
+        i += int(np.argmin((win[:, 0] - x) ** 2 + (win[:, 1] - y) ** 2))
+        if i >= len(s) - 1:
+            break
+        ahead = min(int(np.searchsorted(s, s[i] + v * preview_s)), len(s) - 1)
+        h_ref = poses[i, 2] + offset
+        cross = -math.sin(h_ref) * (poses[i, 0] - x) + math.cos(h_ref) * (poses[i, 1] - y)
+        err = h_ref + math.atan(cross / look) - th
+        # braking curve: the turn rate from which the heading error closes under γ_max
+        brake = math.copysign(math.sqrt(lim.gamma_max_rad_s2 * abs(err)), err)
+        om_d = float(np.clip(v * kappa[i] + brake, -lim.heading_rate_max_rad_s,
+                             lim.heading_rate_max_rad_s))
+        g = float(np.clip((om_d - om) / 0.2, -lim.gamma_max_rad_s2, lim.gamma_max_rad_s2))
+        turning = np.abs(kappa[i:ahead + 1]).max(initial=0.0) > 0 or abs(err) > 0.2
+        v_d = lim.v_min_m_s if turning else lim.v_max_m_s
+        a = float(np.clip((v_d - v) / 1.0, -lim.accel_max_m_s2, lim.accel_max_m_s2))
+        om = float(np.clip(om + g * dt_s, -lim.heading_rate_max_rad_s,
+                           lim.heading_rate_max_rad_s))
+        v = float(np.clip(v + a * dt_s, lim.v_min_m_s, lim.v_max_m_s))
+        th += om * dt_s
+        x += v * math.cos(th) * dt_s
+        y += v * math.sin(th) * dt_s
+        rows.append((step * dt_s, x, y, th, om, v))
+        tri = _walk(mesh, tri, (x, y))
+        if tri < 0:
+            return None
+        if tri != chain[-1]:
+            chain.append(tri)
+        settled = abs(cross) < 0.3 and abs(err) < 0.05 and abs(om - v * kappa[i]) < 0.02
+        if settled and step * dt_s > 1.0 and tri in position:
+            rest = s >= s[i]
+            t_rest = step * dt_s + (s[rest] - s[i]) / lim.v_max_m_s
+            tail = np.column_stack([t_rest, poses[rest, :2], poses[rest, 2] + offset,
+                                    lim.v_max_m_s * kappa[rest],
+                                    np.full(rest.sum(), lim.v_max_m_s)])
+            arr = np.vstack([np.array(rows), tail[1:]])
+            chain = chain[:-1] + [int(t) for t in corridor.triangles[position[tri]:]]
+            return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), chain
+    arr = np.array(rows)
+    return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), chain
+
+
+def _walk(mesh: Mesh, tri: int, p) -> int:
+    """Triangle holding p reached by walking from `tri` across edges (−1: left the mesh)."""
+    for _ in range(len(mesh.triangles)):
+        a, b, c = mesh.coords[tri]
+        det = (a[0] - c[0]) * (b[1] - c[1]) - (b[0] - c[0]) * (a[1] - c[1])
+        l0 = ((b[1] - c[1]) * (p[0] - c[0]) - (b[0] - c[0]) * (p[1] - c[1])) / det
+        l1 = ((a[0] - c[0]) * (p[1] - c[1]) - (a[1] - c[1]) * (p[0] - c[0])) / det
+        lam = (l0, l1, 1.0 - l0 - l1)
+        k = int(np.argmin(lam))
+        if lam[k] >= -1e-12:
+            return tri
+        tri = int(mesh.neighbors[tri, k])
+        if tri < 0:
+            return -1
+    return -1
 
 
 def orbit_problem(aircraft: Aircraft, orbit: Orbit, limits: Limits) -> OrbitProblem:
@@ -174,13 +329,13 @@ def _alpha_bounds(tris: np.ndarray, opposite: np.ndarray, arrival: int,
     return lo, hi
 
 
-def _phase_breaks(tris: np.ndarray, opposite: np.ndarray, xy: np.ndarray,
-                  s: np.ndarray) -> np.ndarray:
-    """Arc length (K+1,) where the guess path crosses each portal (first crossing after the
-    previous one; equal split of the rest where a crossing is missing)."""
+def _phase_breaks(tris: np.ndarray, opposite: np.ndarray, path: Guess) -> np.ndarray:
+    """Time (K+1,) at which the guess path crosses each portal (first crossing after the
+    previous one; a missing crossing is interpolated)."""
     k_count = len(tris)
+    xy, t = np.column_stack([path.x_m, path.y_m]), path.t_s
     breaks = np.full(k_count + 1, np.nan)
-    breaks[0], breaks[-1] = s[0], s[-1]
+    breaks[0], breaks[-1] = t[0], t[-1]
     j = 0
     for k in range(k_count - 1):
         lam = to_barycentric(tris[k], xy[j:])[:, opposite[k, 0]]
@@ -189,7 +344,7 @@ def _phase_breaks(tris: np.ndarray, opposite: np.ndarray, xy: np.ndarray,
             continue
         i = out[0]
         w = lam[i - 1] / (lam[i - 1] - lam[i])
-        breaks[k + 1] = s[j + i - 1] + w * (s[j + i] - s[j + i - 1])
+        breaks[k + 1] = t[j + i - 1] + w * (t[j + i] - t[j + i - 1])
         j += i - 1
     missing = np.isnan(breaks)
     if missing.any():

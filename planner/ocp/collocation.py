@@ -1,0 +1,519 @@
+"""Transcription: Hermite–Simpson direct collocation of the OCPs into one CasADi NLP (IPOPT).
+
+The only module that knows where each variable lives in the decision vector.
+
+Scheme, per phase k: n_k intervals of equal length h = τ_k / n_k (τ_k the phase duration, a
+variable); states (q0, q1, θ, θ̇, v) at interval ends and midpoints (separated Hermite–Simpson);
+controls (γ, a) constant on each interval (zero-order hold, as an autopilot flies them). Then
+θ̇ and v are linear and θ quadratic on each interval: Simpson's rule integrates them exactly
+and their bounds at the nodes hold everywhere in between — only the position carries a
+discretisation error (checked by planner.ocp.check). Position q is the barycentric pair
+(α0, α1) of the phase's triangle (α2 = 1 − α0 − α1), or Cartesian (x, y) for the comparison
+formulation (bench/ocp_compare.py). The orbit has its own small NLP (see solve_orbit).
+
+One solver is built per `Structure` (phase/node layout, position form) and cached: the
+geometry, the objective weights and every boundary condition are parameters or bounds, so the
+same compiled solver serves every aircraft, objective and continuation step of that layout.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from planner.ocp.problem import (
+    CartesianSpace,
+    OrbitProblem,
+    TransitProblem,
+    to_barycentric,
+    to_cartesian,
+)
+
+NX, NU = 5, 2  # (q0, q1, θ, θ̇, v), (γ, a)
+_PHASE_PARAMS = 10  # P2 (2), E (2×2, row-major), E⁻¹ (2×2, row-major)
+_WEIGHTS = 3  # time weight, γ² weight, a² weight
+_SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+_STATUS = {
+    "Infeasible_Problem_Detected": "infeasible",
+    "Restoration_Failed": "infeasible",
+    "Maximum_Iterations_Exceeded": "max_iterations",
+    "Maximum_WallTime_Exceeded": "time_limit",
+    "Maximum_CpuTime_Exceeded": "time_limit",
+}
+#: default phase interval length in seeded time [s]; keeps the position error ≪ 3 cm
+INTERVAL_S = 1.0
+#: Cartesian keep-out exclusion: log-sum-exp sharpness [1/m]
+SHARPNESS_1_M = 2.0
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What fixes the NLP's sparsity: intervals per phase and the position form.
+
+    position: "barycentric", "cartesian", or "orbit" (a record of solve_orbit's own NLP).
+    obstacles (Cartesian only): convex keep-out pieces, each a tuple of half-planes
+    (nx, ny, b) with the piece = {p : n·p ≤ b}. final_edge (Cartesian only): (x0, y0, x1, y1)
+    of the arrival edge [m]. time_limit_s: IPOPT wall-time limit per solve.
+    """
+
+    intervals: tuple[int, ...]
+    position: str = "barycentric"
+    obstacles: tuple[tuple[tuple[float, float, float], ...], ...] = ()
+    final_edge: tuple[float, float, float, float] | None = None
+    time_limit_s: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Layout:
+    """Indices into the decision vector z and the constraint vector g.
+
+    tau: (K,) phase durations; states[k]: (2n_k+1, NX) per collocation point; controls[k]:
+    (n_k, NU) per interval. alpha2_rows[k]: (2n_k+1,) rows g = α2 (barycentric);
+    total_time_row: the row Σ τ_k; obstacle_rows / edge_rows: the Cartesian exclusions and
+    arrival-edge rows (offset from the edge line, position along it).
+    """
+
+    tau: np.ndarray
+    states: tuple[np.ndarray, ...]
+    controls: tuple[np.ndarray, ...]
+    n_z: int
+    alpha2_rows: tuple[np.ndarray, ...]
+    total_time_row: int
+    obstacle_rows: np.ndarray
+    edge_rows: np.ndarray
+    n_g: int
+    defect_rows: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Collocation:
+    """A solved (or failed) transcription, in physical units.
+
+    Arrays (P,) over every collocation point, phase after phase (a phase's last point and the
+    next phase's first point are both present, at the same time): t_s from the start of this
+    OCP, x_m, y_m, heading_rad, heading_rate_rad_s, speed_m_s, gamma_rad_s2, accel_m_s2 (the
+    control of the interval a point starts or is inside; the last point repeats the last) and
+    phase (0-based). alpha: (P, 3) weights (barycentric form only). tau_s: (K,) phase
+    durations; intervals: per phase. status: "ok", "infeasible", "max_iterations",
+    "time_limit" or "failed"; ipopt_status: IPOPT's own word.
+    """
+
+    structure: Structure
+    status: str
+    ipopt_status: str
+    iterations: int
+    solve_time_s: float
+    objective: float
+    tau_s: np.ndarray
+    t_s: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    heading_rad: np.ndarray
+    heading_rate_rad_s: np.ndarray
+    speed_m_s: np.ndarray
+    gamma_rad_s2: np.ndarray
+    accel_m_s2: np.ndarray
+    phase: np.ndarray
+    alpha: np.ndarray | None
+    z: np.ndarray
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.tau_s.sum())
+
+    @property
+    def interval_starts(self) -> np.ndarray:
+        """(M,) index of each interval's first point (it spans points i, i+1, i+2)."""
+        starts, base = [], 0
+        for n in self.structure.intervals:
+            starts.append(base + 2 * np.arange(n))
+            base += 2 * n + 1
+        return np.concatenate(starts)
+
+
+def intervals_for(problem: TransitProblem, *, interval_s: float = INTERVAL_S) -> tuple[int, ...]:
+    """Intervals per phase from the guess: about one per `interval_s` of guessed flight."""
+    tau = np.diff(problem.guess.breaks_s)
+    return tuple(max(1, math.ceil(t / interval_s - 1e-9)) for t in tau)
+
+
+def solve_transit(problem: TransitProblem, *, transit_time_s: float | None = None,
+                  intervals: tuple[int, ...] | None = None, limits_scale: float = 1.0,
+                  warm: Collocation | None = None, effort_weight: float = 1e-4,
+                  space: CartesianSpace | None = None,
+                  time_limit_s: float | None = None) -> Collocation:
+    """Solve OCP 2. transit_time_s None: minimum time (plus `effort_weight` × normalised
+    ∫ γ² + a² dt, which regularises the singular arcs); else that fixed total time [s] with the
+    normalised control effort as the cost. limits_scale ≥ 1 loosens θ̇, γ, a (continuation).
+    warm: a previous solution to start from (any layout). space: solve the Cartesian
+    comparison form with these keep-outs instead of the barycentric one."""
+    if intervals is None:
+        intervals = warm.structure.intervals if warm is not None else intervals_for(problem)
+    if len(intervals) != problem.phases:
+        raise ValueError(f"{len(intervals)} interval counts for {problem.phases} phases")
+    if space is None:
+        structure = Structure(tuple(intervals), time_limit_s=time_limit_s)
+    else:
+        a, b = problem.triangles_m[-1][[(problem.arrival_vertex + 1) % 3,
+                                        (problem.arrival_vertex + 2) % 3]]
+        structure = Structure(tuple(intervals), "cartesian", obstacles=space.obstacles,
+                              final_edge=(*a, *b), time_limit_s=time_limit_s)
+    solver, layout = _solver(structure)
+    lim = problem.limits
+    gmax, amax = lim.gamma_max_rad_s2 * limits_scale, lim.accel_max_m_s2 * limits_scale
+    if transit_time_s is None:
+        weights = (1.0, effort_weight / gmax ** 2, effort_weight / amax ** 2)
+    else:
+        weights = (0.0, 1.0 / gmax ** 2, 1.0 / amax ** 2)
+    p = np.concatenate([weights, _phase_params(problem, structure)])
+    lbx, ubx = _state_bounds(layout, lim, limits_scale)
+    lbg, ubg = np.zeros(layout.n_g), np.zeros(layout.n_g)
+    _boundary_conditions(problem, structure, layout, lbx, ubx, lbg, ubg, space)
+    if transit_time_s is not None:
+        lbg[layout.total_time_row] = ubg[layout.total_time_row] = transit_time_s
+    else:
+        lbg[layout.total_time_row], ubg[layout.total_time_row] = -np.inf, np.inf
+    if warm is not None:
+        guess = _guess_from_solution(warm, structure)
+    else:
+        guess = _guess_from_path(problem, structure)
+    if transit_time_s is not None:
+        guess = (guess[0] * transit_time_s / guess[0].sum(), *guess[1:])
+    z0 = _pack(problem, structure, layout, *guess)
+    return _run(solver, structure, layout, problem.triangles_m, z0, p, lbx, ubx, lbg, ubg)
+
+
+def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
+                time_limit_s: float | None = None) -> Collocation:
+    """Solve OCP 1: fixed time, back to the start state, min ∫ a² dt, on the circle.
+
+    The path constraint (x − xc)² + (y − yc)² = r² holds by construction: the position is the
+    angle φ travelled along the circle, φ̇ = v / r, so the states are (φ, v) and the control a;
+    then θ = θ0 ± φ, θ̇ = ±v / r, γ = ±a / r. With a constant per interval, v is linear and φ
+    quadratic: Hermite–Simpson integrates the orbit exactly."""
+    n = intervals_per_circle * problem.count
+    solver = _orbit_solver(n, time_limit_s)
+    lim, s, r = problem.limits, problem.start, problem.radius_m
+    m = 2 * n + 1
+    v_hi = min(lim.v_max_m_s, lim.heading_rate_max_rad_s * r)
+    a_hi = min(lim.accel_max_m_s2, lim.gamma_max_rad_s2 * r)
+    lbx = np.concatenate([np.full(m, -np.inf), np.full(m, lim.v_min_m_s), np.full(n, -a_hi)])
+    ubx = np.concatenate([np.full(m, np.inf), np.full(m, v_hi), np.full(n, a_hi)])
+    lbx[0] = ubx[0] = 0.0
+    lbx[m - 1] = ubx[m - 1] = 2 * math.pi * problem.count
+    lbx[m] = ubx[m] = lbx[2 * m - 1] = ubx[2 * m - 1] = s.speed_m_s
+    v_avg = 2 * math.pi * r * problem.count / problem.time_s
+    z0 = np.concatenate([np.linspace(0.0, 2 * math.pi * problem.count, m), np.full(m, v_avg),
+                         np.zeros(n)])
+    t0 = time.perf_counter()
+    out = solver(x0=z0, p=[problem.time_s, r], lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+    elapsed = time.perf_counter() - t0
+    stats = solver.stats()
+    word = stats.get("return_status", "unknown")
+    z = np.asarray(out["x"]).ravel()
+    phi, v, acc = z[:m], z[m:2 * m], z[2 * m:]
+    ang = math.atan2(s.y_m - problem.center_m[1], s.x_m - problem.center_m[0]) \
+        + problem.sign * phi
+    accel = np.append(np.repeat(acc, 2), acc[-1])
+    return Collocation(
+        Structure((n,), "orbit", time_limit_s=time_limit_s),
+        "ok" if word in _SUCCESS else _STATUS.get(word, "failed"), word,
+        int(stats.get("iter_count", -1)), elapsed, float(out["f"]), np.array([problem.time_s]),
+        np.linspace(0.0, problem.time_s, m), problem.center_m[0] + r * np.cos(ang),
+        problem.center_m[1] + r * np.sin(ang), s.heading_rad + problem.sign * phi,
+        problem.sign * v / r, v, problem.sign * accel / r, accel, np.zeros(m, np.int64), None, z)
+
+
+@functools.lru_cache(maxsize=16)
+def _orbit_solver(n: int, time_limit_s: float | None) -> ca.Function:
+    """Orbit NLP: z = [φ (2n+1), v (2n+1), a (n)], p = [T, r]; HS defects; cost h Σ a²."""
+    m = 2 * n + 1
+    z = ca.SX.sym("z", 2 * m + n)
+    p = ca.SX.sym("p", 2)
+    h = p[0] / n
+    phi, v, a = z[:m], z[m:2 * m], z[2 * m:]
+    i0, im, i1 = (list(range(j, 2 * n + j, 2)) for j in (0, 1, 2))
+    dphi = v / p[1]
+    g = ca.vertcat(
+        phi[im] - (phi[i0] + phi[i1]) / 2 - h / 8 * (dphi[i0] - dphi[i1]),
+        phi[i1] - phi[i0] - h / 6 * (dphi[i0] + 4 * dphi[im] + dphi[i1]),
+        v[im] - (v[i0] + v[i1]) / 2,
+        v[i1] - v[i0] - h * a)
+    return ca.nlpsol("orbit", "ipopt", {"x": z, "p": p, "f": h * ca.sumsqr(a), "g": g},
+                     _options(time_limit_s))
+
+
+# --- building -----------------------------------------------------------------------------
+
+@functools.lru_cache(maxsize=64)
+def _solver(structure: Structure) -> tuple[ca.Function, Layout]:
+    """Build (once per structure) the NLP and its IPOPT solver."""
+    layout = _layout(structure)
+    z = ca.SX.sym("z", layout.n_z)
+    k_count = len(structure.intervals)
+    n_p = _WEIGHTS + (_PHASE_PARAMS * k_count if structure.position == "barycentric" else 0)
+    p = ca.SX.sym("p", n_p)
+    w_time, c_gamma, c_accel = p[0], p[1], p[2]
+    g: list = []
+    rows: dict[str, list] = {"defect": [], "alpha2": [], "obstacle": [], "edge": []}
+    cost = w_time * ca.sum1(z[layout.tau.tolist()])
+    g_rows = 0
+
+    def add(expr, key: str | None = None):
+        nonlocal g_rows
+        expr = ca.vec(expr)
+        g.append(expr)
+        idx = np.arange(g_rows, g_rows + expr.shape[0])
+        g_rows += expr.shape[0]
+        if key is not None:
+            rows[key].append(idx)
+        return idx
+
+    ends = []
+    for k, n in enumerate(structure.intervals):
+        x = ca.reshape(z[layout.states[k].ravel().tolist()], NX, 2 * n + 1)
+        u = ca.reshape(z[layout.controls[k].ravel().tolist()], NU, n)
+        h = z[int(layout.tau[k])] / n
+        if structure.position == "barycentric":
+            base = _WEIGHTS + _PHASE_PARAMS * k
+            p2 = p[base:base + 2]
+            e = ca.reshape(p[base + 2:base + 6], 2, 2).T
+            e_inv = ca.reshape(p[base + 6:base + 10], 2, 2).T
+        else:
+            p2, e, e_inv = ca.DM.zeros(2), ca.DM.eye(2), ca.DM.eye(2)
+        x0, xm, x1 = (x[:, list(range(j, 2 * n + j, 2))] for j in (0, 1, 2))
+        f0, fm, f1 = (_dynamics(xi, u, e_inv) for xi in (x0, xm, x1))
+        add(xm - (x0 + x1) / 2 - h / 8 * (f0 - f1), "defect")
+        add(x1 - x0 - h / 6 * (f0 + 4 * fm + f1), "defect")
+        cost += h * (c_gamma * ca.sumsqr(u[0, :]) + c_accel * ca.sumsqr(u[1, :]))
+        if structure.position == "barycentric":
+            add(1 - x[0, :] - x[1, :], "alpha2")
+        if structure.obstacles:
+            add(_exclusions(x[:2, 1:-1] if k == k_count - 1 else x[:2, 1:],
+                            structure.obstacles), "obstacle")
+        ends.append((x, p2, e))
+    for (xa, pa, ea), (xb, pb, eb) in zip(ends[:-1], ends[1:], strict=True):
+        add(pa + ea @ xa[:2, -1] - (pb + eb @ xb[:2, 0]))
+        add(xa[2:, -1] - xb[2:, 0])
+    if structure.final_edge is not None:
+        x0, y0, x1, y1 = structure.final_edge
+        xf = ends[-1][0][:2, -1]
+        dx, dy = x1 - x0, y1 - y0
+        add(((xf[0] - x0) * dy - (xf[1] - y0) * dx) / math.hypot(dx, dy), "edge")
+        add(((xf[0] - x0) * dx + (xf[1] - y0) * dy) / (dx * dx + dy * dy), "edge")
+    total = add(ca.sum1(z[layout.tau.tolist()]))
+    layout = Layout(layout.tau, layout.states, layout.controls, layout.n_z,
+                    tuple(rows["alpha2"]), int(total[0]),
+                    np.concatenate(rows["obstacle"]) if rows["obstacle"] else np.zeros(0, int),
+                    np.concatenate(rows["edge"]) if rows["edge"] else np.zeros(0, int),
+                    g_rows, np.concatenate(rows["defect"]))
+    solver = ca.nlpsol("ocp", "ipopt", {"x": z, "p": p, "f": cost, "g": ca.vertcat(*g)},
+                       _options(structure.time_limit_s))
+    return solver, layout
+
+
+def _options(time_limit_s: float | None) -> dict:
+    """IPOPT through nlpsol with SX expansion; quiet; wall-time limit per solve."""
+    ipopt = {"print_level": 0, "sb": "yes", "max_iter": 1000, "tol": 1e-8,
+             "mu_strategy": "adaptive"}
+    if time_limit_s is not None:
+        ipopt["max_wall_time"] = max(float(time_limit_s), 1e-3)
+    return {"expand": True, "print_time": False, "ipopt": ipopt}
+
+
+def _layout(structure: Structure) -> Layout:
+    """Decision vector: per phase [τ_k, states (2n_k+1)×NX, controls n_k×NU]."""
+    tau, states, controls = [], [], []
+    base = 0
+    for n in structure.intervals:
+        tau.append(base)
+        states.append(base + 1 + np.arange((2 * n + 1) * NX).reshape(2 * n + 1, NX))
+        controls.append(states[-1][-1, -1] + 1 + np.arange(n * NU).reshape(n, NU))
+        base = int(controls[-1][-1, -1]) + 1
+    empty = np.zeros(0, int)
+    return Layout(np.array(tau), tuple(states), tuple(controls), base, (), -1, empty, empty, 0,
+                  empty)
+
+
+def _dynamics(x, u, e_inv):
+    """f(x, u) (NX × n), column by column: q̇ = E⁻¹ (v cos θ, v sin θ), θ̇, θ̈ = γ, v̇ = a."""
+    vel = ca.vertcat(x[4, :] * ca.cos(x[2, :]), x[4, :] * ca.sin(x[2, :]))
+    return ca.vertcat(e_inv @ vel, x[3, :], u[0, :], u[1, :])
+
+
+def _exclusions(xy, obstacles):
+    """Per point and keep-out piece: smooth max of the half-plane distances minus its
+    overestimate, ≥ 0 implies the point is outside the piece (log-sum-exp is ≥ max and ≤ max +
+    log m / κ)."""
+    out = []
+    for piece in obstacles:
+        n = np.array(piece)
+        d = [SHARPNESS_1_M * (n[i, 0] * xy[0, :] + n[i, 1] * xy[1, :] - n[i, 2])
+             for i in range(len(n))]
+        lse = ca.log(sum(ca.exp(di) for di in d)) / SHARPNESS_1_M
+        out.append(lse - math.log(len(n)) / SHARPNESS_1_M)
+    return ca.vertcat(*out)
+
+
+# --- bounds, parameters, guesses ----------------------------------------------------------
+
+def _phase_params(problem: TransitProblem, structure: Structure) -> np.ndarray:
+    if structure.position != "barycentric":
+        return np.zeros(0)
+    out = []
+    for tri in problem.triangles_m:
+        e = np.column_stack([tri[0] - tri[2], tri[1] - tri[2]])
+        out.append(np.concatenate([tri[2], e.ravel(), np.linalg.inv(e).ravel()]))
+    return np.concatenate(out)
+
+
+def _state_bounds(layout: Layout, lim, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    lbx, ubx = np.full(layout.n_z, -np.inf), np.full(layout.n_z, np.inf)
+    lbx[layout.tau], ubx[layout.tau] = 0.0, 1e4
+    rate = lim.heading_rate_max_rad_s * scale
+    for st, ct in zip(layout.states, layout.controls, strict=True):
+        lbx[st[:, 3]], ubx[st[:, 3]] = -rate, rate
+        lbx[st[:, 4]], ubx[st[:, 4]] = lim.v_min_m_s, lim.v_max_m_s
+        lbx[ct[:, 0]], ubx[ct[:, 0]] = -lim.gamma_max_rad_s2 * scale, lim.gamma_max_rad_s2 * scale
+        lbx[ct[:, 1]], ubx[ct[:, 1]] = -lim.accel_max_m_s2 * scale, lim.accel_max_m_s2 * scale
+    return lbx, ubx
+
+
+def _boundary_conditions(problem: TransitProblem, structure: Structure, layout: Layout,
+                         lbx, ubx, lbg, ubg, space: CartesianSpace | None) -> None:
+    """Weight bounds (barycentric) or the box and exclusions (Cartesian); start state, portal
+    and arrival conditions, final heading."""
+    k_count = problem.phases
+    s = problem.start
+    first, last = layout.states[0][0], layout.states[-1][-1]
+    if structure.position == "barycentric":
+        for k in range(k_count):
+            st, lo, hi = layout.states[k], problem.alpha_lo[k], problem.alpha_hi[k]
+            lbx[st[:, 0]], ubx[st[:, 0]] = lo[0], hi[0]
+            lbx[st[:, 1]], ubx[st[:, 1]] = lo[1], hi[1]
+            lbg[layout.alpha2_rows[k]], ubg[layout.alpha2_rows[k]] = lo[2], hi[2]
+        for k, (o0, o1) in enumerate(problem.portal_opposite):
+            _fix_weight(layout, k, -1, o0, lbx, ubx, lbg, ubg)
+            _fix_weight(layout, k + 1, 0, o1, lbx, ubx, lbg, ubg)
+        _fix_weight(layout, k_count - 1, -1, problem.arrival_vertex, lbx, ubx, lbg, ubg)
+        q0 = to_barycentric(problem.triangles_m[0], (s.x_m, s.y_m))[:2]
+    else:
+        xmin, ymin, xmax, ymax = space.box_m
+        for st in layout.states:
+            lbx[st[:, 0]], ubx[st[:, 0]] = xmin, xmax
+            lbx[st[:, 1]], ubx[st[:, 1]] = ymin, ymax
+        lbg[layout.obstacle_rows], ubg[layout.obstacle_rows] = 0.0, np.inf
+        lbg[layout.edge_rows], ubg[layout.edge_rows] = (0.0, 0.0), (0.0, 1.0)
+        q0 = (s.x_m, s.y_m)
+    lbx[first] = ubx[first] = (*q0, s.heading_rad, s.heading_rate_rad_s, s.speed_m_s)
+    lbx[last[2]] = ubx[last[2]] = problem.final_heading_rad
+
+
+def _fix_weight(layout: Layout, k: int, point: int, vertex: int, lbx, ubx, lbg, ubg) -> None:
+    """α_vertex = 0 at one collocation point of phase k (a portal or the arrival edge)."""
+    if vertex < 2:
+        idx = layout.states[k][point, vertex]
+        lbx[idx] = ubx[idx] = 0.0
+    else:
+        row = layout.alpha2_rows[k][point]
+        lbg[row] = ubg[row] = 0.0
+
+
+def _guess_from_path(problem: TransitProblem, structure: Structure):
+    """(τ (K,), per-phase point states (2n+1, NX) with Cartesian position, per-phase controls
+    (n+1, NU)) interpolated from the problem's guess path."""
+    g = problem.guess
+    br = g.breaks_s
+    tau = np.maximum(np.diff(br), 1e-3)
+    cols = (g.x_m, g.y_m, g.heading_rad, g.heading_rate_rad_s, g.speed_m_s)
+    states, controls = [], []
+    for k, n in enumerate(structure.intervals):
+        t = np.linspace(br[k], br[k + 1], 2 * n + 1)
+        states.append(np.column_stack([np.interp(t, g.t_s, c) for c in cols]))
+        controls.append(np.zeros((n, NU)))
+    return tau, states, controls
+
+
+def _guess_from_solution(sol: Collocation, structure: Structure):
+    """The same triple from a previous solution, re-sampled onto `structure`'s points."""
+    states, controls = [], []
+    for k, n in enumerate(structure.intervals):
+        m = sol.phase == k
+        frac_old = np.linspace(0.0, 1.0, m.sum())
+        frac = np.linspace(0.0, 1.0, 2 * n + 1)
+        cols = (sol.x_m, sol.y_m, sol.heading_rad, sol.heading_rate_rad_s, sol.speed_m_s)
+        states.append(np.column_stack([np.interp(frac, frac_old, c[m]) for c in cols]))
+        controls.append(np.column_stack([np.interp(frac[1::2], frac_old, c[m])
+                                         for c in (sol.gamma_rad_s2, sol.accel_m_s2)]))
+    return sol.tau_s.copy(), states, controls
+
+
+def _pack(problem: TransitProblem, structure: Structure, layout: Layout, tau, states,
+          controls) -> np.ndarray:
+    z = np.zeros(layout.n_z)
+    z[layout.tau] = tau
+    for k in range(len(structure.intervals)):
+        st = states[k].copy()
+        if structure.position == "barycentric":
+            lam = to_barycentric(problem.triangles_m[k], st[:, :2])
+            lo, hi = problem.alpha_lo[k], problem.alpha_hi[k]
+            lam = np.clip(lam, lo, hi)
+            st[:, :2] = (lam / lam.sum(axis=1, keepdims=True))[:, :2]
+        z[layout.states[k]] = st
+        z[layout.controls[k]] = controls[k]
+    return z
+
+
+# --- solving ------------------------------------------------------------------------------
+
+def _run(solver, structure: Structure, layout: Layout, triangles, z0, p, lbx, ubx, lbg,
+         ubg) -> Collocation:
+    t0 = time.perf_counter()
+    out = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    elapsed = time.perf_counter() - t0
+    stats = solver.stats()
+    word = stats.get("return_status", "unknown")
+    z = np.asarray(out["x"]).ravel()
+    status = "ok" if word in _SUCCESS else _STATUS.get(word, "failed")
+    return _unpack(structure, layout, triangles, z, status, word,
+                   int(stats.get("iter_count", -1)), elapsed, float(out["f"]))
+
+
+def _unpack(structure, layout, triangles, z, status, word, iters, elapsed,
+            objective) -> Collocation:
+    tau = z[layout.tau]
+    cols = {k: [] for k in ("t", "x", "y", "th", "om", "v", "g", "a", "ph", "alpha")}
+    t_base = 0.0
+    for k, n in enumerate(structure.intervals):
+        st = z[layout.states[k]]
+        u = z[layout.controls[k]]
+        if structure.position == "barycentric":
+            lam = np.column_stack([st[:, :2], 1.0 - st[:, :2].sum(axis=1)])
+            xy = to_cartesian(triangles[k], lam)
+            cols["alpha"].append(lam)
+        else:
+            xy = st[:, :2]
+        full_u = np.repeat(u, 2, axis=0)
+        full_u = np.vstack([full_u, full_u[-1:]])
+        cols["t"].append(t_base + np.linspace(0.0, tau[k], 2 * n + 1))
+        t_base += tau[k]
+        for key, c in zip(("x", "y", "th", "om", "v"), (xy[:, 0], xy[:, 1], *st[:, 2:].T),
+                          strict=True):
+            cols[key].append(c)
+        cols["g"].append(full_u[:, 0])
+        cols["a"].append(full_u[:, 1])
+        cols["ph"].append(np.full(2 * n + 1, k))
+    cat = {k: np.concatenate(v) if v else None for k, v in cols.items()}
+    return Collocation(structure, status, word, iters, elapsed, objective, tau, cat["t"],
+                       cat["x"], cat["y"], cat["th"], cat["om"], cat["v"], cat["g"], cat["a"],
+                       cat["ph"].astype(np.int64),
+                       cat["alpha"] if structure.position == "barycentric" else None, z)

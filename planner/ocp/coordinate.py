@@ -1,0 +1,194 @@
+"""The optimal stage for all aircraft: common arrival time, re-derived orbits, assembly.
+
+1. Every aircraft's minimum-time transit (OCP 2). The seed times are only estimates (the
+   seed turns instantly), so the common arrival T is the largest *optimal* minimum time.
+2. planner.schedule.make_schedule re-derives the orbit counts from these times: each orbit
+   burns the aircraft's whole slack whenever some k fits, so that aircraft's transit is its
+   minimum-time solution as is — no aircraft is ever handed a transit shorter than it can fly.
+3. Where no orbit count fits (the schedule's "slow_transit" fallback), the transit is re-solved
+   with orbit time + transit time = T as an *equality constraint* and a small normalised
+   control-effort cost. The paper minimises |t_f1 − t_fn| instead; that objective is
+   non-smooth at its optimum and leaves a whole manifold of minimisers (singular Hessian),
+   whereas the equality plus a strictly convex effort term is smooth and has a regular, unique
+   optimum, so IPOPT converges fast and deterministically.
+4. OCP 1 for every scheduled orbit, then each trajectory is assembled (orbit, then transit,
+   t = 0 at the common release) from the re-integrated solutions.
+
+Aircraft are solved one after the other: CasADi solver calls do not run in parallel under the
+GIL here (measured: two threads are slower than one), and results never depend on order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.ocp.problem import orbit_problem, transit_problem
+from planner.ocp.transit import Leg, orbit_leg, transit_leg
+from planner.plan import Plan
+from planner.schedule import Slot, make_schedule
+from planner.trajectory import Trajectory
+
+#: output sampling of the optimal trajectories [Hz]
+RATE_HZ = 10.0
+#: planned arrivals must agree to this [s]
+ARRIVAL_TOL_S = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class OptimalResult:
+    """status: "ok" or the failure kind; plan: the optimal Plan (None on failure);
+    failures: one line per failed OCP; stats: solve times and iterations per aircraft."""
+
+    status: str
+    plan: Plan | None
+    failures: list[str] = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
+
+
+def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalResult:
+    """The optimal stage on top of a heuristic plan (stage "seed")."""
+    t_start = time.perf_counter()
+    deadline = None if time_limit_s is None else t_start + time_limit_s
+    sc = heuristic.scenario
+    keepouts = sc.keepout_union
+    opts = {"keepouts": keepouts, "time_limit_s": time_limit_s, "deadline": deadline}
+    problems = {ap.aircraft.id: transit_problem(ap.aircraft, ap.corridor, ap.seed, sc.limits,
+                                                mesh=heuristic.mesh)
+                for ap in heuristic.aircraft}
+    fastest = {i: transit_leg(pb, **opts) for i, pb in problems.items()}
+    failures = [leg.message() for leg in fastest.values() if not leg.ok]
+    if failures:
+        return _failed(fastest.values(), failures, t_start)
+    t_min = {i: leg.solution.duration_s for i, leg in fastest.items()}
+    lengths = {i: _length(leg) for i, leg in fastest.items()}
+    schedule = make_schedule(sc, lengths, min_transit_time_s=t_min)
+    transits, orbits, slots = {}, {}, {}
+    for slot in schedule.slots:
+        i = slot.aircraft_id
+        if slot.status == "infeasible":
+            failures.append(f"{i}: schedule infeasible (slack not absorbable by orbits or a "
+                            "slower transit)")
+            continue
+        if slot.transit_time_s - t_min[i] > 1e-9:
+            transits[i] = transit_leg(problems[i], transit_time_s=slot.transit_time_s,
+                                      warm=fastest[i].solution, **opts)
+        else:
+            transits[i] = fastest[i]
+        if slot.orbit.count:
+            ac = next(ap.aircraft for ap in heuristic.aircraft if ap.aircraft.id == i)
+            orbits[i], slot = _orbit(ac, slot, sc.limits, keepouts, time_limit_s, deadline)
+            slots[i] = slot
+    legs = [*transits.values(), *orbits.values()]
+    failures += [leg.message() for leg in legs if not leg.ok]
+    if failures:
+        return _failed([*fastest.values(), *legs], failures, t_start)
+    schedule = dataclasses.replace(schedule, slots=tuple(slots.get(s.aircraft_id, s)
+                                                         for s in schedule.slots))
+    aircraft, arrivals = [], {}
+    for ap in heuristic.aircraft:
+        i = ap.aircraft.id
+        slot = schedule.slot(i)
+        traj = _trajectory(orbits.get(i), transits[i], fastest[i], slot.orbit.count,
+                           1 if slot.orbit.direction == "ccw" else -1)
+        arrivals[i] = traj.stats["arrival_time_s"]
+        aircraft.append(dataclasses.replace(ap, corridor=problems[i].corridor, slot=slot,
+                                            trajectory=traj))
+    spread = max(arrivals.values()) - min(arrivals.values())
+    if spread > ARRIVAL_TOL_S:
+        return OptimalResult("arrival_mismatch", None,
+                             [f"planned arrivals differ by {spread:.3g} s"], {})
+    elapsed = time.perf_counter() - t_start
+    timings = {**heuristic.timings_s, "optimal": elapsed}
+    plan = dataclasses.replace(heuristic, stage="optimal", schedule=schedule,
+                               aircraft=tuple(aircraft), status="ok", timings_s=timings)
+    return OptimalResult("ok", plan, [], _stats([*fastest.values(), *legs], elapsed))
+
+
+def table(plan: Plan) -> str:
+    """The paper's second table: aircraft, orbit time, transit time, arrival [s]."""
+    rows = [f"{'aircraft':<10}{'orbit [s]':>12}{'transit [s]':>14}{'arrival [s]':>14}"]
+    for ap in plan.aircraft:
+        st = ap.trajectory.stats
+        orbit = st.get("orbit_time_s", ap.slot.orbit.time_s)
+        transit = st.get("transit_time_s", ap.slot.transit_time_s)
+        rows.append(f"{ap.aircraft.id:<10}{orbit:>12.2f}{transit:>14.2f}"
+                    f"{orbit + transit:>14.2f}")
+    return "\n".join(rows)
+
+
+def _orbit(aircraft, slot: Slot, limits, keepouts, time_limit_s, deadline) -> tuple[Leg, Slot]:
+    """OCP 1 for the slot's orbit. The schedule's count ignores the deceleration from and back
+    to the start speed, so k slow circles can be unflyable (k·2πr too short to burn the time at
+    v_min after slowing down); then one more, faster circle, while (k+1)·ct(v_max) fits."""
+    orbit = slot.orbit
+    while True:
+        leg = orbit_leg(orbit_problem(aircraft, orbit, limits), keepouts=keepouts,
+                        time_limit_s=time_limit_s, deadline=deadline)
+        more = dataclasses.replace(orbit, count=orbit.count + 1,
+                                   speed_m_s=(orbit.count + 1) * 2 * math.pi * orbit.radius_m
+                                   / orbit.time_s)
+        if leg.ok or more.speed_m_s > limits.v_max_m_s:
+            return leg, dataclasses.replace(slot, orbit=orbit)
+        orbit = more
+
+
+def _length(leg: Leg) -> float:
+    d = leg.dense
+    return float(np.hypot(np.diff(d.x_m), np.diff(d.y_m)).sum())
+
+
+def _trajectory(orbit: Leg | None, transit: Leg, fastest: Leg, turns: int,
+                sign: int) -> Trajectory:
+    """Orbit (phase 0) then transit (phase k+1), re-integrated, resampled at RATE_HZ; the
+    transit heading is shifted by the orbit's 2πk so the heading stays continuous."""
+    parts = []
+    t0 = 0.0
+    if orbit is not None:
+        d = orbit.dense
+        parts.append((d.t_s, d.x_m, d.y_m, d.heading_rad, d.heading_rate_rad_s, d.speed_m_s,
+                      d.gamma_rad_s2, d.accel_m_s2, np.zeros(len(d.t_s), np.int64)))
+        t0 = float(orbit.solution.duration_s)
+    d = transit.dense
+    parts.append((t0 + d.t_s, d.x_m, d.y_m, d.heading_rad + sign * 2 * math.pi * turns,
+                  d.heading_rate_rad_s, d.speed_m_s, d.gamma_rad_s2, d.accel_m_s2,
+                  d.phase + 1))
+    cols = [np.concatenate(c) for c in zip(*parts, strict=True)]
+    t_end = t0 + transit.solution.duration_s
+    n = max(2, math.ceil(t_end * RATE_HZ) + 1)
+    t = np.linspace(0.0, t_end, n)
+    # np.interp keeps the later sample at a repeated time: the transit's start at release
+    samples = [np.interp(t, cols[0], c) for c in cols[1:8]]
+    idx = np.clip(np.searchsorted(cols[0], t, side="right") - 1, 0, len(cols[0]) - 1)
+    stats = {
+        "orbit_time_s": t0, "transit_time_s": float(transit.solution.duration_s),
+        "arrival_time_s": t_end, "min_transit_time_s": float(fastest.solution.duration_s),
+        "phases": transit.phases, "intervals": int(sum(transit.solution.structure.intervals)),
+        "iterations": transit.iterations + (orbit.iterations if orbit else 0),
+        "solve_time_s": transit.solve_time_s + (orbit.solve_time_s if orbit else 0.0),
+        "position_error_m": max(transit.report.position_error_m,
+                                orbit.report.position_error_m if orbit else 0.0),
+    }
+    return Trajectory("optimal", t, *samples, cols[8][idx].astype(np.int64), stats)
+
+
+def _stats(legs, elapsed: float) -> dict:
+    per = {}
+    for leg in {id(leg): leg for leg in legs}.values():
+        key = f"{leg.aircraft_id}.{leg.kind}"
+        entry = per.setdefault(key, {"iterations": 0, "solve_time_s": 0.0, "solves": 0})
+        entry["iterations"] += leg.iterations
+        entry["solve_time_s"] += leg.solve_time_s
+        entry["solves"] += len(leg.attempts)
+        entry["status"] = leg.status
+    return {"total_s": elapsed, "legs": per}
+
+
+def _failed(legs, failures, t_start) -> OptimalResult:
+    kinds = {leg.status for leg in legs if not leg.ok}
+    status = "time_limit" if "time_limit" in kinds else (sorted(kinds)[0] if kinds else "failed")
+    return OptimalResult(status, None, failures, _stats(legs, time.perf_counter() - t_start))

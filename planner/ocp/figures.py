@@ -1,0 +1,66 @@
+"""Figures of an optimal plan like the paper's: paths over the map with the orbits, control
+profiles (γ, a) and state profiles (v, θ, θ̇) against time since the common release."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def write_figures(plan, out_dir) -> list[Path]:
+    """Write paths.png, controls.png and states.png into out_dir; return their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sc = plan.scenario
+    paths = []
+
+    fig, ax = plt.subplots(figsize=(8, 8))
+    for poly in sc.keepouts:
+        ax.fill(*poly.exterior.xy, color="0.75", lw=0)
+    for poly in sc.footprints:
+        ax.fill(*poly.exterior.xy, color="0.45", lw=0)
+    ax.fill(*sc.target.exterior.xy, color="tab:red", alpha=0.5, lw=0)
+    for ap in plan.aircraft:
+        tr = ap.trajectory
+        line, = ax.plot(tr.x_m[tr.phase > 0], tr.y_m[tr.phase > 0], lw=1.5,
+                        label=f"{ap.aircraft.id} ({tr.t_s[-1]:.2f} s)")
+        if np.any(tr.phase == 0):
+            ax.plot(tr.x_m[tr.phase == 0], tr.y_m[tr.phase == 0], "--", lw=1,
+                    color=line.get_color())
+    ax.set_aspect("equal")
+    ax.set(xlabel="x east [m]", ylabel="y north [m]", title=f"{sc.name}: optimal paths")
+    ax.legend(loc="best")
+    paths.append(_save(fig, out / "paths.png", plt))
+
+    for name, rows in (("controls", (("gamma_rad_s2", "γ [deg/s²]", True),
+                                     ("accel_m_s2", "a [m/s²]", False))),
+                       ("states", (("speed_m_s", "v [m/s]", False),
+                                   ("heading_rad", "θ [deg]", True),
+                                   ("heading_rate_rad_s", "θ̇ [deg/s]", True)))):
+        fig, axs = plt.subplots(len(rows), 1, figsize=(9, 2.6 * len(rows)), sharex=True)
+        for axis, (field, label, degrees) in zip(axs, rows, strict=True):
+            for ap in plan.aircraft:
+                tr = ap.trajectory
+                y = getattr(tr, field)
+                axis.plot(tr.t_s, np.degrees(y) if degrees else y, lw=1, label=ap.aircraft.id)
+            axis.set_ylabel(label)
+            axis.grid(alpha=0.3)
+        axs[0].legend(loc="best")
+        axs[-1].set_xlabel("t since release [s]")
+        paths.append(_save(fig, out / f"{name}.png", plt))
+    return paths
+
+
+def _save(fig, path: Path, plt) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+

@@ -1,0 +1,162 @@
+"""Solving one aircraft's OCPs robustly: solve strategy, mesh refinement, accuracy check.
+
+A `Leg` is a solution that passed planner.ocp.check, or the record of why none did.
+
+Transit strategy (minimum time): minimum time directly from the guess. If that does not
+converge: a fixed-time solve at the guess's own duration — feasible by construction when the
+guess is the flyable (tracked) seed, so IPOPT starts from a consistent point — then minimum
+time warm-started from it. If that does not converge either: continuation over the limits
+(θ̇, γ, a loosened ×2, ×1.4, then the real ones, each step warm-started). Then refinement:
+phases whose intervals exceed `interval_s` of solved time, or whose re-integration error
+exceeds the tolerance, get more intervals and the problem is re-solved warm, until the check
+passes (at most `REFINEMENTS` times).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from shapely.geometry.base import BaseGeometry
+
+from planner.ocp.check import POSITION_TOL_M, Dense, Report, check
+from planner.ocp.collocation import INTERVAL_S, Collocation, solve_orbit, solve_transit
+from planner.ocp.problem import OrbitProblem, TransitProblem
+
+REFINEMENTS = 3
+CONTINUATION = (2.0, 1.4, 1.0)
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One IPOPT call: what it was, its outcome, iterations and solve time [s]."""
+
+    label: str
+    status: str
+    ipopt_status: str
+    iterations: int
+    solve_time_s: float
+
+
+@dataclass(frozen=True, eq=False)
+class Leg:
+    """Orbit or transit of one aircraft. status "ok", an IPOPT failure kind, "check_failed"
+    or "time_limit". solution/report/dense: the last solution tried and its check."""
+
+    kind: str
+    aircraft_id: str
+    phases: int
+    status: str
+    solution: Collocation | None
+    report: Report | None
+    dense: Dense | None
+    attempts: tuple[Attempt, ...]
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def iterations(self) -> int:
+        return sum(a.iterations for a in self.attempts)
+
+    @property
+    def solve_time_s(self) -> float:
+        return sum(a.solve_time_s for a in self.attempts)
+
+    def message(self) -> str:
+        """One line: aircraft, phase count, IPOPT status, iterations (and the check)."""
+        last = self.attempts[-1] if self.attempts else None
+        word = f"IPOPT {last.ipopt_status}" if last else "not solved"
+        why = f"; {', '.join(self.report.problems)}" if self.report and self.report.problems \
+            else ""
+        return (f"{self.aircraft_id}: {self.kind} ({self.phases} phases) {self.status}: {word} "
+                f"after {self.iterations} iterations in {len(self.attempts)} solves{why}")
+
+
+class _Run:
+    """Attempts of one leg against an optional deadline (time.perf_counter seconds)."""
+
+    def __init__(self, deadline: float | None):
+        self.deadline = deadline
+        self.attempts: list[Attempt] = []
+
+    def expired(self) -> bool:
+        return self.deadline is not None and time.perf_counter() >= self.deadline
+
+    def note(self, label: str, sol: Collocation) -> Collocation:
+        self.attempts.append(Attempt(label, sol.status, sol.ipopt_status, sol.iterations,
+                                     sol.solve_time_s))
+        return sol
+
+
+def transit_leg(problem: TransitProblem, *, keepouts: BaseGeometry | None,
+                transit_time_s: float | None = None, warm: Collocation | None = None,
+                time_limit_s: float | None = None, deadline: float | None = None,
+                interval_s: float = INTERVAL_S) -> Leg:
+    """Minimum-time transit (transit_time_s None) or the fixed-time transit, checked."""
+    run = _Run(deadline)
+    opts = {"transit_time_s": transit_time_s, "time_limit_s": time_limit_s}
+    label = "min_time" if transit_time_s is None else "fixed_time"
+    sol = run.note(label, solve_transit(problem, warm=warm, **opts))
+    if not sol.ok and not run.expired() and transit_time_s is None:
+        feasible = run.note("feasible", solve_transit(
+            problem, time_limit_s=time_limit_s, transit_time_s=float(problem.guess.t_s[-1])))
+        if feasible.ok:
+            warm = feasible
+            sol = run.note(label, solve_transit(problem, warm=warm, **opts))
+    if not sol.ok and not run.expired():
+        step = warm
+        for scale in CONTINUATION:
+            step = run.note(f"{label}@{scale:g}",
+                            solve_transit(problem, warm=step, limits_scale=scale, **opts))
+            if not step.ok or run.expired():
+                break
+        sol = step
+    return _refine(run, "transit", problem.aircraft_id, problem.phases, sol,
+                   lambda s, iv: solve_transit(problem, warm=s, intervals=iv, **opts),
+                   keepouts, problem.corridor.polygon, problem.limits, interval_s)
+
+
+def orbit_leg(problem: OrbitProblem, *, keepouts: BaseGeometry | None,
+              time_limit_s: float | None = None, deadline: float | None = None) -> Leg:
+    """The orbit OCP, checked (no corridor: the orbit circle is in free space)."""
+    run = _Run(deadline)
+    sol = run.note("orbit", solve_orbit(problem, time_limit_s=time_limit_s))
+    report, dense = check(sol, problem.limits, keepouts=keepouts)
+    status = sol.status if not sol.ok else ("ok" if report.ok else "check_failed")
+    return Leg("orbit", problem.aircraft_id, 1, status, sol, report, dense,
+               tuple(run.attempts))
+
+
+def _refine(run: _Run, kind, aircraft_id, phases, sol, resolve, keepouts, corridor, limits,
+            interval_s) -> Leg:
+    report = dense = None
+    for _ in range(REFINEMENTS + 1):
+        if not sol.ok:
+            break
+        report, dense = check(sol, limits, keepouts=keepouts, corridor=corridor)
+        if report.ok:
+            return Leg(kind, aircraft_id, phases, "ok", sol, report, dense, tuple(run.attempts))
+        intervals = _refined(sol, report, interval_s)
+        if intervals == sol.structure.intervals or run.expired():
+            break
+        sol = run.note("refine", resolve(sol, intervals))
+    status = sol.status if not sol.ok else "check_failed"
+    if run.expired() and not sol.ok:
+        status = "time_limit"
+    return Leg(kind, aircraft_id, phases, status, sol, report, dense, tuple(run.attempts))
+
+
+def _refined(sol: Collocation, report: Report, interval_s: float) -> tuple[int, ...]:
+    """Intervals per phase: at least one per interval_s of solved time; doubled where the
+    re-integration error is above half the tolerance or the path misbehaves."""
+    bad = np.zeros(len(sol.structure.intervals), dtype=bool)
+    starts = sol.interval_starts
+    bad[sol.phase[starts[report.interval_error_m > POSITION_TOL_M / 2]]] = True
+    if not (report.inside_corridor and report.clear_of_keepouts and report.bounds_held):
+        bad[:] = True
+    return tuple(max(math.ceil(t / interval_s - 1e-9), 2 * n if b else n, 1)
+                 for t, n, b in zip(sol.tau_s, sol.structure.intervals, bad, strict=True))

@@ -1,0 +1,179 @@
+"""`salvo check SCENARIO`: plan, fly in the simulator over MAVLink/UDP, judge the arrival.
+
+Exit codes: 0 every check holds; 1 a check failed (the one-line reason names the aircraft, the
+figure and the limit); 2 bad input or infrastructure failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+from pathlib import Path
+
+from salvo.errors import SalvoError
+
+
+class CheckOptionError(SalvoError):
+    """A malformed `salvo check` / `salvo montecarlo` option."""
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", type=Path, help="scenario file (scenarios/*.toml)")
+    add_run_options(parser)
+    parser.add_argument("-o", "--out", type=Path, default=Path("out"),
+                        help="output folder for plan.json, report.json, check.png")
+    parser.add_argument("--junit", type=Path, default=None, metavar="FILE",
+                        help="also write a JUnit XML file (one test case per aircraft, check)")
+    parser.add_argument("--start-skew", action="append", default=[], metavar="ID=S",
+                        help="aircraft ID's clock (so its release) is S seconds late; "
+                             "repeatable")
+    parser.add_argument("--wind", default=None, metavar="SPEED@DIR",
+                        help="steady wind: SPEED in the scenario's units per second, blowing "
+                             "FROM DIR degrees clockwise from north (e.g. 5@270)")
+    parser.add_argument("--gusts", type=float, default=0.0, metavar="SIGMA",
+                        help="gust σ in the scenario's units per second")
+    parser.add_argument("--gps-noise", type=float, default=0.0, metavar="M",
+                        help="GPS position noise σ [m]")
+    parser.add_argument("--seed", type=int, default=0, help="disturbance seed")
+
+
+def add_run_options(parser: argparse.ArgumentParser) -> None:
+    """Options shared by `check` and `montecarlo`."""
+    parser.add_argument("--mode", choices=("mission", "stream"), default="mission",
+                        help="timed waypoint missions (default) or guided setpoint streams")
+    parser.add_argument("--tolerance", type=float, default=0.5, metavar="S",
+                        help="largest allowed arrival spread [s] (default 0.5)")
+    parser.add_argument("--speedup", type=float, default=40.0, metavar="K",
+                        help="simulator acceleration (default 40x real time)")
+    parser.add_argument("--seed-only", action="store_true",
+                        help="fly the heuristic (Dubins seed) plan instead of the optimal one")
+    parser.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                        help="MAVLink 2 signing key (32 bytes, 64 hex chars or a passphrase)")
+
+
+def parse_wind(text: str | None, scale: float) -> tuple[float, float]:
+    """'SPEED@DIR' (speed in file units, DIR the bearing it blows from) → (m/s, math angle of
+    the direction it blows towards [rad])."""
+    if text is None:
+        return 0.0, 0.0
+    m = re.fullmatch(r"\s*([0-9.]+)\s*@\s*(-?[0-9.]+)\s*", text)
+    if not m:
+        raise CheckOptionError(f"--wind: expected SPEED@DIR (e.g. 5@270), got {text!r}")
+    speed, from_deg = float(m.group(1)), float(m.group(2))
+    return speed * scale, math.radians(90.0 - (from_deg + 180.0))
+
+
+def parse_skews(items: list[str], ids: list[str]) -> dict[str, float]:
+    out = {}
+    for item in items:
+        ident, sep, value = item.partition("=")
+        try:
+            seconds = float(value)
+        except ValueError:
+            seconds = math.nan
+        if not sep or not math.isfinite(seconds):
+            raise CheckOptionError(f"--start-skew: expected ID=SECONDS, got {item!r}")
+        if ident not in ids:
+            raise CheckOptionError(f"--start-skew: no aircraft {ident!r} (have "
+                                   f"{', '.join(ids)})")
+        out[ident] = seconds
+    return out
+
+
+def make_plan(scenario, *, seed_only: bool):
+    """The plan to fly and its plan.json dict (optimal unless seed_only; the seed plan with
+    its status when the optimal stage fails)."""
+    from planner.plan import plan
+    from planner.planjson import plan_to_dict
+
+    result = plan(scenario, optimal=not seed_only, fallback="seed")
+    return result, plan_to_dict(result)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from planner.planjson import dumps_plan
+    from salvo.atomic import write_atomic
+    from salvo.closedloop import Conditions, RunConfig, fly
+    from salvo.scenario import UNIT_TO_M, load_scenario
+    from salvo.verdict import Limits, write_junit, write_report
+
+    scenario = load_scenario(args.scenario)
+    scale = UNIT_TO_M[scenario.units]
+    wind_m_s, wind_to = parse_wind(args.wind, scale)
+    skews = parse_skews(args.start_skew, [a.id for a in scenario.aircraft])
+    if args.tolerance <= 0:
+        raise CheckOptionError(f"--tolerance: must be positive, got {args.tolerance:g}")
+    signing = None
+    if args.signing_key is not None:
+        from salvo.signing import load_signing_key
+
+        signing = load_signing_key(args.signing_key)
+    console = Console(stderr=True)
+    plan, doc = make_plan(scenario, seed_only=args.seed_only)
+    out = Path(args.out)
+    write_atomic(out / "plan.json", dumps_plan(plan))
+    if plan.status != "ok":
+        console.print(f"[yellow]warning:[/] {plan.status}")
+    conditions = Conditions(wind_m_s=wind_m_s, wind_to_rad=wind_to,
+                            gust_sigma_m_s=args.gusts * scale, gps_noise_m=args.gps_noise,
+                            start_skew_s=skews, seed=args.seed)
+    config = RunConfig(mode=args.mode, speedup=args.speedup,
+                       limits=Limits(spread_s=args.tolerance), signing_key=signing)
+    with _Progress(console, doc) as progress:
+        flown = fly(scenario, doc, conditions=conditions, config=config, progress=progress)
+    verdict = flown.verdict
+    write_report(verdict, out / "report.json")
+    if args.junit is not None:
+        write_junit(verdict, args.junit)
+    from salvo.check_figure import write_check_figure
+
+    write_check_figure(plan, doc, flown.tracks, verdict, out / "check.png")
+    print(summary_table(verdict))
+    print(("PASSED: " if verdict.passed else "FAILED: ") + verdict.reason
+          + f"  ({plan.stage} plan, {args.mode} mode, {flown.wall_s:.1f} s wall)")
+    return 0 if verdict.passed else 1
+
+
+def summary_table(verdict) -> str:
+    rows = [("aircraft", "arrived [s]", "late [s]", "pos err [m]", "head err [deg]",
+             "min clearance [m]")]
+    for a in verdict.aircraft:
+        rows.append((a.id, "-" if not a.arrived else f"{a.arrival_time_s:.3f}",
+                     "-" if not a.arrived else f"{a.lateness_s:+.3f}",
+                     "-" if not a.arrived else f"{a.position_error_m:.2f}",
+                     "-" if not a.arrived else f"{a.heading_error_deg:.1f}",
+                     "-" if a.min_footprint_clearance_m is None
+                     else f"{a.min_footprint_clearance_m:.2f}"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True))
+                     for r in rows)
+
+
+class _Progress:
+    """Live progress per aircraft: time flown and distance left to its arrival point."""
+
+    def __init__(self, console, plan_doc: dict):
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self._arrival = float(plan_doc["arrival_time_s"])
+        self._progress = Progress(TextColumn("{task.description}"), BarColumn(),
+                                  TextColumn("{task.fields[left]}"), TimeElapsedColumn(),
+                                  console=console, transient=True)
+        self._tasks = {a["id"]: self._progress.add_task(a["id"], total=self._arrival, left="")
+                       for a in plan_doc["aircraft"]}
+
+    def __enter__(self):
+        self._progress.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._progress.stop()
+
+    def __call__(self, t_s: float, distance_m: dict) -> None:
+        for aid, task in self._tasks.items():
+            left = distance_m.get(aid)
+            self._progress.update(task, completed=min(max(t_s, 0.0), self._arrival),
+                                  left="" if left is None else f"{left:6.1f} m to go")

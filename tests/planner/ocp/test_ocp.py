@@ -1,0 +1,102 @@
+"""Known answers of the optimal-control stage (hand-built corridors; paper_strike end to end)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from helpers import LIMITS, aircraft, l_corridor, line, seed_of, strip
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.ocp.check import POSITION_TOL_M, check
+from planner.ocp.collocation import solve_orbit, solve_transit
+from planner.ocp.problem import OrbitProblem, State, to_barycentric, to_cartesian, transit_problem
+from planner.ocp.transit import transit_leg
+
+V = LIMITS.v_max_m_s
+R = LIMITS.min_turn_radius_m
+
+
+def _strip_problem(length=100.0):
+    mesh, corridor = strip(length)
+    ac = aircraft((0.0, 10.0), 0.0, ((length, 0.0), (length, 20.0)), 0.0)
+    return transit_problem(ac, corridor, seed_of([line((0.0, 10.0), 0.0, length)]), LIMITS,
+                           mesh=mesh)
+
+
+def test_straight_corridor_min_time_is_length_over_vmax():
+    sol = solve_transit(_strip_problem())
+    assert sol.ok
+    assert sol.duration_s == pytest.approx(100.0 / V, abs=1e-5)
+
+
+@pytest.mark.parametrize("turns, slow", [(1, 1.0), (2, 1.0), (1, 1.6)])
+def test_orbit_with_slack_of_whole_fast_circles_flies_vmax(turns, slow):
+    time_s = turns * 2 * math.pi * R / V * slow
+    pb = OrbitProblem("O", (0.0, R), R, 1, turns, time_s, State(0.0, 0.0, 0.0, V / R, V), LIMITS)
+    sol = solve_orbit(pb)
+    report, _ = check(sol, LIMITS)
+    assert sol.ok and report.ok
+    assert sol.heading_rad[-1] == pytest.approx(2 * math.pi * turns)
+    if slow == 1.0:
+        np.testing.assert_allclose(sol.speed_m_s, V, atol=1e-6)
+    else:
+        assert sol.speed_m_s.min() < V - 1.0  # the slower circle of the paper's aircraft 3
+
+
+tri_strategy = st.lists(st.floats(-50, 50), min_size=6, max_size=6).map(
+    lambda v: np.array(v).reshape(3, 2)).filter(
+    lambda t: abs((t[1, 0] - t[0, 0]) * (t[2, 1] - t[0, 1])
+                  - (t[1, 1] - t[0, 1]) * (t[2, 0] - t[0, 0])) > 1.0)
+
+
+@settings(max_examples=50, deadline=None)
+@given(tri_strategy, st.floats(-1, 2), st.floats(-1, 2))
+def test_barycentric_cartesian_round_trip(tri, a, b):
+    p = np.array([a, b]) * 10.0
+    lam = to_barycentric(tri, p)
+    assert lam.sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(to_cartesian(tri, lam), p, atol=1e-7)
+
+
+def test_l_corridor_phase_continuity_and_accuracy():
+    mesh, corridor, ac, seed = l_corridor()
+    pb = transit_problem(ac, corridor, seed, LIMITS, mesh=mesh)
+    leg = transit_leg(pb, keepouts=None)
+    assert leg.ok, leg.message()
+    sol = leg.solution
+    assert sol.duration_s < seed.time_s + 5.0
+    for k, (o0, o1) in enumerate(pb.portal_opposite):
+        end = np.flatnonzero(sol.phase == k)[-1]
+        start = end + 1
+        assert sol.phase[start] == k + 1
+        assert sol.alpha[end, o0] == pytest.approx(0.0, abs=1e-8)
+        assert sol.alpha[start, o1] == pytest.approx(0.0, abs=1e-8)
+        for arr in (sol.x_m, sol.y_m, sol.heading_rad, sol.heading_rate_rad_s, sol.speed_m_s,
+                    sol.t_s):
+            assert arr[end] == pytest.approx(arr[start], abs=1e-7)
+    assert sol.heading_rad[-1] == pytest.approx(math.pi / 2)
+    assert leg.report.position_error_m <= POSITION_TOL_M
+    assert np.all(sol.alpha >= -1e-8)
+
+
+def test_fixed_time_transit_meets_its_time_exactly():
+    pb = _strip_problem()
+    fast = solve_transit(pb)
+    leg = transit_leg(pb, keepouts=None, transit_time_s=fast.duration_s + 2.0, warm=fast)
+    assert leg.ok, leg.message()
+    assert leg.solution.duration_s == pytest.approx(fast.duration_s + 2.0, abs=1e-6)
+
+
+def test_impossible_final_heading_is_infeasible_not_success():
+    mesh, corridor = strip(30.0, 4.0, cells=1)
+    ac = aircraft((0.0, 2.0), 0.0, ((30.0, 0.0), (30.0, 4.0)), 0.0)
+    pb = transit_problem(ac, corridor, seed_of([line((0.0, 2.0), 0.0, 30.0)]), LIMITS)
+    # a 90° turn needs ≥ 6 s at γ_max and far more than 4 m of width
+    pb = type(pb)(**{**pb.__dict__, "final_heading_rad": math.pi / 2})
+    leg = transit_leg(pb, keepouts=None)
+    assert not leg.ok
+    assert leg.status in ("infeasible", "max_iterations", "failed", "check_failed")
+    assert "S: transit (2 phases)" in leg.message()

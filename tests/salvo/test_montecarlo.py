@@ -1,0 +1,38 @@
+"""Monte Carlo: seeded disturbances; a Dask LocalCluster gives the same figures as processes."""
+
+import pytest
+
+from conftest import PAPER
+from planner.planjson import plan_to_dict
+from salvo.closedloop import RunConfig
+from salvo.montecarlo import Ranges, conditions_for, run_campaign
+
+RANGES = Ranges(wind_m_s=1.524, gust_max_m_s=0.3, gps_noise_m=1.0, skew_max_s=0.05)
+
+
+def test_conditions_are_a_function_of_the_seed():
+    a = conditions_for(3, 11, RANGES, ["A1", "A2"])
+    assert a == conditions_for(3, 11, RANGES, ["A1", "A2"])
+    assert a != conditions_for(4, 11, RANGES, ["A1", "A2"])
+    assert a.wind_m_s == pytest.approx(1.524) and 0 <= a.gust_sigma_m_s <= 0.3
+    assert all(0 <= s <= 0.05 for s in a.start_skew_s.values())
+
+
+@pytest.fixture(scope="module")
+def plan_doc(paper_plan):
+    return plan_to_dict(paper_plan)
+
+
+def test_local_cluster_matches_local_processes(plan_doc):
+    from distributed import LocalCluster
+
+    config = RunConfig(speedup=40.0)
+    local = run_campaign(PAPER, plan_doc, runs=2, seed=5, ranges=RANGES, config=config,
+                         workers=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        dask = run_campaign(PAPER, plan_doc, runs=2, seed=5, ranges=RANGES, config=config,
+                            cluster=cluster)
+    assert [r.index for r in dask.runs] == [0, 1]
+    assert local.to_dict() == dask.to_dict()
+    assert all(r.infrastructure_error is None for r in local.runs)
