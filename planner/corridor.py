@@ -74,14 +74,15 @@ def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: floa
     start_tri = mesh.locate(start_m, start_heading_rad)
     if start_tri < 0 or goal_tri < 0:
         return None
-    verts, tris, nbrs = mesh.lists
+    table = mesh.portals
     gx, gy = float(goal_point_m[0]), float(goal_point_m[1])
-    start = (float(start_m[0]), float(start_m[1]))
+    px, py = float(start_m[0]), float(start_m[1])
     w2 = width_weight_m ** 2
     best_g = {start_tri: 0.0}
     parent: dict[int, int] = {}
-    point = {start_tri: start}
-    heap = [(math.hypot(gx - start[0], gy - start[1]), 0.0, start_tri)]
+    point = {start_tri: (px, py)}
+    heap = [(math.hypot(gx - px, gy - py), 0.0, start_tri)]
+    hypot = math.hypot
     while heap:
         _, g, t = heapq.heappop(heap)
         if t == goal_tri:
@@ -91,48 +92,34 @@ def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: floa
             return corridor_from_triangles(mesh, aircraft_id, chain[::-1])
         if g > best_g.get(t, math.inf):
             continue
-        here = point[t]
-        tri = tris[t]
-        for k in range(3):
-            n = nbrs[t][k]
-            if n < 0 or (n in barred and n != goal_tri):
+        px, py = point[t]
+        rx, ry = gx - px, gy - py
+        for n, ax, ay, dx, dy, width in table[t]:
+            if n < 0 or width < min_width_m or (n in barred and n != goal_tri):
                 continue
-            pa, pb = verts[tri[(k + 1) % 3]], verts[tri[(k + 2) % 3]]
-            width = math.hypot(pb[0] - pa[0], pb[1] - pa[1])
-            if width < min_width_m:
-                continue
-            p = _portal_point(here, (gx, gy), pa, pb)
-            step = math.hypot(p[0] - here[0], p[1] - here[1])
-            if w2 > 0:
-                step += w2 / max(width, 1e-9)
-            ng = g + step
+            # portal point: where p→goal crosses the portal, else the end nearer that line,
+            # kept min(10 % of the width, 0.25 m) off the ends (never on a shared vertex)
+            den = rx * dy - ry * dx
+            u = -1.0
+            if abs(den) > 1e-12:
+                s = ((ax - px) * dy - (ay - py) * dx) / den
+                if 0.0 <= s <= 1.0:
+                    u = ((ax - px) * ry - (ay - py) * rx) / den
+            if u == -1.0:
+                bx, by = ax + dx, ay + dy
+                da = hypot(ax - px, ay - py) + hypot(ax - gx, ay - gy)
+                db = hypot(bx - px, by - py) + hypot(bx - gx, by - gy)
+                u = 0.0 if da <= db else 1.0
+            inset = min(0.1, 0.25 / width)
+            u = min(max(u, inset), 1.0 - inset)
+            qx, qy = ax + u * dx, ay + u * dy
+            ng = g + hypot(qx - px, qy - py) + (w2 / width if w2 > 0 else 0.0)
             if ng < best_g.get(n, math.inf):
                 best_g[n] = ng
                 parent[n] = t
-                point[n] = p
-                heapq.heappush(heap, (ng + math.hypot(gx - p[0], gy - p[1]), ng, n))
+                point[n] = (qx, qy)
+                heapq.heappush(heap, (ng + hypot(gx - qx, gy - qy), ng, n))
     return None
-
-
-def _portal_point(p, q, a, b) -> tuple[float, float]:
-    """Where segment p→q crosses portal a–b, else the portal end nearer that line; kept
-    min(10 % of the width, 0.25 m) off the ends so portal points never sit on a vertex."""
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    rx, ry = q[0] - p[0], q[1] - p[1]
-    den = rx * dy - ry * dx
-    u = None
-    if abs(den) > 1e-12:
-        s = ((a[0] - p[0]) * dy - (a[1] - p[1]) * dx) / den
-        if 0.0 <= s <= 1.0:
-            u = ((a[0] - p[0]) * ry - (a[1] - p[1]) * rx) / den
-    if u is None:
-        da = math.hypot(a[0] - p[0], a[1] - p[1]) + math.hypot(a[0] - q[0], a[1] - q[1])
-        db = math.hypot(b[0] - p[0], b[1] - p[1]) + math.hypot(b[0] - q[0], b[1] - q[1])
-        u = 0.0 if da <= db else 1.0
-    width = math.hypot(dx, dy)
-    inset = min(0.1, 0.25 / width) if width > 0 else 0.5
-    u = min(max(u, inset), 1.0 - inset)
-    return a[0] + u * dx, a[1] + u * dy
 
 
 def corridor_along_path(mesh: Mesh, aircraft_id: str, points_m: np.ndarray,

@@ -9,6 +9,7 @@ on one of its edges.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -44,6 +45,20 @@ class Mesh:
     def lists(self) -> tuple[list, list, list]:
         """(vertices, triangles, neighbors) as Python lists, for scalar inner loops."""
         return self.vertices.tolist(), self.triangles.tolist(), self.neighbors.tolist()
+
+    @cached_property
+    def portals(self) -> list[list[tuple]]:
+        """Per triangle, per edge k (opposite vertex k): (neighbour, ax, ay, dx, dy, width) —
+        the edge from a to a + d [m] as Python floats, for the A* inner loop."""
+        verts, tris, nbrs = self.lists
+        table = []
+        for tri, nb in zip(tris, nbrs, strict=True):
+            row = []
+            for k in range(3):
+                (ax, ay), (bx, by) = verts[tri[(k + 1) % 3]], verts[tri[(k + 2) % 3]]
+                row.append((nb[k], ax, ay, bx - ax, by - ay, math.hypot(bx - ax, by - ay)))
+            table.append(row)
+        return table
 
     @cached_property
     def coords(self) -> np.ndarray:

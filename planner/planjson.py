@@ -9,6 +9,8 @@ import numpy as np
 from planner.plan import SCHEMA, VERSION, AircraftPlan, Plan
 from planner.trajectory import ARRAYS, Trajectory
 
+#: solver statistics measured in wall time, left out of the (byte-deterministic) file
+WALL_CLOCK_STATS = frozenset({"solve_time_s"})
 #: decimals kept for lengths [m] (1 µm) and other values (times, angles, speeds)
 _M, _X = 6, 9
 
@@ -65,7 +67,7 @@ def _aircraft(ap: AircraftPlan) -> dict:
                   "speed_m_s": float(_r(a.start_speed_m_s))},
         "target_edge": {"index": a.target_edge, "a_m": _list(a.edge_m[0], _M),
                         "b_m": _list(a.edge_m[1], _M)},
-        "arrival_point_m": _list(a.arrival_point_m, _M),
+        "arrival_point_m": _list((ap.trajectory.x_m[-1], ap.trajectory.y_m[-1]), _M),
         "arrival_heading_rad": float(_r(a.final_heading_rad)),
         "arrival_time_s": float(_r(slot.arrival_time_s)),
         "orbit": {"count": orbit.count, "time_s": float(_r(orbit.time_s)),
@@ -112,7 +114,9 @@ def _trajectory(tr: Trajectory) -> dict:
         nd = _M if name in ("x_m", "y_m") else _X
         out[name] = arr.astype(int).tolist() if name == "phase" else _list(arr, nd)
     if tr.stats:
-        out["stats"] = tr.stats
+        # wall-clock timings vary run to run; they go to stdout and bench/, not the plan file
+        out["stats"] = {k: (float(_r(v)) if isinstance(v, float) else v)
+                        for k, v in sorted(tr.stats.items()) if k not in WALL_CLOCK_STATS}
     return out
 
 

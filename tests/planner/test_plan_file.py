@@ -12,22 +12,49 @@ from conftest import PAPER
 from salvo.scenario import FT
 
 
-@pytest.fixture(scope="module")
-def seed_runs(tmp_path_factory):
+def _runs(tmp_path_factory, *extra):
     outs = []
     for name in ("a", "b"):
         out = tmp_path_factory.mktemp(name)
         proc = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", str(PAPER), "-o",
-                               str(out), "--seed-only"], capture_output=True, text=True,
-                              timeout=120)
+                               str(out), *extra], capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, proc.stderr
         outs.append((out, proc.stdout))
     return outs
 
 
-def test_plan_json_is_byte_identical(seed_runs):
-    (a, _), (b, _) = seed_runs
-    assert (a / "plan.json").read_bytes() == (b / "plan.json").read_bytes()
+@pytest.fixture(scope="module")
+def seed_runs(tmp_path_factory):
+    return _runs(tmp_path_factory, "--seed-only")
+
+
+@pytest.fixture(scope="module")
+def optimal_runs(tmp_path_factory):
+    return _runs(tmp_path_factory, "--no-figure")
+
+
+def test_plan_json_is_byte_identical(seed_runs, optimal_runs):
+    for (a, _), (b, _) in (seed_runs, optimal_runs):
+        assert (a / "plan.json").read_bytes() == (b / "plan.json").read_bytes()
+
+
+def test_optimal_plan_file(optimal_runs):
+    doc = json.loads((optimal_runs[0][0] / "plan.json").read_text())
+    assert doc["stage"] == "optimal" and doc["status"] == "ok"
+    arrival = doc["arrival_time_s"]
+    for a in doc["aircraft"]:
+        traj = a["trajectory"]
+        assert traj["source"] == "optimal"
+        t = np.array(traj["t_s"])
+        assert t[0] == 0.0 and np.diff(t).max() <= 0.1 + 1e-9
+        assert t[-1] == pytest.approx(arrival, abs=1e-3)
+        assert a["arrival_point_m"] == pytest.approx([traj["x_m"][-1], traj["y_m"][-1]])
+        # the arrival point lies on the aircraft's own target edge
+        (ax, ay), (bx, by) = a["target_edge"]["a_m"], a["target_edge"]["b_m"]
+        px, py = a["arrival_point_m"]
+        assert abs((bx - ax) * (py - ay) - (by - ay) * (px - ax)) / math.hypot(bx - ax,
+                                                                                by - ay) < 1e-3
+        assert "solve_time_s" not in traj.get("stats", {})
 
 
 def test_plan_json_schema_and_units(seed_runs):
