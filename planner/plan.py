@@ -13,7 +13,7 @@ from planner.corridor import Corridor, corridor_along_path, find_corridor
 from planner.dubins import Seed, build_seed
 from planner.funnel import string_pull
 from planner.mesh import Mesh, triangulate
-from planner.schedule import Schedule, Slot, make_schedule
+from planner.schedule import Schedule, Slot, first_turn_of, make_schedule
 from planner.trajectory import Trajectory, seed_trajectory
 from salvo.errors import ScenarioError
 from salvo.scenario import Aircraft, Scenario
@@ -99,7 +99,8 @@ def plan_heuristic(scenario: Scenario) -> Plan:
             corridors[a.id], phases[a.id] = corridor_along_path(mesh, a.id, poses[:, :2],
                                                                 a.start_heading_rad)
     with lap("schedule"):
-        schedule = make_schedule(scenario, {k: s.length_m for k, s in seeds.items()})
+        schedule = make_schedule(scenario, {k: s.length_m for k, s in seeds.items()},
+                                 first_turn={k: first_turn_of(s) for k, s in seeds.items()})
     with lap("trajectory"):
         plans = tuple(
             AircraftPlan(a, corridors[a.id], seeds[a.id], schedule.slot(a.id),

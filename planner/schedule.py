@@ -8,7 +8,8 @@ the orbit speed is k·2πr/td_n. Fallback where no k fits (td_n < ct(v_max), or 
 v_min > v_max/2): the largest k with k·ct(v_max) ≤ td_n flown at v_max, and the remainder
 absorbed by flying the transit slower, v = L/(L/v_max + rest) ≥ v_min; if even that fails the
 slot's status says so. The orbit side (left/ccw or right/cw) is the one whose circle lies in
-free space and the domain, left first.
+free space and the domain; where both do, the side the transit first turns to (the aircraft
+leaves the orbit still turning that way, so it need not reverse its turn at once).
 """
 
 from __future__ import annotations
@@ -61,12 +62,15 @@ class Schedule:
 
 def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
                   min_transit_time_s: Mapping[str, float] | None = None,
-                  arrival_time_s: float | None = None) -> Schedule:
+                  arrival_time_s: float | None = None,
+                  first_turn: Mapping[str, str] | None = None) -> Schedule:
     """Orbit counts and speeds so that every aircraft arrives at one instant.
 
     transit_length_m: per aircraft id, the transit path length [m]. min_transit_time_s: the
     shortest transit each aircraft can fly [s] (default length / v_max; the optimal stage
     passes its minimum-time solutions). arrival_time_s: force a later common arrival [s].
+    first_turn: per aircraft, "ccw" or "cw", the way its transit turns first (orbit side
+    preferred where both fit; default "ccw").
     """
     lim = scenario.limits
     if min_transit_time_s is None:
@@ -74,15 +78,18 @@ def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
     lead = max(scenario.aircraft, key=lambda a: min_transit_time_s[a.id])
     T = max(min_transit_time_s[lead.id], arrival_time_s or 0.0)
     radius = lim.min_turn_radius_m
+    first_turn = first_turn or {}
     slots = tuple(_slot(scenario, a, transit_length_m[a.id], min_transit_time_s[a.id], T,
-                        radius) for a in scenario.aircraft)
+                        radius, first_turn.get(a.id, "ccw")) for a in scenario.aircraft)
     return Schedule(T, lead.id, slots)
 
 
-def orbit_side(scenario: Scenario, aircraft: Aircraft, radius_m: float) -> tuple[str, tuple]:
-    """(direction, centre) of the orbit circle through the start pose that fits in free space."""
+def orbit_side(scenario: Scenario, aircraft: Aircraft, radius_m: float,
+               prefer: str = "ccw") -> tuple[str, tuple]:
+    """(direction, centre) of the orbit circle through the start pose that fits in free space,
+    `prefer` first; ("none", ccw centre) when neither fits."""
     centers = orbit_centers(aircraft.start_m, aircraft.start_heading_rad, radius_m)
-    for direction in ("ccw", "cw"):
+    for direction in (prefer, "cw" if prefer == "ccw" else "ccw"):
         disk = Point(centers[direction]).buffer(radius_m * (1 - 1e-9), quad_segs=32)
         if scenario.domain.contains(disk) and not disk.intersects(scenario.keepout_union) \
                 and not disk.intersects(scenario.target):
@@ -90,13 +97,19 @@ def orbit_side(scenario: Scenario, aircraft: Aircraft, radius_m: float) -> tuple
     return "none", centers["ccw"]
 
 
+def first_turn_of(seed) -> str:
+    """"ccw" or "cw": the way a seed (planner.dubins.Seed) turns first ("ccw" if straight)."""
+    arcs = [g.curvature_1_m for g in seed.segments if g.curvature_1_m != 0]
+    return "cw" if arcs and arcs[0] < 0 else "ccw"
+
+
 def _slot(scenario: Scenario, a: Aircraft, length: float, t_min: float, T: float,
-          radius: float) -> Slot:
+          radius: float, prefer: str) -> Slot:
     lim = scenario.limits
     slack = max(T - t_min, 0.0)
     circle = 2 * math.pi * radius
     ct_fast, ct_slow = circle / lim.v_max_m_s, circle / lim.v_min_m_s
-    direction, center = orbit_side(scenario, a, radius)
+    direction, center = orbit_side(scenario, a, radius, prefer)
     if slack <= 1e-9:
         orbit = Orbit(0, 0.0, center, radius, direction, lim.v_max_m_s)
         return Slot(a.id, orbit, length, t_min, length / t_min, T)

@@ -30,7 +30,7 @@ import numpy as np
 from planner.ocp.problem import orbit_problem, transit_problem
 from planner.ocp.transit import Leg, orbit_leg, transit_leg
 from planner.plan import Plan
-from planner.schedule import Slot, make_schedule
+from planner.schedule import Slot, first_turn_of, make_schedule
 from planner.trajectory import Trajectory
 
 #: output sampling of the optimal trajectories [Hz]
@@ -66,7 +66,7 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
         return _failed(fastest.values(), failures, t_start)
     t_min = {i: leg.solution.duration_s for i, leg in fastest.items()}
     lengths = {i: _length(leg) for i, leg in fastest.items()}
-    schedule = make_schedule(sc, lengths, min_transit_time_s=t_min)
+    schedule, turning = _turning_schedule(heuristic, problems, fastest, t_min, lengths, opts)
     transits, orbits, slots = {}, {}, {}
     for slot in schedule.slots:
         i = slot.aircraft_id
@@ -74,11 +74,14 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
             failures.append(f"{i}: schedule infeasible (slack not absorbable by orbits or a "
                             "slower transit)")
             continue
-        if slot.transit_time_s - t_min[i] > 1e-9:
-            transits[i] = transit_leg(problems[i], transit_time_s=slot.transit_time_s,
-                                      warm=fastest[i].solution, **opts)
+        straight = (problems[i], fastest[i])
+        problem, quickest = turning.get(i, straight) if slot.orbit.count else straight
+        problems[i] = problem
+        if slot.transit_time_s - quickest.solution.duration_s > 1e-9:
+            transits[i] = transit_leg(problem, transit_time_s=slot.transit_time_s,
+                                      warm=quickest.solution, **opts)
         else:
-            transits[i] = fastest[i]
+            transits[i] = quickest
         if slot.orbit.count:
             ac = next(ap.aircraft for ap in heuristic.aircraft if ap.aircraft.id == i)
             orbits[i], slot = _orbit(ac, slot, sc.limits, keepouts, time_limit_s, deadline)
@@ -107,6 +110,44 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
     plan = dataclasses.replace(heuristic, stage="optimal", schedule=schedule,
                                aircraft=tuple(aircraft), status="ok", timings_s=timings)
     return OptimalResult("ok", plan, [], _stats([*fastest.values(), *legs], elapsed))
+
+
+def _turning_schedule(heuristic: Plan, problems, fastest, t_min, lengths, opts):
+    """The schedule, with each orbiting aircraft's transit posed from the orbit's end state.
+
+    Leaving an orbit the aircraft still turns at ±v/r (θ̇ is continuous, γ is bounded), so its
+    shortest transit differs from the one that starts straight. Re-derive the schedule with
+    those minimum times until the set of orbiting aircraft stops changing (at most 3 rounds).
+    Returns the schedule and, per orbiting aircraft whose turning start solved, (problem,
+    minimum-time leg). Where it does not (a narrow street leaves no room to unwind the turn
+    under the γ limit), that aircraft keeps the straight start: its trajectory then has a
+    heading-rate step at the orbit exit, reported as `orbit_exit_rate_step_rad_s`.
+    """
+    sc = heuristic.scenario
+    turning: dict = {}
+    tried: set[str] = set()
+    t_use, len_use = dict(t_min), dict(lengths)
+    first = {ap.aircraft.id: first_turn_of(ap.seed) for ap in heuristic.aircraft}
+    for _ in range(3):
+        schedule = make_schedule(sc, len_use, min_transit_time_s=t_use, first_turn=first)
+        todo = [s for s in schedule.slots if s.orbit.count and s.aircraft_id not in tried]
+        for slot in todo:
+            i = slot.aircraft_id
+            ap = next(ap for ap in heuristic.aircraft if ap.aircraft.id == i)
+            sign = 1.0 if slot.orbit.direction == "ccw" else -1.0
+            problem = transit_problem(ap.aircraft, ap.corridor, ap.seed, sc.limits,
+                                      mesh=heuristic.mesh,
+                                      start_heading_rate_rad_s=sign
+                                      * ap.aircraft.start_speed_m_s / slot.orbit.radius_m)
+            same = np.array_equal(problem.triangles_m, problems[i].triangles_m)
+            leg = transit_leg(problem, warm=fastest[i].solution if same else None, **opts)
+            tried.add(i)
+            if leg.ok:
+                turning[i] = (problem, leg)
+                t_use[i], len_use[i] = leg.solution.duration_s, _length(leg)
+        if not todo:
+            break
+    return schedule, turning
 
 
 def table(plan: Plan) -> str:
@@ -173,6 +214,9 @@ def _trajectory(orbit: Leg | None, transit: Leg, fastest: Leg, turns: int,
         "position_error_m": max(transit.report.position_error_m,
                                 orbit.report.position_error_m if orbit else 0.0),
     }
+    if orbit is not None:
+        stats["orbit_exit_rate_step_rad_s"] = abs(
+            float(transit.dense.heading_rate_rad_s[0] - orbit.dense.heading_rate_rad_s[-1]))
     return Trajectory("optimal", t, *samples, cols[8][idx].astype(np.int64), stats)
 
 

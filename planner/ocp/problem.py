@@ -153,13 +153,16 @@ def heights_m(tri_m: np.ndarray) -> np.ndarray:
 
 
 def transit_problem(aircraft: Aircraft, corridor: Corridor, seed: Seed, limits: Limits, *,
-                    mesh: Mesh | None = None,
-                    wall_margin_m: float = WALL_MARGIN_M) -> TransitProblem:
+                    mesh: Mesh | None = None, wall_margin_m: float = WALL_MARGIN_M,
+                    start_heading_rate_rad_s: float = 0.0) -> TransitProblem:
     """The transit OCP of one aircraft. With `mesh`, the seed is first tracked under the real
     limits (planner.ocp.flyable): when that flyable path stays in free space, its triangles
     become the phases and it is the guess; otherwise the heuristic corridor with the seed at
-    v_max. Raises ValueError when the corridor does not end on the aircraft's edge."""
-    start = State(*aircraft.start_m, aircraft.start_heading_rad, 0.0, aircraft.start_speed_m_s)
+    v_max. start_heading_rate_rad_s: θ̇ at the start (±v/r when the aircraft leaves an orbit,
+    so that θ̇ is continuous at the hand-over). Raises ValueError when the corridor does not
+    end on the aircraft's edge."""
+    start = State(*aircraft.start_m, aircraft.start_heading_rad, start_heading_rate_rad_s,
+                  aircraft.start_speed_m_s)
     path = _seed_path(seed, aircraft, limits)
     if mesh is not None:
         tracked = track(seed, start, limits, mesh, corridor)
