@@ -129,16 +129,21 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
             lead = max(3.0, config.lead_wall_s * config.speedup)
             release = float(math.ceil(world.sim_time + lead))
             release_utc = dt.datetime.fromtimestamp(world.epoch_utc_s + release, dt.UTC)
+            end = release + float(plan_doc["arrival_time_s"]) + config.margin_s
             if config.mode == "mission":
                 missions = build_missions(bridge_plan, release_utc=release_utc)
                 fleet.upload(missions)
-                _wait_sim(world, lambda: _armable(fleet), config.timeout_s)
-                fleet.start(release_by_command=False)
+                _start(fleet, "AUTO", config.timeout_s)
+                _watch(world, end, release, plan_doc, recorded, scenario, progress,
+                       config.timeout_s)
+            elif config.mode == "stream":
+                player = _play_streams(world, fleet, bridge_plan, scenario, release, end,
+                                       config)
+                _watch(world, end, release, plan_doc, recorded, scenario, progress,
+                       config.timeout_s)
+                player.join(timeout=5.0)
             else:
-                raise CheckError(f"mode {config.mode!r} is not available")
-            end = release + float(plan_doc["arrival_time_s"]) + config.margin_s
-            _watch(world, end, release, plan_doc, recorded, scenario, progress,
-                   config.timeout_s)
+                raise CheckError(f"mode {config.mode!r}: expected mission or stream")
             tracks = _tracks(recorded, world, release, end, scenario)
     finally:
         world.stop()
@@ -147,14 +152,52 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
     return FlownRun(verdict, tracks, release, time.monotonic() - wall0)
 
 
+def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float, end: float,
+                  config: RunConfig):
+    """Stream mode: arm, GUIDED, and play every vehicle's setpoint stream on the sim clock
+    from the release instant (the first setpoint releases a held vehicle)."""
+    import threading
+
+    from mavlink_bridge.player import StreamPlayer
+    from mavlink_bridge.stream import build_streams
+
+    streams = build_streams(bridge_plan, rate_hz=STREAM_RATE_HZ, kind=config.stream_kind)
+    _start(fleet, "GUIDED", config.timeout_s)
+    player = StreamPlayer(fleet, streams, origin=scenario.origin,
+                          clock=lambda: world.sim_time, link_timeout_s=2.0)
+    _wait_sim(world, lambda: world.sim_time >= release - 1.0 / STREAM_RATE_HZ,
+              config.timeout_s)
+    thread = threading.Thread(target=player.play, kwargs={"start_at": release,
+                                                          "until_s": end - release},
+                              name="stream-player", daemon=True)
+    thread.start()
+    return thread
+
+
+#: setpoint rate of the stream mode [Hz]
+STREAM_RATE_HZ = 10.0
+
+
 def _conditions_dict(c: Conditions) -> dict:
     return {"wind_m_s": c.wind_m_s, "wind_to_deg": math.degrees(c.wind_to_rad),
             "gust_sigma_m_s": c.gust_sigma_m_s, "gps_noise_m": c.gps_noise_m,
             "start_skew_s": dict(c.start_skew_s), "seed": c.seed}
 
 
-def _armable(fleet) -> bool:
-    return all(ch.telemetry.heartbeat is not None for ch in fleet.channels.values())
+def _start(fleet, mode: str, timeout_s: float) -> None:
+    """Arm and switch every vehicle to `mode` together; arming is refused until each
+    vehicle's navigation has converged, so retry that (wall-clock bounded)."""
+    from mavlink_bridge.fleet import FleetError
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            fleet.start(mode=mode, release_by_command=False)
+            return
+        except FleetError as exc:
+            if "ARM_DISARM" not in str(exc) or time.monotonic() > deadline:
+                raise CheckError(f"start refused: {exc}") from None
+            time.sleep(0.1)
 
 
 def _wait_sim(world, ready: Callable[[], bool], timeout_s: float) -> None:
