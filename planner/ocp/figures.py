@@ -20,19 +20,20 @@ def write_figures(plan, out_dir) -> list[Path]:
     sc = plan.scenario
     paths = []
 
+    from planner.figures import aircraft_color, draw_map
+
     fig, ax = plt.subplots(figsize=(8, 8))
-    for poly in sc.keepouts:
-        ax.fill(*poly.exterior.xy, color="0.75", lw=0)
-    for poly in sc.footprints:
-        ax.fill(*poly.exterior.xy, color="0.45", lw=0)
-    ax.fill(*sc.target.exterior.xy, color="tab:red", alpha=0.5, lw=0)
-    for ap in plan.aircraft:
+    draw_map(ax, plan, mesh=False)
+    for i, ap in enumerate(plan.aircraft):
         tr = ap.trajectory
-        line, = ax.plot(tr.x_m[tr.phase > 0], tr.y_m[tr.phase > 0], lw=1.5,
-                        label=f"{ap.aircraft.id} ({tr.t_s[-1]:.2f} s)")
+        c = aircraft_color(i)
+        ax.plot(tr.x_m[tr.phase > 0], tr.y_m[tr.phase > 0], lw=1.5, color=c,
+                label=f"{ap.aircraft.id} ({tr.t_s[-1]:.2f} s)")
         if np.any(tr.phase == 0):
-            ax.plot(tr.x_m[tr.phase == 0], tr.y_m[tr.phase == 0], "--", lw=1,
-                    color=line.get_color())
+            ax.plot(tr.x_m[tr.phase == 0], tr.y_m[tr.phase == 0], "--", lw=1, color=c)
+    minx, miny, maxx, maxy = sc.domain.bounds
+    ax.set_xlim(minx, maxx)
+    ax.set_ylim(miny, maxy)
     ax.set_aspect("equal")
     ax.set(xlabel="x east [m]", ylabel="y north [m]", title=f"{sc.name}: optimal paths")
     ax.legend(loc="best")
