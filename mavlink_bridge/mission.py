@@ -5,8 +5,9 @@ Item layout per dialect (frame MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for positions, 
 for commands without a position):
 
 * ``ardupilot`` (ArduPlane): seq 0 home (MAV_FRAME_GLOBAL, the scenario origin, AMSL);
-  NAV_WAYPOINT at the start pose (the hold point); NAV_DELAY with param1 = -1 and the release
-  as UTC hour/min/sec (params 2-4); DO_CHANGE_SPEED + NAV_LOITER_TURNS about the orbit centre
+  NAV_DELAY with param1 = -1 and the release as UTC hour/min/sec (params 2-4, the vehicle's
+  clock); NAV_WAYPOINT at the start pose (the hold point, reached at once from the start
+  pose); DO_CHANGE_SPEED + NAV_LOITER_TURNS about the orbit centre
   (whole turns <= 255 per item, radius in whole metres as ArduPilot stores it, param3 > 0
   clockwise, param2 = 1 exit on heading to the next waypoint, param4 = 1 track from the exit);
   then the transit as DO_CHANGE_SPEED + NAV_WAYPOINT items sampled from the trajectory.
@@ -14,29 +15,32 @@ for commands without a position):
   item): NAV_WAYPOINT at the start pose, then orbit and transit both as sampled waypoints.
   The release is the ground station's synchronized mission start at the release epoch
   (`fleet.start_all(..., at_utc=release)`).
-* ``generic``: like px4 but with the absolute NAV_DELAY release after the hold point.
+* ``generic``: like px4 but with the absolute NAV_DELAY release first.
 
-Bringing the aircraft onto its start pose at the release instant: the mission's hold point is
-the start pose. In the simulator the vehicle is held at that pose (hold mode) and released at
-the absolute UTC second by NAV_DELAY, so the residual is the vehicles' clock error only. A real
-fixed-wing cannot stop: it circles the hold point while NAV_DELAY waits and is released at an
-arbitrary phase of that circle, which leaves up to one holding-circle period (2π r / v, about
-8 s for r = 11.6 m at 9.1 m/s) of arrival error; the mission form cannot remove it — use the
-setpoint stream (whose player corrects along-track lag) when that matters.
+Bringing the aircraft onto its start pose at the release instant: in the simulator the vehicle
+is held at its start pose (`salvo sim --hold`, which runs NAV_DELAY while held) and released at
+the absolute UTC second by NAV_DELAY; the next item, the hold point, is where it already is, so
+the residual is the vehicles' clock error only (the release is in the vehicle's clock: pass
+`release_utc` in that clock, e.g. shifted by `Telemetry.clock_offset_s`). A real fixed-wing
+cannot stop: it loiters where NAV_DELAY found it and then flies to the hold point, which leaves
+an arrival error of up to the holding circle's period plus that leg (2π r / v ≈ 8 s for
+r = 11.6 m at 9.1 m/s); the mission form cannot remove it — use the setpoint stream (whose
+player corrects along-track lag) when that matters.
 
 Waypoint spacing: from each waypoint the next is the farthest trajectory sample such that the
 chord stays within `sagitta_m` of every sample in between (on an arc of radius R this gives
 spacing 2·sqrt(2·R·sagitta)), turns at most `max_turn_deg`, is at most `max_spacing_m` long
 and spans a planned-speed change of at most `speed_step_m_s`. Each NAV_WAYPOINT sets its
-acceptance radius (param2, default 1 m, below half the shortest leg) so the autopilot's default
-WP_RADIUS never applies (a leg shorter than four radii gets a quarter of its length), and param4 = planned NED yaw [deg] (the last one: the arrival heading).
+acceptance radius (param2: `acceptance_radius_m`, default 1 m, or a quarter of a shorter leg)
+so the autopilot's default WP_RADIUS never applies, and param4 = planned NED yaw [deg] (the
+last one: the arrival heading).
 
 Timing: legs are grouped into runs of near-constant planned speed; each run gets one
 DO_CHANGE_SPEED (param1 = 1 ground speed, param2 m/s) = Σ chord / Σ planned leg time, so
 flying the chords at the commanded speeds takes exactly the planned time. The residuals left by
 whole-metre loiter radii (absorbed in the orbit speed) and by the whole-second NAV_DELAY release
 (absorbed by scaling the waypoint speeds) are absorbed by speed, not left as arrival error.
-Nothing is ever timed from MISSION_ITEM_REACHED.
+Nothing is ever timed from MISSION_ITEM_REACHED. Seq 0 has current = 1 (as MAVSDK requires).
 """
 
 from __future__ import annotations
@@ -57,6 +61,11 @@ DIALECTS = ("ardupilot", "px4", "generic")
 MAX_TURNS_PER_ITEM = 255
 #: Commanded speeds may fall below v_min by this fraction (chords are shorter than arcs).
 CHORD_SPEED_ALLOWANCE = 0.05
+#: Commanded speeds may exceed v_max by this fraction (collocation rounding of the plan and
+#: degE7 rounding of the waypoints over a run of at least MIN_RUN_S).
+SPEED_TOLERANCE = 2e-3
+#: Shortest run of one DO_CHANGE_SPEED [s] (unless the transit is shorter).
+MIN_RUN_S = 1.0
 
 _FRAME_POS = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 _FRAME_CMD = mavlink.MAV_FRAME_MISSION
@@ -132,7 +141,7 @@ def build_mission(plan: Plan, aircraft_id: str, *, release_utc: dt.datetime,
                            speed_step_m_s=speed_step_m_s, min_leg_m=4 * acceptance_radius_m)
     east, north = b.quantized(x[idx], y[idx])
     chords = np.hypot(np.diff(east), np.diff(north))
-    runs = _speed_runs(speed, idx, speed_step_m_s)
+    runs = _speed_runs(speed, t, idx, speed_step_m_s)
     run_speed = [float(np.sum(chords[s:e]) / (t[idx[e]] - t[idx[s]])) for s, e in runs]
 
     orbit_time, orbit_speed, radius = 0.0, 0.0, 0.0
@@ -144,9 +153,9 @@ def build_mission(plan: Plan, aircraft_id: str, *, release_utc: dt.datetime,
     release_at, scale = _release(plan, a, dialect, release_utc, planned_arrival, orbit_time,
                                  wp_time, run_speed, [orbit_speed] if orbit_items else [])
 
-    b.hold_point(east[0], north[0])
     if dialect != "px4":
         b.nav_delay(release_at)
+    b.hold_point(east[0], north[0])
     if orbit_items:
         b.change_speed(orbit_speed)
         b.loiter_turns(a, radius)
@@ -197,14 +206,15 @@ def _chord_fits(x, y, heading, speed, i, k, *, sagitta_m, max_spacing_m, max_tur
     return bool(np.max(off) <= sagitta_m)
 
 
-def _speed_runs(speed, idx, step) -> list[tuple[int, int]]:
-    """Runs (first, last) of waypoint indices whose legs span at most `step` m/s of speed."""
+def _speed_runs(speed, t, idx, step) -> list[tuple[int, int]]:
+    """Runs (first, last) of waypoint indices whose legs span at most `step` m/s of speed,
+    each at least MIN_RUN_S long (so degE7 rounding cannot move its speed noticeably)."""
     runs, s = [], 0
     lo = hi = speed[idx[0] + 1]
     for m in range(len(idx) - 1):
         leg = speed[idx[m] + 1:idx[m + 1] + 1]
         lo2, hi2 = min(lo, leg.min()), max(hi, leg.max())
-        if hi2 - lo2 > step and m > s:
+        if hi2 - lo2 > step and m > s and t[idx[m]] - t[idx[s]] >= MIN_RUN_S:
             runs.append((s, m))
             s, lo2, hi2 = m, leg.min(), leg.max()
         lo, hi = lo2, hi2
@@ -218,7 +228,8 @@ def _whole_metre_orbit(plan: Plan, a: PlanAircraft) -> tuple[float, float]:
     r = a.orbit.radius_m
     for radius in sorted({math.floor(r), math.ceil(r)}, key=lambda c: abs(c - r)):
         speed = a.orbit.count * 2 * math.pi * radius / a.orbit.time_s
-        if radius >= 1 and plan.limits.v_min_m_s <= speed <= plan.limits.v_max_m_s * (1 + 1e-9):
+        v_hi = plan.limits.v_max_m_s * (1 + SPEED_TOLERANCE)
+        if radius >= 1 and plan.limits.v_min_m_s <= speed <= v_hi:
             return float(radius), speed
     raise MissionError(f"{a.id}: no whole-metre loiter radius near {r:.2f} m flies "
                        f"{a.orbit.count} turns in {a.orbit.time_s:.3f} s within the speed limits")
@@ -236,7 +247,7 @@ def _release(plan, a, dialect, release_utc, planned_arrival, orbit_time, wp_time
     for release_at in candidates:
         scale = wp_time / ((planned_arrival - release_at).total_seconds() - orbit_time)
         speeds = [v * scale for v in wp_speeds] + fixed_speeds
-        if min(speeds) >= v_lo and max(speeds) <= plan.limits.v_max_m_s * (1 + 1e-9):
+        if min(speeds) >= v_lo and max(speeds) <= plan.limits.v_max_m_s * (1 + SPEED_TOLERANCE):
             return release_at, scale
     raise MissionError(f"{a.id}: no whole-second release near {release_utc.isoformat()} keeps "
                        f"commanded speeds within [{v_lo:.3f}, {plan.limits.v_max_m_s:.3f}] m/s")
@@ -264,8 +275,9 @@ class _Builder:
         return np.asarray(e), np.asarray(n)
 
     def _add(self, frame, command, **fields):
-        self.items.append(MissionItem(seq=len(self.items), frame=frame, command=command,
-                                      **fields))
+        seq = len(self.items)
+        self.items.append(MissionItem(seq=seq, frame=frame, command=command,
+                                      current=int(seq == 0), **fields))
 
     def _position(self, east, north):
         lat, lon, _ = enu_to_geodetic(self.origin, east, north)
@@ -321,8 +333,8 @@ def mission_timing(mission: Mission, plan: Plan) -> TimingReport:
             clock += item.param1 * 2 * math.pi * abs(item.param3) / speed
         elif item.command == mavlink.MAV_CMD_NAV_WAYPOINT:
             here = _local(plan, item)
-            if clock is None:
-                clock = None if has_delay else 0.0
+            if pos is None:  # the hold point: where the aircraft is at the release
+                clock = clock if has_delay else 0.0
             else:
                 clock += math.dist(pos, here) / speed
                 n_wp += 1

@@ -16,6 +16,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="if optimal control fails: 'seed' writes the heuristic plan")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",
                         help="wall-time bound on the optimal-control solve [s]")
+    parser.add_argument("--margin", type=float, default=0.0, metavar="F",
+                        help="timing margin: arrival later by this fraction of the longest "
+                             "transit, so every aircraft has speed in hand (default 0)")
     parser.add_argument("--no-figure", action="store_true", help="skip plan.png")
 
 
@@ -45,8 +48,12 @@ def run(args: argparse.Namespace) -> int:
     from planner.planjson import dumps_plan
     from salvo.atomic import write_atomic
 
+    if not 0.0 <= args.margin <= 1.0:
+        from salvo.errors import SalvoError
+
+        raise SalvoError(f"--margin: expected a fraction in [0, 1], got {args.margin:g}")
     result = plan(scenario, optimal=not args.seed_only, time_limit_s=args.time_limit,
-                  fallback=args.fallback)
+                  fallback=args.fallback, margin=args.margin)
     out = Path(args.out)
     write_atomic(out / "plan.json", dumps_plan(result))
     print(seed_table(result))

@@ -76,8 +76,10 @@ class _Stopwatch:
         return _Lap()
 
 
-def plan_heuristic(scenario: Scenario) -> Plan:
+def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:
     """The paper's heuristic stage for every aircraft: a flyable seed, orbits, one arrival.
+
+    margin: timing margin (see planner.schedule.make_schedule), kept by the optimal stage.
 
     Raises ScenarioError naming the aircraft when it has no corridor to its target edge, or
     none wide enough for its turn limits.
@@ -100,7 +102,8 @@ def plan_heuristic(scenario: Scenario) -> Plan:
                                                                 a.start_heading_rad)
     with lap("schedule"):
         schedule = make_schedule(scenario, {k: s.length_m for k, s in seeds.items()},
-                                 first_turn={k: first_turn_of(s) for k, s in seeds.items()})
+                                 first_turn={k: first_turn_of(s) for k, s in seeds.items()},
+                                 margin=margin)
     with lap("trajectory"):
         plans = tuple(
             AircraftPlan(a, corridors[a.id], seeds[a.id], schedule.slot(a.id),
@@ -146,13 +149,17 @@ def _flyable_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, goals: dict, lap)
 
 
 def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None = None,
-         fallback: str = "none") -> Plan:
+         fallback: str = "none", margin: float = 0.0) -> Plan:
     """Heuristic stage, then (optimal=True) the optimal-control stage of planner.ocp.
+
+    margin: timing margin as a fraction of the longest transit (0 = the paper's minimum
+    time for the lead; a closed-loop check wants a few per cent so the lead can hold its
+    schedule against wind).
 
     fallback="seed" returns the heuristic plan, with the failure in `status`, when optimal
     control fails; otherwise the failure raises PlanningError.
     """
-    heuristic = plan_heuristic(scenario)
+    heuristic = plan_heuristic(scenario, margin=margin)
     if not optimal:
         return heuristic
     try:

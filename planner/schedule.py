@@ -55,6 +55,7 @@ class Schedule:
     arrival_time_s: float
     lead_id: str
     slots: tuple[Slot, ...]
+    margin: float = 0.0
 
     def slot(self, aircraft_id: str) -> Slot:
         return next(s for s in self.slots if s.aircraft_id == aircraft_id)
@@ -63,25 +64,30 @@ class Schedule:
 def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
                   min_transit_time_s: Mapping[str, float] | None = None,
                   arrival_time_s: float | None = None,
-                  first_turn: Mapping[str, str] | None = None) -> Schedule:
+                  first_turn: Mapping[str, str] | None = None,
+                  margin: float = 0.0) -> Schedule:
     """Orbit counts and speeds so that every aircraft arrives at one instant.
 
     transit_length_m: per aircraft id, the transit path length [m]. min_transit_time_s: the
     shortest transit each aircraft can fly [s] (default length / v_max; the optimal stage
     passes its minimum-time solutions). arrival_time_s: force a later common arrival [s].
     first_turn: per aircraft, "ccw" or "cw", the way its transit turns first (orbit side
-    preferred where both fit; default "ccw").
+    preferred where both fit; default "ccw"). margin: timing margin, a fraction of the
+    longest transit added to the arrival time, so that even the lead aircraft flies below its
+    limits and can speed up against disturbances (0 = the paper's: the lead at its limits).
     """
     lim = scenario.limits
     if min_transit_time_s is None:
         min_transit_time_s = {k: v / lim.v_max_m_s for k, v in transit_length_m.items()}
     lead = max(scenario.aircraft, key=lambda a: min_transit_time_s[a.id])
-    T = max(min_transit_time_s[lead.id], arrival_time_s or 0.0)
+    if margin < 0:
+        raise ValueError(f"timing margin {margin:g} must be >= 0")
+    T = max(min_transit_time_s[lead.id] * (1.0 + margin), arrival_time_s or 0.0)
     radius = lim.min_turn_radius_m
     first_turn = first_turn or {}
     slots = tuple(_slot(scenario, a, transit_length_m[a.id], min_transit_time_s[a.id], T,
                         radius, first_turn.get(a.id, "ccw")) for a in scenario.aircraft)
-    return Schedule(T, lead.id, slots)
+    return Schedule(T, lead.id, slots, margin)
 
 
 def orbit_side(scenario: Scenario, aircraft: Aircraft, radius_m: float,

@@ -13,6 +13,9 @@ from pathlib import Path
 
 from salvo.errors import SalvoError
 
+#: timing margin a closed-loop check plans with (fraction of the longest transit)
+DEFAULT_MARGIN = 0.1
+
 
 class CheckOptionError(SalvoError):
     """A malformed `salvo check` / `salvo montecarlo` option."""
@@ -48,6 +51,10 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                         help="simulator acceleration (default 40x real time)")
     parser.add_argument("--seed-only", action="store_true",
                         help="fly the heuristic (Dubins seed) plan instead of the optimal one")
+    parser.add_argument("--margin", type=float, default=DEFAULT_MARGIN, metavar="F",
+                        help="timing margin of the plan: arrival later by this fraction of "
+                             "the longest transit, so even the lead has speed in hand against "
+                             f"wind (default {DEFAULT_MARGIN:g})")
     parser.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                         help="MAVLink 2 signing key (32 bytes, 64 hex chars or a passphrase)")
 
@@ -81,13 +88,15 @@ def parse_skews(items: list[str], ids: list[str]) -> dict[str, float]:
     return out
 
 
-def make_plan(scenario, *, seed_only: bool):
+def make_plan(scenario, *, seed_only: bool, margin: float):
     """The plan to fly and its plan.json dict (optimal unless seed_only; the seed plan with
     its status when the optimal stage fails)."""
     from planner.plan import plan
     from planner.planjson import plan_to_dict
 
-    result = plan(scenario, optimal=not seed_only, fallback="seed")
+    if not 0.0 <= margin <= 1.0:
+        raise CheckOptionError(f"--margin: expected a fraction in [0, 1], got {margin:g}")
+    result = plan(scenario, optimal=not seed_only, fallback="seed", margin=margin)
     return result, plan_to_dict(result)
 
 
@@ -112,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
 
         signing = load_signing_key(args.signing_key)
     console = Console(stderr=True)
-    plan, doc = make_plan(scenario, seed_only=args.seed_only)
+    plan, doc = make_plan(scenario, seed_only=args.seed_only, margin=args.margin)
     out = Path(args.out)
     write_atomic(out / "plan.json", dumps_plan(plan))
     if plan.status != "ok":

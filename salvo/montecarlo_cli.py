@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         signing = load_signing_key(args.signing_key)
     config = RunConfig(mode=args.mode, speedup=args.speedup,
                        limits=Limits(spread_s=args.tolerance), signing_key=signing)
-    _, doc = make_plan(scenario, seed_only=args.seed_only)
+    _, doc = make_plan(scenario, seed_only=args.seed_only, margin=args.margin)
     console = Console(stderr=True)
     with Progress(TextColumn("runs"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[failed]} failed"), console=console) as bar:

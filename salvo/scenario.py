@@ -212,7 +212,7 @@ def parse_scenario(data: dict, *, path: str = "<scenario>", base_dir: Path | Non
     if not isinstance(name, str) or not name:
         raise r.fail("name", f"expected a non-empty string, got {_show(name)}")
     units = data["units"]
-    if units not in UNIT_TO_M:
+    if not isinstance(units, str) or units not in UNIT_TO_M:
         raise r.fail("units", f"expected \"ft\" or \"m\", got {_show(units)}")
     s = UNIT_TO_M[units]
 

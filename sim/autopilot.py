@@ -19,8 +19,24 @@ ignore hour or minute) of the sim clock. After the last item the vehicle loiters
 position. MISSION_ITEM_REACHED is emitted for every item, including DO items and the last.
 
 Replay hold: while `held`, the world freezes the vehicle at its start pose; the executor still
-runs DO items and NAV_DELAY timers, and the vehicle is released when a NAV_DELAY expires or on
-MISSION_START. `next_event_time()` lets the world split a physics step at a release instant.
+runs DO items and NAV_DELAY timers, and the vehicle is released when a NAV_DELAY expires, on
+MISSION_START, or by its first GUIDED setpoint. `next_event_time()` lets the world split a
+physics step at a release instant.
+
+Timed track (AUTO after a NAV_DELAY release): when a NAV_DELAY releases, the items after it
+(DO_CHANGE_SPEED, NAV_WAYPOINT, NAV_LOITER_TURNS, up to the first item it cannot time) become one
+`TimedTrack`: a C¹ path through the waypoints (loiters as circles at the commanded radius,
+joined radially and left where they were joined) sampled every TRACK_STEP_M, with the schedule
+the mission implies (each leg's length ÷ the ground speed of the last DO_CHANGE_SPEED, from
+the release instant). Curvature comes from the waypoint turns and is spread where it changes
+faster than PLAN_SHARE·γmax/v² allows (conserving each turn's heading change), so turns start
+early. Lateral guidance: curvature feed-forward TRACK_LEAD_S ahead (the rate loop's lag) plus
+a course loop onto the track (K_TRACK_COURSE, cross-track convergence TRACK_XTRACK_S), the
+course rate converted to a heading rate through the wind triangle. Speed: ground speed =
+box-averaged schedule speed + K_SCHEDULE·(scheduled − flown arc length), so along-track lag
+does not accumulate into arrival error; the box average (half window from the largest speed
+step and PLAN_SHARE·accel_max) ramps speed steps. Items on the track complete when the flown
+arc length passes their end. Other missions keep the L1/vector-field guidance above.
 
 The autopilot talks to the link through return codes (MAV_RESULT / MAV_MISSION_RESULT values)
 and `events` (tuples the link turns into MISSION_ITEM_REACHED, MISSION_CURRENT, STATUSTEXT).
@@ -28,11 +44,14 @@ and `events` (tuples the link turns into MISSION_ITEM_REACHED, MISSION_CURRENT, 
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import IntEnum
+
+import numpy as np
 
 from mavlink_bridge.wire import MissionItem, mavlink
 from salvo.geodesy import geodetic_to_enu
@@ -331,6 +350,244 @@ def delay_release_time(item: MissionItem, *, now_s: float, started_s: float,
     return release
 
 
+# ----------------------------------------------------------------- timed track (AUTO after release)
+#: Feed-forward lead [s] that cancels the first-order lag of the heading-rate loop.
+TRACK_LEAD_S = 1.0 / K_RATE
+#: Track course loop: gain [1/s] and cross-track convergence time T [s] (course demand
+#: tangent − atan(e / (T·v))).
+K_TRACK_COURSE = 0.9
+TRACK_XTRACK_S = 3.0
+#: Schedule loop gain [1/s]: ground speed = reference speed + K·(reference − progress) [m].
+K_SCHEDULE = 0.5
+#: Share of the heading-acceleration and acceleration limits the reference plans with.
+PLAN_SHARE = 0.97
+#: Longest track segment [m] (legs are split so curvature stays local) and loiter arc step.
+TRACK_STEP_M = 1.0
+#: How far ahead of the current segment the projection searches [segments].
+TRACK_SEARCH = 40
+#: Iteration cap of the curvature smoothing.
+SMOOTH_ITERATIONS = 20000
+
+
+@dataclass(frozen=True, eq=False)
+class TimedTrack:
+    """The mission after a NAV_DELAY release as one path with its schedule (see module
+    docstring). Vertices (N+1): x, y [m], arc length s [m], tangent [rad], feed-forward
+    curvature kappa [1/m] and scheduled time t [s from release]; segments (N): ground speed
+    [m/s] and mission seq. `end_s` maps each mission item on the track to the arc length at
+    which it completes. `v_before` [m/s] extrapolates the schedule before the release, `h` [s]
+    is the half window of the schedule's box average (so speed steps ramp within the
+    acceleration limit), `area` the running integral of s(t) at the vertex times [m·s]."""
+
+    t0: float
+    x: list
+    y: list
+    s: list
+    tangent: list
+    kappa: list
+    t: list
+    area: list
+    speed: list
+    seq: list
+    end_s: dict
+    v_before: float
+    h: float
+
+    @property
+    def length(self) -> float:
+        return self.s[-1]
+
+    def scheduled(self, tau: float) -> float:
+        """Planned arc length [m] at tau [s from release] (extrapolated outside the track)."""
+        t = self.t
+        if tau <= 0.0:
+            return self.v_before * tau
+        if tau >= t[-1]:
+            return self.s[-1] + self.speed[-1] * (tau - t[-1])
+        k = bisect.bisect_right(t, tau) - 1
+        return self.s[k] + self.speed[k] * (tau - t[k])
+
+    def _integral(self, tau: float) -> float:
+        """∫₀^tau scheduled(u) du [m·s]."""
+        t = self.t
+        if tau <= 0.0:
+            return 0.5 * self.v_before * tau * tau
+        if tau >= t[-1]:
+            d = tau - t[-1]
+            return self.area[-1] + self.s[-1] * d + 0.5 * self.speed[-1] * d * d
+        k = bisect.bisect_right(t, tau) - 1
+        d = tau - t[k]
+        return self.area[k] + self.s[k] * d + 0.5 * self.speed[k] * d * d
+
+    def reference(self, tau: float) -> tuple[float, float]:
+        """(arc length [m], ground speed [m/s]) of the box-averaged schedule at tau."""
+        h = self.h
+        s_ref = (self._integral(tau + h) - self._integral(tau - h)) / (2.0 * h)
+        v_ref = (self.scheduled(tau + h) - self.scheduled(tau - h)) / (2.0 * h)
+        return s_ref, v_ref
+
+    def curvature(self, k: int, along: float) -> float:
+        """Feed-forward curvature [1/m] at `along` metres into segment k (beyond: clamped)."""
+        s = self.s
+        while k + 1 < len(s) - 1 and along > s[k + 1] - s[k]:
+            along -= s[k + 1] - s[k]
+            k += 1
+        seg = s[k + 1] - s[k]
+        f = min(max(along / seg, 0.0), 1.0) if seg > 0 else 0.0
+        return self.kappa[k] + f * (self.kappa[k + 1] - self.kappa[k])
+
+    def locate(self, k: int, x: float, y: float) -> tuple[int, float, float]:
+        """Nearest segment at or after k (within TRACK_SEARCH): (index, along [m], cross-track
+        [m, left of the track positive])."""
+        best = None
+        xs, ys = self.x, self.y
+        for j in range(k, min(k + TRACK_SEARCH, len(xs) - 1)):
+            ax, ay = xs[j], ys[j]
+            dx, dy = xs[j + 1] - ax, ys[j + 1] - ay
+            seg = math.hypot(dx, dy)
+            ux, uy = dx / seg, dy / seg
+            along = (x - ax) * ux + (y - ay) * uy
+            cross = ux * (y - ay) - uy * (x - ax)
+            clamped = min(max(along, 0.0), seg)
+            d2 = (along - clamped) ** 2 + cross * cross
+            if best is None or d2 < best[0] - 1e-12:
+                best = (d2, j, along, cross)
+        _, j, along, cross = best
+        return j, along, cross
+
+
+def build_track(mission: Mission, first: int, *, x: float, y: float, course: float,
+                t0: float, speed: float, rate: float, ground_speed: float,
+                limits: Limits) -> TimedTrack | None:
+    """The timed track of mission items from `first` on, flown from (x, y) at release t0 [s],
+    or None when no flyable leg follows. It stops before any item it cannot time (another
+    NAV_DELAY, DO_JUMP, RTL, unlimited loiter). `speed` [m/s] is the ground speed before the
+    first DO_CHANGE_SPEED; `course` [rad], `rate` [rad/s] and `ground_speed` [m/s] the state
+    at release."""
+    px, py, segs = [x], [y], []  # segs: (speed, seq)
+    v = speed
+    for seq in range(first, len(mission.items)):
+        item = mission.items[seq]
+        cmd = item.command
+        if cmd == DO_CHANGE_SPEED:
+            if math.isfinite(item.param2) and item.param2 > 0 and int(item.param1) in (0, 1):
+                v = item.param2
+            continue
+        if cmd not in (NAV_WAYPOINT, NAV_LOITER_TURNS):
+            break
+        wx, wy, _ = mission.local[seq]
+        if math.isnan(wx):
+            wx, wy = px[-1], py[-1]
+        if cmd == NAV_WAYPOINT:
+            _append_line(px, py, segs, wx, wy, v, seq)
+            continue
+        p3 = item.param3
+        r = abs(p3) if math.isfinite(p3) and p3 != 0.0 else None
+        if r is None or not math.isfinite(item.param1) or item.param1 < 1:
+            break
+        lam = -1 if p3 > 0 else 1
+        phi = math.atan2(py[-1] - wy, px[-1] - wx)
+        _append_line(px, py, segs, wx + r * math.cos(phi), wy + r * math.sin(phi), v, seq)
+        sweep = math.floor(item.param1) * TWO_PI
+        n = max(8, math.ceil(sweep * r / TRACK_STEP_M))
+        for i in range(1, n + 1):
+            a = phi + lam * sweep * i / n
+            px.append(wx + r * math.cos(a))
+            py.append(wy + r * math.sin(a))
+            segs.append((v, seq))
+    if not segs:
+        return None
+    x, y, tangent, kappa, seg_v, seg_seq = _fine_path(np.asarray(px), np.asarray(py), segs,
+                                                      course)
+    seg_len = np.hypot(np.diff(x), np.diff(y))
+    weight = 0.5 * (np.r_[0.0, seg_len] + np.r_[seg_len, 0.0])
+    v0 = max(ground_speed, 0.5)
+    kappa[0] = rate / v0
+    kappa = smooth_curvature(kappa, weight, seg_len,
+                             PLAN_SHARE * limits.gamma_max_rad_s2 / np.maximum(seg_v, v0) ** 2)
+    s = np.r_[0.0, np.cumsum(seg_len)]
+    dt = seg_len / seg_v
+    t = np.r_[0.0, np.cumsum(dt)]
+    area = np.r_[0.0, np.cumsum(s[:-1] * dt + 0.5 * seg_v * dt ** 2)]
+    steps = np.abs(np.diff(np.r_[ground_speed, seg_v]))
+    h = max(0.05, float(steps.max()) / (2.0 * PLAN_SHARE * limits.accel_max_m_s2))
+    end_s = {int(q): float(s[k + 1]) for k, q in enumerate(seg_seq)}
+    return TimedTrack(t0=t0, x=x.tolist(), y=y.tolist(), s=s.tolist(), tangent=tangent.tolist(),
+                      kappa=kappa.tolist(), t=t.tolist(), area=area.tolist(),
+                      speed=seg_v.tolist(), seq=seg_seq.tolist(), end_s=end_s,
+                      v_before=ground_speed, h=h)
+
+
+def _fine_path(px: np.ndarray, py: np.ndarray, segs: list, course: float):
+    """Waypoint polyline → a C¹ path through the waypoints sampled at most TRACK_STEP_M apart:
+    cubic Hermite pieces whose end tangents bisect the adjacent legs (exact on circles), with
+    curvature interpolated linearly between the waypoints' turn ÷ mean adjacent leg length.
+    The path leaves the first waypoint along `course` [rad] (the pose at release). Returns
+    x, y, tangent, curvature (vertices) and speed, seq (segments)."""
+    dx, dy = np.diff(px), np.diff(py)
+    chord = np.hypot(dx, dy)
+    direction = np.unwrap(np.arctan2(dy, dx))
+    turn = np.diff(direction)
+    start = direction[0] + math.remainder(course - direction[0], TWO_PI)
+    tangent = np.r_[start, direction[:-1] + 0.5 * turn, direction[-1]]
+    kappa = np.r_[0.0, turn / (0.5 * (chord[:-1] + chord[1:])), 0.0]
+    xs, ys, ts, ks, vs, qs = [px[:1]], [py[:1]], [tangent[:1]], [kappa[:1]], [], []
+    for i, (v, seq) in enumerate(segs):
+        n = max(1, math.ceil(chord[i] / TRACK_STEP_M))
+        u = np.arange(1, n + 1) / n
+        h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
+        h01, h11 = -2 * u ** 3 + 3 * u ** 2, u ** 3 - u ** 2
+        c0, s0 = chord[i] * math.cos(tangent[i]), chord[i] * math.sin(tangent[i])
+        c1, s1 = chord[i] * math.cos(tangent[i + 1]), chord[i] * math.sin(tangent[i + 1])
+        xs.append(h00 * px[i] + h10 * c0 + h01 * px[i + 1] + h11 * c1)
+        ys.append(h00 * py[i] + h10 * s0 + h01 * py[i + 1] + h11 * s1)
+        d00, d10 = 6 * u ** 2 - 6 * u, 3 * u ** 2 - 4 * u + 1
+        d01, d11 = -6 * u ** 2 + 6 * u, 3 * u ** 2 - 2 * u
+        ddx = d00 * px[i] + d10 * c0 + d01 * px[i + 1] + d11 * c1
+        ddy = d00 * py[i] + d10 * s0 + d01 * py[i + 1] + d11 * s1
+        ts.append(tangent[i] + np.remainder(np.arctan2(ddy, ddx) - tangent[i] + math.pi,
+                                            TWO_PI) - math.pi)
+        ks.append(kappa[i] + u * (kappa[i + 1] - kappa[i]))
+        vs.append(np.full(n, v))
+        qs.append(np.full(n, seq))
+    return (np.concatenate(xs), np.concatenate(ys), np.concatenate(ts), np.concatenate(ks),
+            np.concatenate(vs), np.concatenate(qs))
+
+
+def _append_line(px: list, py: list, segs: list, x: float, y: float, v: float,
+                 seq: int) -> None:
+    """Append a leg to (x, y) unless it is degenerate (shorter than 1 mm)."""
+    if math.hypot(x - px[-1], y - py[-1]) < 1e-3:
+        return
+    px.append(x)
+    py.append(y)
+    segs.append((v, seq))
+
+
+def smooth_curvature(kappa: np.ndarray, weight: np.ndarray, seg_len: np.ndarray,
+                     slope_max: np.ndarray) -> np.ndarray:
+    """Vertex curvatures [1/m] whose change per metre stays within `slope_max` [1/m²]:
+    violations are spread to the neighbours, conserving each vertex's turn κ·weight (so the
+    heading change of every turn is kept); the first vertex is pinned (the state at release).
+    Already feasible profiles come back unchanged."""
+    k = kappa.astype(float).copy()
+    w = weight.astype(float).copy()
+    w[0] = np.inf
+    w[-1] = max(w[-1], 1e-6)
+    lim = slope_max * seg_len
+    inv = 1.0 / w
+    for _ in range(SMOOTH_ITERATIONS):
+        d = np.diff(k)
+        excess = np.abs(d) - lim
+        if excess.max() <= 1e-3 * lim.max():
+            break
+        bad = excess > 0
+        m = np.where(bad, 0.5 * np.sign(d) * excess / (inv[:-1] + inv[1:]), 0.0)
+        k[:-1] += m * inv[:-1]
+        k[1:] -= m * inv[1:]
+    return k
+
+
 class _Active:
     """Execution state of the current NAV item."""
 
@@ -387,6 +644,10 @@ class Autopilot:
         self._guided: GuidedTarget | None = None
         self._last_nav: NavState | None = None
         self._t = 0.0
+        self._rate = 0.0
+        self._track: TimedTrack | None = None
+        self._track_k = 0
+        self._track_s = 0.0
 
     # ----------------------------------------------------------------- missions (storage)
     @property
@@ -407,6 +668,7 @@ class Autopilot:
         if mission_type != CMD.MAV_MISSION_TYPE_MISSION:
             return
         self._active = None
+        self._track = None
         self._jumps = {}
         if not self.mission.runnable:
             self.current = 0
@@ -473,6 +735,7 @@ class Autopilot:
         if int(first) >= 1:
             self.current = int(first)
             self._active = None
+            self._track = None
         if self.mode != Mode.AUTO:
             self.mode = Mode.AUTO
             self._start_auto()
@@ -490,6 +753,7 @@ class Autopilot:
             return R_DENIED, f"mission item {seq} outside [0, {n - 1}]"
         self.current = max(1, int(seq))
         self._active = None
+        self._track = None
         self._leg_origin = None
         if self.mission_state == MissionState.COMPLETE:
             self.mission_state = (MissionState.ACTIVE if self.mode == Mode.AUTO
@@ -517,10 +781,12 @@ class Autopilot:
         return R_ACCEPTED, None
 
     def set_guided_target(self, target: GuidedTarget) -> str | None:
-        """New GUIDED setpoint; None, or why it is ignored."""
+        """New GUIDED setpoint; None, or why it is ignored. The first one releases a held
+        vehicle (replay of a setpoint stream starts at its first setpoint)."""
         if self.mode != Mode.GUIDED:
             return f"setpoint ignored in mode {self.mode.name} (needs GUIDED {int(Mode.GUIDED)})"
         self._guided = target
+        self._release()
         return None
 
     # ----------------------------------------------------------------- state helpers
@@ -538,6 +804,7 @@ class Autopilot:
             self.current = 1
             self._jumps = {}
         self._active = None
+        self._track = None
         self._leg_origin = None
         self.mission_state = MissionState.ACTIVE
         self.events.append(("current", self.current))
@@ -646,10 +913,13 @@ class Autopilot:
         if a.kind == NAV_DELAY:
             if t >= a.release_s:
                 self._release()
+                self._start_track(a, nav)
                 return True
             return False
         if self.held:
             return False
+        if self._track is not None and a.seq in self._track.end_s:
+            return self._track_s >= self._track.end_s[a.seq] - 1e-6
         if a.kind in (NAV_WAYPOINT, NAV_TAKEOFF, CMD.MAV_CMD_NAV_LAND):
             ln = a.line
             dx, dy = ln.bx - nav.x, ln.by - nav.y
@@ -660,6 +930,16 @@ class Autopilot:
         if a.kind in (NAV_LOITER_TURNS, NAV_LOITER_TIME):
             return self._loiter_done(t, nav, a)
         return False  # LOITER_UNLIM, RTL
+
+    def _start_track(self, a: _Active, nav: NavState) -> None:
+        """Build the timed track of the items after a NAV_DELAY that just released."""
+        speed = self.speed_target if self.speed_is_ground else nav.ground_speed
+        self._track = build_track(self.mission, a.seq + 1, x=nav.x, y=nav.y,
+                                  course=nav.course, t0=a.release_s,
+                                  speed=speed, rate=self._rate, ground_speed=nav.ground_speed,
+                                  limits=self.limits)
+        self._track_k = 0
+        self._track_s = 0.0
 
     def _loiter_done(self, t: float, nav: NavState, a: _Active) -> bool:
         c = a.circle
@@ -738,18 +1018,48 @@ class Autopilot:
         """Run modes, mission and guidance at sim time t; return (γ, a) for the next dt."""
         self._t = t
         self._last_nav = nav
+        self._rate = rate
         if self._loiter is None:
             self._enter_loiter_here()
         if self._auto_running():
             self._run_mission(t, nav)
         if self.held:
             return 0.0, 0.0
-        omega = self._rate_demand(nav)
-        speed = self._speed_demand(nav)
+        if self._on_track():
+            omega, ground = self._track_guidance(nav, airspeed)
+            speed = self._airspeed_for(nav, ground)
+        else:
+            omega = self._rate_demand(nav)
+            speed = self._speed_demand(nav)
         rmax = self.limits.heading_rate_max_rad_s
         omega = max(-rmax, min(rmax, omega))
         gamma = K_RATE * (omega - rate)
         return gamma, K_SPEED * (speed - airspeed)
+
+    def _on_track(self) -> bool:
+        """True while AUTO flies the timed track (released, track not yet complete)."""
+        return (self._track is not None and self.mode == Mode.AUTO and self._auto_running()
+                and self._track_s < self._track.length)
+
+    def _track_guidance(self, nav: NavState, airspeed: float) -> tuple[float, float]:
+        """(heading-rate demand [rad/s], ground-speed demand [m/s]) on the timed track."""
+        tr = self._track
+        k, along, cross = tr.locate(self._track_k, nav.x, nav.y)
+        self._track_k = k
+        seg = tr.s[k + 1] - tr.s[k]
+        f = min(max(along / seg, 0.0), 1.0)
+        self._track_s = max(self._track_s, tr.s[k] + f * seg)
+        vg = max(nav.ground_speed, 1.0)
+        tangent = tr.tangent[k] + f * (tr.tangent[k + 1] - tr.tangent[k])
+        kappa = tr.curvature(k, along + vg * TRACK_LEAD_S)
+        chi_d = tangent - math.atan(cross / (TRACK_XTRACK_S * vg))
+        chi_rate = vg * kappa + K_TRACK_COURSE * math.remainder(chi_d - nav.course, TWO_PI)
+        # course rate → heading rate for the wind triangle (constant wind and airspeed)
+        proj = nav.vx * math.cos(nav.heading) + nav.vy * math.sin(nav.heading)
+        omega = chi_rate * vg * vg / (max(airspeed, 1.0) * max(proj, 0.5 * vg))
+        s_ref, v_ref = tr.reference(self._t - tr.t0)
+        ground = max(0.5, v_ref + K_SCHEDULE * (s_ref - self._track_s))
+        return omega, ground
 
     def _rate_demand(self, nav: NavState) -> float:
         mode = self.mode
@@ -813,8 +1123,13 @@ class Autopilot:
             gx, gy = self._guided_velocity(nav, self._guided)
             ground, target = True, math.hypot(gx, gy)
         if ground:
-            chi = nav.course if nav.ground_speed > 0.5 else nav.heading
-            ax = target * math.cos(chi) - nav.wind_e
-            ay = target * math.sin(chi) - nav.wind_n
-            target = math.hypot(ax, ay)
+            return self._airspeed_for(nav, target)
         return max(lo, min(hi, target))
+
+    def _airspeed_for(self, nav: NavState, ground: float) -> float:
+        """Airspeed [m/s, within AIRSPEED_MIN..MAX] that gives `ground` m/s along the course."""
+        chi = nav.course if nav.ground_speed > 0.5 else nav.heading
+        ax = ground * math.cos(chi) - nav.wind_e
+        ay = ground * math.sin(chi) - nav.wind_n
+        return max(self.params["AIRSPEED_MIN"], min(self.params["AIRSPEED_MAX"],
+                                                    math.hypot(ax, ay)))

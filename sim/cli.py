@@ -45,6 +45,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="stop after this many sim seconds")
     parser.add_argument("--tlog-dir", default=None, help="write one tlog per vehicle here")
     parser.add_argument("--truth-csv", default=None, help="write the truth states here")
+    parser.add_argument("--signing-key", default=None, metavar="FILE",
+                        help="MAVLink 2 signing: require signed messages and sign telemetry; "
+                             "FILE holds a raw 32-byte key, 64 hex digits or a passphrase "
+                             "(SHA-256, as MAVProxy's 'signing setup')")
 
 
 def parse_wind(text: str):
@@ -68,9 +72,11 @@ def parse_wind(text: str):
 def run(args: argparse.Namespace) -> int:
     """Start the world in this thread; print connection strings; stop on Ctrl-C."""
     from salvo.scenario import load_scenario
+    from salvo.signing import load_signing_key
     from sim.world import World
 
     wind = parse_wind(args.wind)
+    key = load_signing_key(args.signing_key) if args.signing_key else None
     scenario = load_scenario(args.scenario)
     speedup = math.inf if args.speedup == 0 else args.speedup
     try:
@@ -79,14 +85,14 @@ def run(args: argparse.Namespace) -> int:
             gps_noise_m=args.gps_noise, gps_latency_s=args.gps_latency,
             heading_noise_rad=args.heading_noise, vehicles=args.vehicles,
             base_port=args.base_port, listen=args.listen, physics_hz=args.physics_hz,
-            tlog_dir=args.tlog_dir)
+            tlog_dir=args.tlog_dir, signing_key=key)
     except OSError as exc:
         raise SimCliError(f"cannot open UDP port near {args.base_port}: {exc.strerror or exc}") \
             from None
     for ident, sysid, url, sdk_url in world.connection_strings():
         print(f"{ident} sysid {sysid}: {url}  (MAVSDK {sdk_url})", flush=True)
     print(f"sim epoch UTC {world.epoch_utc_s:.0f} s; speedup {speedup:g}; "
-          f"hold {'on' if args.hold else 'off'}", flush=True)
+          f"hold {'on' if args.hold else 'off'}; signing {'on' if key else 'off'}", flush=True)
     signal.signal(signal.SIGTERM, lambda *_: world.request_stop())
     try:
         world.run(duration_s=args.duration)

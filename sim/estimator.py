@@ -10,10 +10,12 @@ Guidance reads `nav()`: a `NavState` record. `converged` gates arming.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+import scipy.linalg as linalg
 from filterpy.kalman import ExtendedKalmanFilter
+from numpy import dot
 
 from sim.vehicle import GpsFix
 
@@ -31,9 +33,10 @@ MIN_HEADING_SIGMA_RAD = 0.005
 Q_POS, Q_HEADING, Q_WIND = 0.01, 1e-4, 0.01
 
 
-@dataclass(frozen=True)
-class NavState:
-    """Navigation solution: ENU position [m], heading [rad], ground velocity and wind [m/s]."""
+class NavState(NamedTuple):
+    """Navigation solution: ENU position [m], heading [rad], ground velocity and wind [m/s].
+
+    Immutable (a named tuple: built once per physics step, so it must be cheap)."""
 
     x: float
     y: float
@@ -54,10 +57,28 @@ class NavState:
         return math.atan2(self.vy, self.vx)
 
 
+_EYE5 = np.eye(5)
+_Q_DENSITY = np.diag([Q_POS, Q_POS, Q_HEADING, Q_WIND, Q_WIND])
+
+
 def _residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     y = a - b
     y[4] = math.remainder(y[4], 2.0 * math.pi)
     return y
+
+
+def _ekf_update(ekf: ExtendedKalmanFilter, z: np.ndarray, h_jacobian, hx) -> None:
+    """`ekf.update(z, h_jacobian, hx, residual=_residual)`: filterpy's arithmetic, operation for
+    operation (so bit for bit the same x and P), without its bookkeeping copies (z, x_post,
+    P_post, likelihood caches) that nothing here reads."""
+    x, P, R = ekf.x, ekf.P, ekf.R
+    H = h_jacobian(x)
+    PHT = dot(P, H.T)
+    S = dot(H, PHT) + R
+    K = PHT.dot(linalg.inv(S))
+    ekf.x = x = x + dot(K, _residual(z, hx(x)))
+    I_KH = ekf._I - dot(K, H)
+    ekf.P = dot(I_KH, P).dot(I_KH.T) + dot(K, R).dot(K.T)
 
 
 class NavEstimator:
@@ -114,10 +135,10 @@ class NavEstimator:
         T = self._since_fix
         va, th = self.airspeed, m[2]
         c, s = math.cos(th), math.sin(th)
-        F = np.eye(5)
+        F = _EYE5.copy()
         F[0, 2], F[0, 3] = -va * s * T, T
         F[1, 2], F[1, 4] = va * c * T, T
-        Q = np.diag([Q_POS * T, Q_POS * T, Q_HEADING * T, Q_WIND * T, Q_WIND * T])
+        Q = _Q_DENSITY * T  # = np.diag([Q_POS * T, ...]) exactly (off-diagonal 0 * T = 0)
         ekf.P = F @ ekf.P @ F.T + Q
         ekf.x = np.array(m)
         L = self.latency_s
@@ -135,7 +156,7 @@ class NavEstimator:
             return np.array([x[0] - L * vgx, x[1] - L * vgy, vgx, vgy, x[2]])
 
         z = np.array([fix.x, fix.y, fix.vx, fix.vy, compass_heading])
-        ekf.update(z, h_jacobian, hx, residual=_residual)
+        _ekf_update(ekf, z, h_jacobian, hx)
         x = ekf.x
         self.mean = [float(x[0]), float(x[1]), math.remainder(float(x[2]), 2.0 * math.pi),
                      float(x[3]), float(x[4])]
@@ -154,5 +175,4 @@ class NavEstimator:
         """The current navigation solution."""
         x, y, th, we, wn = self.mean
         va = self.airspeed
-        return NavState(x=x, y=y, heading=th, vx=va * math.cos(th) + we,
-                        vy=va * math.sin(th) + wn, wind_e=we, wind_n=wn)
+        return NavState(x, y, th, va * math.cos(th) + we, va * math.sin(th) + wn, we, wn)

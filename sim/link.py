@@ -24,7 +24,9 @@ pymavlink's `mavlogdump.py`.
 
 from __future__ import annotations
 
+import inspect
 import math
+import operator
 import socket
 import struct
 import time
@@ -35,7 +37,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mavlink_bridge.wire import MissionItem, mavlink, mission_item_from_message
-from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu, heading_to_yaw_rad
+from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
+from salvo.signing import KEY_BYTES, SigningStats, install_checker, signing_timestamp
 from sim.autopilot import (
     MAX_MISSION_ITEMS,
     R_ACCEPTED,
@@ -113,12 +116,83 @@ GLOBAL_INT_FRAMES = {M.MAV_FRAME_GLOBAL_INT: False, M.MAV_FRAME_GLOBAL_RELATIVE_
                      M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: True}
 FLOAT_ITEM_GLOBAL_FRAMES = frozenset({M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                                       M.MAV_FRAME_GLOBAL_TERRAIN_ALT})
+#: Accepted unsigned while signing is required (ArduPilot's rule: the radio's own reports).
+UNSIGNED_ALLOWED = frozenset({M.MAVLINK_MSG_ID_RADIO_STATUS})
+TWO_PI = 2.0 * math.pi
+HALF_PI = math.pi / 2
+
+
+class _FastFrames:
+    """Unsigned MAVLink 2 frames of the hot telemetry messages without building a pymavlink
+    message object: the payload is packed with the pymavlink class's own `unpacker` (fields in
+    its wire order, trailing zeros trimmed), the header comes from pymavlink's `MAVLink_header`
+    (cached per (id, length, seq)) and the checksum from pymavlink's `x25crc` with the class's
+    CRC_EXTRA — byte for byte what `cls(*args).pack(mav)` returns (tests/sim checks that)."""
+
+    #: Stream messages encoded this way (no array fields).
+    CLASSES = (M.MAVLink_heartbeat_message, M.MAVLink_sys_status_message,
+               M.MAVLink_global_position_int_message, M.MAVLink_local_position_ned_message,
+               M.MAVLink_attitude_message, M.MAVLink_vfr_hud_message,
+               M.MAVLink_gps_raw_int_message, M.MAVLink_extended_sys_state_message,
+               M.MAVLink_system_time_message, M.MAVLink_mission_current_message)
+    _layouts: dict = {}
+
+    def __init__(self, src_system: int, src_component: int):
+        self.src = (src_system, src_component)
+        self._headers: dict[tuple[int, int, int], bytes] = {}
+
+    @classmethod
+    def layout(cls, msg_cls) -> tuple:
+        """(msg id, payload packer taking the constructor's arguments, CRC_EXTRA byte,
+        extension defaults, parameter count) of a pymavlink message class."""
+        lay = cls._layouts.get(msg_cls)
+        if lay is None:
+            params = list(inspect.signature(msg_cls.__init__).parameters.values())[1:]
+            defaults = tuple(p.default for p in params if p.default is not inspect.Parameter.empty)
+            wire = [0] * len(msg_cls.orders)
+            for i, w in enumerate(msg_cls.orders):
+                wire[w] = i
+            pack = msg_cls.unpacker.pack
+            order = operator.itemgetter(*wire)
+            lay = (msg_cls.id, lambda args: pack(*order(args)), bytes([msg_cls.crc_extra]),
+                   defaults, len(params))
+            cls._layouts[msg_cls] = lay
+        return lay
+
+    def frame(self, msg_cls, args: tuple, seq: int) -> bytes:
+        """The frame of msg_cls(*args) with sequence number seq."""
+        msgid, pack, extra, defaults, nparams = self.layout(msg_cls)
+        if len(args) < nparams:
+            args = args + defaults[len(defaults) - (nparams - len(args)):]
+        payload = pack(args).rstrip(b"\0") or b"\0"
+        key = (msgid, len(payload), seq)
+        header = self._headers.get(key)
+        if header is None:
+            header = M.MAVLink_header(msgid, mlen=len(payload), seq=seq, srcSystem=self.src[0],
+                                      srcComponent=self.src[1]).pack()
+            self._headers[key] = header
+        body = header + payload
+        return body + _U16.pack(_crc(body[1:] + extra))
+
+
+def _crc(data: bytes) -> int:
+    """MAVLink's X.25 checksum as pymavlink computes it (its fastcrc function when present)."""
+    if _MCRF4XX is not None:
+        return _MCRF4XX(data, 0xFFFF)
+    return M.x25crc(data).crc
+
+
+_MCRF4XX = getattr(M, "mcrf4xx", None)
+_U16 = struct.Struct("<H")
+_FAST_CLASSES = frozenset(_FastFrames.CLASSES)
 
 
 @dataclass
 class LinkStats:
     """Inbound traffic counters: accepted packets and each kind that was ignored."""
 
+    #: Datagrams read (every one, good or bad).
+    datagrams: int = 0
     received: int = 0
     bad_crc: int = 0
     malformed: int = 0
@@ -127,12 +201,23 @@ class LinkStats:
     foreign_target: int = 0
     rejected_value: int = 0
     send_errors: int = 0
+    #: Signing required (`signing_key`): frames dropped unsigned, with a wrong signature,
+    #: replayed (timestamp not newer than the stream's last) or a new stream over a minute old.
+    unsigned: int = 0
+    bad_signature: int = 0
+    replayed: int = 0
+    old_stream: int = 0
 
     @property
     def ignored(self) -> int:
         """Everything counted and dropped."""
         return (self.bad_crc + self.malformed + self.unknown_id + self.truncated
-                + self.foreign_target + self.rejected_value)
+                + self.foreign_target + self.rejected_value + self.signature_rejected)
+
+    @property
+    def signature_rejected(self) -> int:
+        """Frames dropped by the signature check."""
+        return self.unsigned + self.bad_signature + self.replayed + self.old_stream
 
 
 @dataclass
@@ -179,7 +264,8 @@ class VehicleLink:
     """MAVLink endpoint of one `SimVehicle` (see module docstring)."""
 
     def __init__(self, vehicle: SimVehicle, *, port: int, listen: bool,
-                 tlog_path: str | Path | None, epoch_utc_s: float):
+                 tlog_path: str | Path | None, epoch_utc_s: float,
+                 signing_key: bytes | None = None, batch: bool = False):
         self.vehicle = vehicle
         self.ap = vehicle.autopilot
         self.sysid = vehicle.sysid
@@ -191,6 +277,14 @@ class VehicleLink:
         self.tx = M.MAVLink(None, srcSystem=self.sysid, srcComponent=1)
         self.rx = M.MAVLink(None, srcSystem=self.sysid, srcComponent=1)
         self.rx.robust_parsing = True
+        self._fast = _FastFrames(self.sysid, 1)
+        #: With `batch`, `tick` leaves the frames queued for the world's next `flush()` (or a
+        #: full datagram): fewer, fuller datagrams while running accelerated.
+        self.batch = batch
+        self.signing_key = None
+        self._sig_stats = SigningStats()
+        if signing_key is not None:
+            self._setup_signing(signing_key)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         if listen:
             self.sock.bind(("0.0.0.0", port))
@@ -214,6 +308,8 @@ class VehicleLink:
         self._snap_t = -1.0
         self._snap: tuple = ()
         self._projector = _Projector(self.origin)
+        self._home_key: tuple | None = None
+        self._home_geo: tuple = ()
         self._t = 0.0
         self._builders = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat,
@@ -268,10 +364,37 @@ class VehicleLink:
     def _stamp(self) -> bytes:
         return struct.pack(">Q", int(round((self.epoch_utc_s + self._t) * 1e6)))
 
+    def _setup_signing(self, key: bytes) -> None:
+        """Require signed frames (see `LinkStats`) and sign everything sent, as pymavlink's
+        `mavfile.setup_signing` sets a link up; one signing state for both directions, so the
+        outgoing timestamp never falls behind the newest verified incoming one."""
+        if not isinstance(key, bytes | bytearray) or len(key) != KEY_BYTES:
+            raise ValueError(f"signing key must be {KEY_BYTES} bytes")
+        self.signing_key = bytes(key)
+        sg = self.tx.signing
+        sg.secret_key = self.signing_key
+        sg.sign_outgoing = True
+        sg.link_id = 0
+        sg.timestamp = signing_timestamp()
+        sg.allow_unsigned_callback = _allow_unsigned
+        self.rx.signing = sg
+        install_checker(self.rx, self._sig_stats)
+
     def _send(self, msg) -> None:
         """Queue one message; `flush()` sends the queue as one datagram per peer."""
         tx = self.tx
-        buf = msg.pack(tx)
+        self._queue(msg.pack(tx))
+
+    def _emit(self, msg_cls, args: tuple) -> None:
+        """Queue msg_cls(*args): the fast encoder when unsigned, pymavlink's pack when signed."""
+        tx = self.tx
+        if self.signing_key is None and msg_cls in _FAST_CLASSES:
+            self._queue(self._fast.frame(msg_cls, args, tx.seq))
+        else:
+            self._queue(msg_cls(*args).pack(tx))
+
+    def _queue(self, buf: bytes) -> None:
+        tx = self.tx
         tx.seq = (tx.seq + 1) & 0xFF
         self.sent += 1
         out = self._out
@@ -308,6 +431,7 @@ class VehicleLink:
 
     def handle_datagram(self, data: bytes, addr: tuple[str, int] | None = None) -> None:
         """Parse one datagram independently of any other and handle its messages."""
+        self.stats.datagrams += 1
         try:
             msgs = self.rx.parse_buffer(data) or []
         except (M.MAVError, struct.error, ValueError, IndexError):
@@ -326,7 +450,9 @@ class VehicleLink:
     def _dispatch(self, msg, addr) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            if "CRC" in msg.reason:
+            if "signature" in msg.reason and self.signing_key is not None:
+                self._count_signature(msg.data)
+            elif "CRC" in msg.reason:
                 self.stats.bad_crc += 1
             else:
                 self.stats.malformed += 1
@@ -346,6 +472,16 @@ class VehicleLink:
         if handler is not None:
             handler(msg)
 
+    def _count_signature(self, frame) -> None:
+        """A frame the signature check refused: unsigned, or signed and failed (the checker
+        counted how)."""
+        st, sg = self.stats, self._sig_stats
+        if len(frame) > 2 and frame[2] & M.MAVLINK_IFLAG_SIGNED:
+            st.bad_signature, st.replayed = sg.bad_signature, sg.replayed
+            st.old_stream = sg.old_stream
+        else:
+            st.unsigned += 1
+
     def _reject(self, text: str) -> None:
         self.stats.rejected_value += 1
         self._statustext(M.MAV_SEVERITY_WARNING, text)
@@ -360,7 +496,7 @@ class VehicleLink:
                 if ev[0] == "reached":
                     self._send(M.MAVLink_mission_item_reached_message(ev[1]))
                 elif ev[0] == "current":
-                    self._send(self._mission_current())
+                    self._emit(*self._mission_current())
                 else:
                     self._statustext(ev[1], ev[2])
         if self._upload is not None:
@@ -369,14 +505,14 @@ class VehicleLink:
             nxt = math.inf
             for mid, due in self._due.items():
                 if t >= due - 1e-9:
-                    self._send(self._builders[mid]())
+                    self._emit(*self._builders[mid]())
                     period = self.intervals[mid]
                     due = due + period if due + period > t else t + period
                     self._due[mid] = due
                 if due < nxt:
                     nxt = due
             self._next_due = nxt
-        if self._out:
+        if self._out and not self.batch:
             self.flush()
 
     def _set_interval(self, mid: int, interval_s: float | None) -> None:
@@ -406,8 +542,12 @@ class VehicleLink:
         if ap.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
         state = M.MAV_STATE_ACTIVE if ap.armed else M.MAV_STATE_STANDBY
-        return M.MAVLink_heartbeat_message(M.MAV_TYPE_FIXED_WING, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                           base, int(ap.mode), state, 3)
+        if self.signing_key is not None:  # keep the signing clock near the wall clock
+            sg = self.tx.signing
+            sg.timestamp = max(sg.timestamp, signing_timestamp())
+        return M.MAVLink_heartbeat_message, (M.MAV_TYPE_FIXED_WING,
+                                             M.MAV_AUTOPILOT_ARDUPILOTMEGA, base, int(ap.mode),
+                                             state, 3)
 
     def _sys_status(self):
         health = SENSORS
@@ -416,8 +556,8 @@ class VehicleLink:
         if self.vehicle.last_fix is None:
             health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
         errors = min(self.stats.ignored, 65535)
-        return M.MAVLink_sys_status_message(SENSORS, SENSORS, health, 200, 12600, -1, -1, 0,
-                                            errors, 0, 0, 0, 0)
+        return M.MAVLink_sys_status_message, (SENSORS, SENSORS, health, 200, 12600, -1, -1, 0,
+                                              errors, 0, 0, 0, 0)
 
     def _snapshot(self):
         """(nav, lat, lon, alt_rel, yaw, climb) of this tick, shared by the position streams."""
@@ -425,7 +565,7 @@ class VehicleLink:
             v = self.vehicle
             nav = v.nav()
             lat, lon = self._projector.latlon(nav.x, nav.y)
-            yaw = float(heading_to_yaw_rad(nav.heading))
+            yaw = _yaw(nav.heading)
             self._snap = (nav, lat, lon, v.body.state[5], yaw, v.body.climb_rate)
             self._snap_t = self._t
         return self._snap
@@ -433,69 +573,73 @@ class VehicleLink:
     def _global_position(self):
         nav, lat, lon, alt, yaw, climb = self._snapshot()
         hdg = int(math.degrees(yaw) * 100) % 36000
-        return M.MAVLink_global_position_int_message(
+        return M.MAVLink_global_position_int_message, (
             self._boot_ms(), int(round(lat * 1e7)), int(round(lon * 1e7)),
             int(round((self.origin.alt_m + alt) * 1000)), int(round(alt * 1000)),
             _cm(nav.vy), _cm(nav.vx), _cm(-climb), hdg)
 
     def _local_position(self):
         nav, _, _, alt, _, climb = self._snapshot()
-        return M.MAVLink_local_position_ned_message(self._boot_ms(), nav.y, nav.x, -alt,
-                                                    nav.vy, nav.vx, -climb)
+        return M.MAVLink_local_position_ned_message, (self._boot_ms(), nav.y, nav.x, -alt,
+                                                      nav.vy, nav.vx, -climb)
 
     def _attitude(self):
         _, _, _, _, yaw, climb = self._snapshot()
         _, _, _, rate, v, _ = self.vehicle.body.state
         roll = -math.atan(v * rate / G)
-        yaw = yaw - 2.0 * math.pi if yaw > math.pi else yaw
+        yaw = yaw - TWO_PI if yaw > math.pi else yaw
         pitch = math.atan2(climb, max(v, 0.1))
-        return M.MAVLink_attitude_message(self._boot_ms(), roll, pitch, yaw, 0.0, 0.0, -rate)
+        return M.MAVLink_attitude_message, (self._boot_ms(), roll, pitch, yaw, 0.0, 0.0, -rate)
 
     def _vfr_hud(self):
         nav, _, _, alt, yaw, climb = self._snapshot()
         v = self.vehicle.body.state[4]
         hdg = int(round(math.degrees(yaw))) % 360
-        return M.MAVLink_vfr_hud_message(v, nav.ground_speed, hdg, 50,
-                                         self.origin.alt_m + alt, climb)
+        return M.MAVLink_vfr_hud_message, (v, nav.ground_speed, hdg, 50,
+                                           self.origin.alt_m + alt, climb)
 
     def _gps_raw(self):
         fix = self.vehicle.last_fix
         alt = self.vehicle.body.state[5]
         usec = int((self.epoch_utc_s + self._t) * 1e6)
         if fix is None:
-            return M.MAVLink_gps_raw_int_message(usec, M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535,
-                                                 65535, 65535, 65535, 0)
+            return M.MAVLink_gps_raw_int_message, (usec, M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535,
+                                                   65535, 65535, 65535, 0)
         lat, lon = self._projector.latlon(fix.x, fix.y)
-        cog = math.degrees(float(heading_to_yaw_rad(math.atan2(fix.vy, fix.vx))))
+        cog = math.degrees(_yaw(math.atan2(fix.vy, fix.vx)))
         eph = min(int(100 * max(self.vehicle.options.gps_noise_m, 0.01) * 2), 65534)
-        return M.MAVLink_gps_raw_int_message(
+        return M.MAVLink_gps_raw_int_message, (
             usec, M.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)), int(round(lon * 1e7)),
             int(round((self.origin.alt_m + alt) * 1000)), eph, eph,
             _cm(math.hypot(fix.vx, fix.vy)), int(cog * 100) % 36000, 12)
 
     def _home_position(self):
-        hx, hy = self.ap.home
-        lat, lon, alt = enu_to_geodetic(self.origin, hx, hy, 0.0)
-        return M.MAVLink_home_position_message(
-            deg_e7(lat), deg_e7(lon), int(round(float(alt) * 1000)), hy, hx, 0.0,
-            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int((self.epoch_utc_s + self._t) * 1e6))
+        hx, hy = home = self.ap.home
+        if home != self._home_key:  # the geodesy is costly and home rarely moves
+            lat, lon, alt = enu_to_geodetic(self.origin, hx, hy, 0.0)
+            self._home_geo = (deg_e7(lat), deg_e7(lon), int(round(float(alt) * 1000)))
+            self._home_key = home
+        lat7, lon7, alt_mm = self._home_geo
+        return M.MAVLink_home_position_message, (
+            lat7, lon7, alt_mm, hy, hx, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+            int((self.epoch_utc_s + self._t) * 1e6))
 
     def _extended_sys_state(self):
-        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED,
-                                                    M.MAV_LANDED_STATE_IN_AIR)
+        return M.MAVLink_extended_sys_state_message, (M.MAV_VTOL_STATE_UNDEFINED,
+                                                      M.MAV_LANDED_STATE_IN_AIR)
 
     def _system_time(self):
-        return M.MAVLink_system_time_message(int((self.epoch_utc_s + self._t) * 1e6),
-                                             self._boot_ms())
+        return M.MAVLink_system_time_message, (int((self.epoch_utc_s + self._t) * 1e6),
+                                               self._boot_ms())
 
     def _mission_current(self):
         ap = self.ap
         total = len(ap.mission.items)
-        return M.MAVLink_mission_current_message(ap.current, total, int(ap.mission_state), 0)
+        return M.MAVLink_mission_current_message, (ap.current, total, int(ap.mission_state), 0)
 
     def _autopilot_version(self):
         uid = self.sysid
-        return M.MAVLink_autopilot_version_message(
+        return M.MAVLink_autopilot_version_message, (
             CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid,
             [0] * 18)
 
@@ -565,7 +709,8 @@ class VehicleLink:
         builder = self._builders.get(int(mid)) if math.isfinite(mid) else None
         if builder is None:
             return R_DENIED, f"REQUEST_MESSAGE id {mid} not provided"
-        self._after_ack.append(builder())
+        cls, args = builder()
+        self._after_ack.append(cls(*args))
         return R_ACCEPTED, None
 
     def _message_interval(self, mid: float, interval_us: float) -> tuple[int, str | None]:
@@ -742,7 +887,7 @@ class VehicleLink:
         result, text = self.ap.set_current(float(msg.seq))
         if result != R_ACCEPTED:
             self._reject(text)
-        self._send(self._mission_current())
+        self._emit(*self._mission_current())
 
     # ----------------------------------------------------------------- parameters
     def _param_value(self, index: int):
@@ -864,6 +1009,17 @@ def _used_fields(msg, mask: int) -> list[str]:
     if not mask & 0b11000:
         names += ["vx", "vy"]
     return names
+
+
+def _allow_unsigned(_mav, msg_id: int) -> bool:
+    """pymavlink's allow_unsigned_callback while signing is required."""
+    return msg_id in UNSIGNED_ALLOWED
+
+
+def _yaw(heading: float) -> float:
+    """salvo.geodesy.heading_to_yaw_rad for one float, without numpy (the same value: float %
+    and np.mod agree)."""
+    return (HALF_PI - heading) % TWO_PI
 
 
 def _cm(v: float) -> int:

@@ -222,6 +222,10 @@ class World:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._socks = [s for link in links for s in link.sockets()]
+        # Accelerated: frames wait for the next poll (every POLL_INTERVAL_S wall) or a full
+        # datagram instead of one datagram per link per tick; paced: sent at once.
+        for link in links:
+            link.batch = math.isinf(self.speedup)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, *, seed: int = 0, speedup: float = 1.0,
@@ -231,13 +235,21 @@ class World:
                       vehicles: int | None = None, base_port: int = 14550,
                       listen: bool = False, physics_hz: float = 50.0,
                       telemetry: bool = True, tlog_dir: str | Path | None = None,
-                      epoch_utc_s: float | None = None) -> World:
+                      epoch_utc_s: float | None = None,
+                      signing_key: bytes | None = None) -> World:
         """Vehicles at the scenario start poses (or `vehicles` copies of them, cycling).
 
         Vehicle i gets sysid i+1 and UDP port base_port+i: it sends there (a ground station
         listens with udpin) or, with `listen`, binds it. `telemetry=False` opens no sockets.
         `epoch_utc_s` is the UTC time [s] of sim time 0 (default: now, whole seconds).
+        `signing_key` (32 bytes, e.g. from `salvo.signing.load_signing_key`): every vehicle
+        signs what it sends (MAVLink 2 signing) and drops unsigned, wrongly signed and
+        replayed frames (counted in its link's `stats`).
         """
+        if signing_key is not None and (not isinstance(signing_key, bytes | bytearray)
+                                        or len(signing_key) != 32):
+            size = f" of {len(signing_key)}" if isinstance(signing_key, bytes | bytearray) else ""
+            raise SimError(f"signing_key must be 32 bytes, not {type(signing_key).__name__}{size}")
         _check("speedup", speedup, 0.0, math.inf)
         _check("physics_hz", physics_hz, 50.0, 2000.0)
         _check("gps_rate_hz", gps_rate_hz, 1.0, physics_hz)
@@ -267,7 +279,8 @@ class World:
             for i, sv in enumerate(sims):
                 tlog = tdir / f"{sv.ident}.tlog" if tdir is not None else None
                 links.append(VehicleLink(sv, port=base_port + i, listen=listen,
-                                         tlog_path=tlog, epoch_utc_s=epoch))
+                                         tlog_path=tlog, epoch_utc_s=epoch,
+                                         signing_key=signing_key))
         return cls(sims, links, speedup=speedup, physics_hz=physics_hz, epoch_utc_s=epoch)
 
     # ----------------------------------------------------------------- clock
@@ -286,7 +299,10 @@ class World:
             link.tick(t1)
 
     def poll(self, timeout_s: float = 0.0) -> None:
-        """Handle every datagram waiting on the vehicles' sockets (wait up to timeout_s)."""
+        """Send queued frames, then handle every datagram waiting on the vehicles' sockets
+        (wait up to timeout_s)."""
+        for link in self.links:
+            link.flush()
         if not self._socks:
             if timeout_s > 0:
                 time.sleep(timeout_s)
@@ -332,6 +348,8 @@ class World:
                 wait = (self.sim_time + self.dt - target) / self.speedup
                 self.poll(min(wait, 0.05))
                 last_poll = time.perf_counter()
+        for link in self.links:
+            link.flush()
 
     def start(self) -> None:
         """Run in a background thread until `stop()`."""

@@ -129,7 +129,8 @@ def _turning_schedule(heuristic: Plan, problems, fastest, t_min, lengths, opts):
     t_use, len_use = dict(t_min), dict(lengths)
     first = {ap.aircraft.id: first_turn_of(ap.seed) for ap in heuristic.aircraft}
     for _ in range(3):
-        schedule = make_schedule(sc, len_use, min_transit_time_s=t_use, first_turn=first)
+        schedule = make_schedule(sc, len_use, min_transit_time_s=t_use, first_turn=first,
+                                 margin=heuristic.schedule.margin)
         todo = [s for s in schedule.slots if s.orbit.count and s.aircraft_id not in tried]
         for slot in todo:
             i = slot.aircraft_id
