@@ -9,7 +9,8 @@ byte-identical files.
 
 `.plan`: QGC puts the ArduPilot home in `plannedHomePosition`, not in `items`; the reader
 rebuilds the home item for firmwareType ArduPilot (3). For px4 (12) / generic (0) missions
-`plannedHomePosition` is the hold point at altitude 0 and is not an item.
+`plannedHomePosition` is the hold point at altitude 0 and is not an item. `.plan` does not
+store `current`: the reader marks seq 0 current, as the mission builder does.
 """
 
 from __future__ import annotations
@@ -17,8 +18,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import tempfile
+import math
 from dataclasses import fields
 from pathlib import Path
 
@@ -26,6 +26,7 @@ import numpy as np
 
 from mavlink_bridge.stream import KINDS, Setpoint, SetpointStream
 from mavlink_bridge.wire import GLOBAL_FRAMES, MissionItem, mavlink
+from salvo import atomic
 from salvo.errors import SalvoError
 
 WPL_HEADER = "QGC WPL 110"
@@ -54,19 +55,9 @@ class MissionFileError(SalvoError):
 
 
 def write_atomic(path: str | Path, text: str) -> Path:
-    """Write `text` to `path` via a temp file in the same directory and os.replace."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-    return path
+    """Write `text` (UTF-8) with `salvo.atomic.write_atomic`; returns the path."""
+    atomic.write_atomic(Path(path), text)
+    return Path(path)
 
 
 def _f32_text(value: float) -> str:
@@ -78,8 +69,58 @@ def _coord_text(item: MissionItem, value: int) -> str:
     return f"{value / 1e7:.7f}" if item.frame in GLOBAL_FRAMES else str(value)
 
 
-def _coord_value(frame: int, value: float) -> int:
-    return round(value * 1e7) if frame in GLOBAL_FRAMES else int(value)
+#: Ranges of the MISSION_ITEM_INT integer fields (their wire types).
+_INT_RANGES = {"seq": (0, 2**16 - 1), "current": (0, 255), "frame": (0, 255),
+               "command": (0, 2**16 - 1), "autocontinue": (0, 255), "x": (-2**31, 2**31 - 1),
+               "y": (-2**31, 2**31 - 1)}
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+def _checked_item(source: str, where: str, *, seq, current, frame, command, autocontinue,
+                  params, x, y, z) -> MissionItem:
+    """A MissionItem from file values, or MissionFileError naming the field: integers must be
+    integers in their wire range, params float32 or NaN (MAVLink's 'unset'), z a finite
+    float32; x/y are degrees for global frames (scaled to degE7), else integers."""
+    def bad(name, value, why):
+        return MissionFileError(source, where, f"{name} {_short(value)}: {why}")
+
+    ints = {"seq": seq, "current": current, "frame": frame, "command": command,
+            "autocontinue": autocontinue}
+    for name, value in ints.items():
+        if isinstance(value, bool) and name in ("autocontinue", "current"):
+            ints[name] = value = int(value)
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise bad(name, value, "not an integer")
+    frame = _FROM_FILE_FRAME.get(ints["frame"], ints["frame"])
+    floats = {"param1": params[0], "param2": params[1], "param3": params[2],
+              "param4": params[3], "z": z}
+    for name, value in floats.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad(name, value, "not a number")
+        if abs(value) > _F32_MAX or (name == "z" and math.isnan(value)):  # int-safe order
+            raise bad(name, value, "not a finite float32")
+        floats[name] = float(value)
+    coords = {}
+    for name, value in (("x", x), ("y", y)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                isinstance(value, float) and not math.isfinite(value):
+            raise bad(name, value, "not a finite number")
+        if abs(value) >= 2**31:
+            raise bad(name, value, "out of range")
+        if frame in GLOBAL_FRAMES:
+            value = value * 1e7
+        elif value != int(value):
+            raise bad(name, value, f"not an integer (frame {ints['frame']} is not global)")
+        if not _INT_RANGES[name][0] <= value <= _INT_RANGES[name][1]:
+            raise bad(name, value, "out of range")
+        coords[name] = round(value)
+    for name, value in ints.items():
+        lo, hi = _INT_RANGES[name]
+        if not lo <= value <= hi:
+            raise bad(name, value, f"outside {lo}..{hi}")
+    return MissionItem(seq=seq, current=ints["current"], frame=frame, command=command,
+                       autocontinue=ints["autocontinue"], x=coords["x"], y=coords["y"],
+                       **floats)
 
 
 # --- QGC WPL 110 ----------------------------------------------------------------------------
@@ -109,16 +150,13 @@ def parse_waypoints(text: str, *, source: str = "<waypoints>") -> tuple[MissionI
         if len(cols) != 12:
             raise MissionFileError(source, f"line {n}", f"expected 12 columns, got {len(cols)}")
         try:
-            frame = _FROM_FILE_FRAME.get(int(cols[2]), int(cols[2]))
-            item = MissionItem(seq=int(cols[0]), current=int(cols[1]), frame=frame,
-                               command=int(cols[3]), param1=float(cols[4]),
-                               param2=float(cols[5]), param3=float(cols[6]),
-                               param4=float(cols[7]), x=_coord_value(frame, float(cols[8])),
-                               y=_coord_value(frame, float(cols[9])), z=float(cols[10]),
-                               autocontinue=int(cols[11]))
+            ints = [int(cols[k]) for k in (0, 1, 2, 3, 11)]
+            reals = [float(cols[k]) for k in range(4, 11)]
         except ValueError as exc:
             raise MissionFileError(source, f"line {n}", f"bad number: {exc}") from None
-        items.append(item)
+        items.append(_checked_item(source, f"line {n}", seq=ints[0], current=ints[1],
+                                   frame=ints[2], command=ints[3], autocontinue=ints[4],
+                                   params=reals[:4], x=reals[4], y=reals[5], z=reals[6]))
     _check_seq(items, source)
     return tuple(items)
 
@@ -173,7 +211,8 @@ def _plan_item(it: MissionItem) -> dict:
     is_global = it.frame in GLOBAL_FRAMES
     out = {"autoContinue": bool(it.autocontinue), "command": it.command,
            "doJumpId": it.seq + 1, "frame": _TO_FILE_FRAME.get(it.frame, it.frame),
-           "params": [float(_f32_text(p)) for p in (it.param1, it.param2, it.param3, it.param4)]
+           "params": [None if np.isnan(p) else float(_f32_text(p))  # QGC writes NaN as null
+                      for p in (it.param1, it.param2, it.param3, it.param4)]
            + [it.x / 1e7 if is_global else it.x, it.y / 1e7 if is_global else it.y,
               float(_f32_text(it.z))],
            "type": "SimpleItem"}
@@ -183,35 +222,64 @@ def _plan_item(it: MissionItem) -> dict:
     return out
 
 
+def _member(source: str, where: str, obj, key: str, kind: type | tuple[type, ...]):
+    """obj[key] checked to be a `kind`, else MissionFileError naming `where`.`key`."""
+    if not isinstance(obj, dict):
+        raise MissionFileError(source, where, f"expected an object, got {type(obj).__name__}")
+    if key not in obj:
+        raise MissionFileError(source, f"{where}.{key}", "missing")
+    value = obj[key]
+    if not isinstance(value, kind) or (isinstance(value, bool) and bool not in
+                                       (kind if isinstance(kind, tuple) else (kind,))):
+        raise MissionFileError(source, f"{where}.{key}", f"unexpected {type(value).__name__} "
+                                                         f"{_short(value)}")
+    return value
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def parse_plan_file(text: str, *,
                     source: str = "<plan>") -> tuple[str, tuple[MissionItem, ...]]:
-    """QGroundControl .plan JSON → (dialect, items)."""
+    """QGroundControl .plan JSON → (dialect, items). Params written as null (QGC's NaN) read
+    back as NaN; every field is type- and range-checked (MissionFileError names it)."""
     try:
         doc = json.loads(text)
-        if doc["fileType"] != "Plan" or doc["version"] != 1:
-            raise MissionFileError(source, "fileType", "not a QGC Plan file version 1")
-        mission = doc["mission"]
-        dialect = FIRMWARE_DIALECT.get(mission["firmwareType"], "generic")
-        items = []
-        if dialect == "ardupilot":
-            lat, lon, alt = mission["plannedHomePosition"]
-            items.append(MissionItem(seq=0, frame=mavlink.MAV_FRAME_GLOBAL,
-                                     command=mavlink.MAV_CMD_NAV_WAYPOINT, x=round(lat * 1e7),
-                                     y=round(lon * 1e7), z=alt))
-        for k, raw in enumerate(mission["items"]):
-            if raw.get("type") != "SimpleItem":
-                raise MissionFileError(source, f"item {k}", f"unsupported type {raw.get('type')}")
-            frame = _FROM_FILE_FRAME.get(raw["frame"], raw["frame"])
-            p = raw["params"]
-            items.append(MissionItem(
-                seq=len(items), frame=frame, command=raw["command"],
-                autocontinue=int(raw["autoContinue"]), param1=p[0], param2=p[1], param3=p[2],
-                param4=p[3], x=_coord_value(frame, p[4]), y=_coord_value(frame, p[5]),
-                z=p[6]))
-    except json.JSONDecodeError as exc:
-        raise MissionFileError(source, "file", f"not JSON: {exc}") from None
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise MissionFileError(source, "mission", f"malformed: {exc!r}") from None
+    except (json.JSONDecodeError, RecursionError, ValueError) as exc:
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise MissionFileError(source, "file", f"not JSON: {detail}") from None
+    if not isinstance(doc, dict) or doc.get("fileType") != "Plan" or doc.get("version") != 1 \
+            or isinstance(doc.get("version"), bool):
+        raise MissionFileError(source, "fileType", "not a QGC Plan file version 1")
+    mission = _member(source, "file", doc, "mission", dict)
+    firmware = _member(source, "mission", mission, "firmwareType", int)
+    dialect = FIRMWARE_DIALECT.get(firmware, "generic")
+    items = []
+    if dialect == "ardupilot":
+        home = _member(source, "mission", mission, "plannedHomePosition", list)
+        if len(home) != 3:
+            raise MissionFileError(source, "mission.plannedHomePosition",
+                                   f"expected [lat, lon, alt], got {len(home)} values")
+        items.append(_checked_item(source, "mission.plannedHomePosition", seq=0, current=1,
+                                   frame=mavlink.MAV_FRAME_GLOBAL,
+                                   command=mavlink.MAV_CMD_NAV_WAYPOINT, autocontinue=1,
+                                   params=(0.0,) * 4, x=home[0], y=home[1], z=home[2]))
+    for k, raw in enumerate(_member(source, "mission", mission, "items", list)):
+        where = f"item {k}"
+        kind = _member(source, where, raw, "type", str)
+        if kind != "SimpleItem":
+            raise MissionFileError(source, where, f"unsupported type {_short(kind)}")
+        p = _member(source, where, raw, "params", list)
+        if len(p) != 7:
+            raise MissionFileError(source, f"{where}.params", f"expected 7 values, got {len(p)}")
+        items.append(_checked_item(
+            source, where, seq=len(items), current=int(not items),
+            frame=_member(source, where, raw, "frame", int),
+            command=_member(source, where, raw, "command", int),
+            autocontinue=_member(source, where, raw, "autoContinue", (bool, int)),
+            params=[math.nan if v is None else v for v in p[:4]], x=p[4], y=p[5], z=p[6]))
     return dialect, tuple(items)
 
 
@@ -281,6 +349,6 @@ def read_stream(path: str | Path) -> SetpointStream:
 
 def _read(path: str | Path) -> str:
     try:
-        return Path(path).read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8-sig")  # a BOM is tolerated
     except (OSError, UnicodeDecodeError) as exc:
         raise MissionFileError(str(path), "file", f"cannot read: {exc}") from None

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 from mavlink_bridge import wire
 from mavlink_bridge.wire import mavutil
+from salvo import signing
 from salvo.errors import SalvoError
 
 #: Records queued for the protocol clients; everything else is telemetry.
@@ -82,13 +83,28 @@ class Channel:
 class Link:
     """One MAVLink connection shared by the channels of the vehicles behind it."""
 
-    def __init__(self, url: str, *, source_system: int = 255, source_component: int = 190):
+    def __init__(self, url: str, *, source_system: int = 255, source_component: int = 190,
+                 signing_key: bytes | None = None, signing_link_id: int | None = None):
+        """With `signing_key` (32 bytes) every frame sent is MAVLink 2 signed and every frame
+        received must carry a valid signature (see `salvo.signing` for link ids and
+        timestamps); `signing_link_id` pins the link id (default: pymavlink's counter)."""
         self.url = url
+        if signing_key is not None and len(signing_key) != signing.KEY_BYTES:
+            raise LinkError(f"{url}: signing key has {len(signing_key)} bytes, "
+                            f"expected {signing.KEY_BYTES}")
         try:
             self.conn = mavutil.mavlink_connection(url, source_system=source_system,
                                                    source_component=source_component)
         except (OSError, ValueError) as exc:
             raise LinkError(f"cannot open {url!r}: {exc}") from None
+        self.signing_key = signing_key
+        self.signing_stats = signing.SigningStats()
+        if signing_key is not None:
+            self.conn.setup_signing(bytes(signing_key), sign_outgoing=True,
+                                    allow_unsigned_callback=None,
+                                    initial_timestamp=signing.signing_timestamp(),
+                                    link_id=signing_link_id)
+            signing.install_checker(self.conn.mav, self.signing_stats)
         self._lock = threading.Lock()
         self._channels: dict[int, Channel] = {}
         self._addresses: dict[int, tuple] = {}
@@ -122,7 +138,7 @@ class Link:
                 if left <= 0:
                     who = "any vehicle" if sysid is None else f"system {sysid}"
                     raise LinkError(f"no heartbeat from {who} on {self.url} within "
-                                    f"{timeout_s:g} s")
+                                    f"{timeout_s:g} s{self.signing_diagnosis()}")
                 self._heard.wait(left)
 
     def send(self, sysid: int, msg) -> None:
@@ -141,6 +157,20 @@ class Link:
             finally:
                 self.conn.clients = clients
 
+    def signing_diagnosis(self) -> str:
+        """'' or a '; …' clause saying which frames signing made this link drop (or that the
+        vehicle signs and this link has no key) — appended to timeout errors."""
+        st = self.signing_stats
+        if self.signing_key is None:
+            return ("; the vehicle signs its frames (MAVLink 2 signing) and no signing key "
+                    "was given" if st.signed_unverified else "")
+        parts = [f"{n} {what}" for n, what in (
+            (st.bad_signature, "signed with another key (wrong signing key?)"),
+            (st.unsigned, "unsigned (signing not enabled on the vehicle?)"),
+            (st.replayed, "replayed or out of order"),
+            (st.old_stream, "with a timestamp over a minute old")) if n]
+        return f"; signing dropped frames: {', '.join(parts)}" if parts else ""
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
@@ -153,6 +183,10 @@ class Link:
             now = time.monotonic()
             if now >= next_beat:
                 next_beat = now + HEARTBEAT_PERIOD_S
+                if self.signing_key is not None:  # an idle link must not fall behind
+                    with self._lock:
+                        sig = self.conn.mav.signing
+                        sig.timestamp = max(sig.timestamp, signing.signing_timestamp())
                 for sysid in list(self._channels):
                     self.send(sysid, wire.heartbeat_message())
             if fd is not None:
@@ -184,6 +218,12 @@ class Link:
         return out
 
     def _dispatch(self, msg, address) -> None:
+        if msg.get_type() == "BAD_DATA":
+            if msg.reason == "Invalid signature" and not signing.is_signed_frame(msg.data):
+                self.signing_stats.unsigned += 1
+            return
+        if self.signing_key is None and signing.is_signed_frame(msg.get_msgbuf()):
+            self.signing_stats.signed_unverified += 1
         decoded = wire.decode(msg)
         if decoded is None:
             return

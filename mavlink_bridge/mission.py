@@ -298,16 +298,30 @@ class _Builder:
 
     def loiter_turns(self, a: PlanAircraft, radius_m: float):
         signed = radius_m if a.orbit.direction == "cw" else -radius_m
+        centre = loiter_centre(a, radius_m)
         left = a.orbit.count
         while left:
             turns = min(left, MAX_TURNS_PER_ITEM)
             self._add(_FRAME_POS, mavlink.MAV_CMD_NAV_LOITER_TURNS, param1=turns, param2=1,
-                      param3=signed, param4=1, **self._position(*a.orbit.center_m))
+                      param3=signed, param4=1, **self._position(*centre))
             left -= turns
 
     def waypoint(self, east, north, yaw_deg: float, acceptance_m: float):
         self._add(_FRAME_POS, mavlink.MAV_CMD_NAV_WAYPOINT, param2=acceptance_m,
                   param4=yaw_deg, **self._position(east, north))
+
+
+def loiter_centre(a: PlanAircraft, radius_m: float) -> tuple[float, float]:
+    """Centre [m] of the whole-metre loiter circle: the planned centre moved along the line
+    from the start so that the circle still passes through the start pose (the hold point),
+    tangent to the start heading as the planned orbit is."""
+    sx, sy = a.start_m
+    cx, cy = a.orbit.center_m
+    d = math.hypot(cx - sx, cy - sy)
+    if d < 1e-9:
+        return cx, cy
+    f = radius_m / d
+    return sx + f * (cx - sx), sy + f * (cy - sy)
 
 
 def mission_timing(mission: Mission, plan: Plan) -> TimingReport:

@@ -62,10 +62,16 @@ class MissionItem:
             if coerced != value or type(coerced) is not type(value):
                 object.__setattr__(self, f.name, coerced)
 
-    def differences(self, other: MissionItem) -> list[str]:
-        """Names and values of the fields where `other` differs from this item."""
+    def differences(self, other: MissionItem, *, ignore: tuple[str, ...] = ()) -> list[str]:
+        """Names and values of the fields (except `ignore`) where `other` differs; a NaN
+        param (MAVLink's 'unset') equals NaN."""
+        def same(a, b):
+            return a == b or (a != a and b != b)  # noqa: PLR0124 (NaN test)
+
         return [f"{f.name} {getattr(self, f.name)!r} != {getattr(other, f.name)!r}"
-                for f in fields(self) if getattr(self, f.name) != getattr(other, f.name)]
+                for f in fields(self)
+                if f.name not in ignore and not same(getattr(self, f.name),
+                                                     getattr(other, f.name))]
 
 
 def result_name(result: int) -> str:

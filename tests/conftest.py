@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import copy
 import tomllib
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "scenarios" / "paper_strike.toml"
-SHARED = ROOT.parent / "shared"
+from factories import PAPER
 
 
 @pytest.fixture(scope="session")

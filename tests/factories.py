@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "scenarios" / "paper_strike.toml"
+HELSINKI = ROOT / "scenarios" / "helsinki_block.toml"
+
 
 def open_scenario(*, target, aircraft, keepouts=(), domain=None, v=(3.0, 10.0),
                   rate_deg_s=45.0, offset=0.0) -> dict:

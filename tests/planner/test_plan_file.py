@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import PAPER
+from factories import PAPER
 from salvo.scenario import FT
 
 

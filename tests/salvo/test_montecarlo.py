@@ -2,7 +2,7 @@
 
 import pytest
 
-from conftest import PAPER
+from factories import PAPER
 from planner.planjson import plan_to_dict
 from salvo.closedloop import RunConfig
 from salvo.montecarlo import Ranges, conditions_for, run_campaign

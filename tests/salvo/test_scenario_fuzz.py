@@ -6,7 +6,7 @@ import tomllib
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import PAPER
+from factories import PAPER
 from salvo.errors import ScenarioError
 from salvo.scenario import load_scenario, parse_scenario
 

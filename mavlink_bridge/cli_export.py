@@ -1,0 +1,93 @@
+"""`salvo export PLAN --format waypoints|plan|stream -o DIR`: one file per aircraft, written
+atomically; mission formats print the timing error each mission implies against the plan."""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+
+from salvo.errors import SalvoError
+
+FORMATS = {"waypoints": ".waypoints", "plan": ".plan", "stream": ".stream.csv"}
+
+
+def parse_release(text: str) -> dt.datetime:
+    """``2025-05-01T12:00:00Z`` (ISO, timezone required) or ``+SECONDS`` from now, rounded up
+    to a whole second → aware UTC datetime."""
+    if text.startswith("+"):
+        try:
+            ahead = float(text[1:])
+        except ValueError:
+            raise SalvoError(f"--release {text!r}: expected +SECONDS") from None
+        now = dt.datetime.now(dt.UTC) + dt.timedelta(seconds=ahead)
+        return now.replace(microsecond=0) + dt.timedelta(seconds=1)
+    try:
+        when = dt.datetime.fromisoformat(text)
+    except ValueError:
+        raise SalvoError(f"--release {text!r}: not an ISO date-time") from None
+    if when.tzinfo is None:
+        raise SalvoError(f"--release {text!r}: give a timezone, e.g. {text}Z")
+    return when.astimezone(dt.UTC)
+
+
+def add_mission_options(parser: argparse.ArgumentParser, *, release_default: str | None):
+    """Options shared by export, upload and fly."""
+    parser.add_argument("plan", metavar="PLAN", help="plan.json written by `salvo plan`")
+    parser.add_argument("--dialect", choices=("ardupilot", "px4", "generic"),
+                        default="ardupilot", help="mission item layout (default ardupilot)")
+    parser.add_argument("--release", default=release_default,
+                        help="release epoch: ISO UTC time or +SECONDS from now"
+                             + (f" (default {release_default})" if release_default else ""))
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_mission_options(parser, release_default=None)
+    parser.add_argument("--format", choices=tuple(FORMATS), required=True)
+    parser.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--rate", type=float, default=10.0, help="stream rate [Hz]")
+    parser.add_argument("--stream", choices=("position", "velocity"), default="position",
+                        help="setpoint kind of --format stream")
+
+
+def build(args):
+    """Plan and missions from the shared options; prints each aircraft's timing error."""
+    from mavlink_bridge.mission import build_missions, mission_timing
+    from mavlink_bridge.planfile import load_plan
+
+    plan = load_plan(args.plan)
+    if args.release is None:
+        raise SalvoError("--release is required for mission formats (e.g. "
+                         "--release 2025-05-01T12:00:00Z)")
+    missions = build_missions(plan, release_utc=parse_release(args.release),
+                              dialect=args.dialect)
+    for m in missions.values():
+        r = mission_timing(m, plan)
+        print(f"{m.aircraft_id}: {len(m.items)} items, {r.n_waypoints} legs, arrival "
+              f"{r.planned_arrival_s:.3f} s, mission timing error {r.error_s * 1e3:+.3f} ms")
+    return plan, missions
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from mavlink_bridge import files
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.format == "stream":
+        from mavlink_bridge.planfile import load_plan
+        from mavlink_bridge.stream import build_streams
+
+        for aid, s in build_streams(load_plan(args.plan), rate_hz=args.rate,
+                                    kind=args.stream).items():
+            print(files.write_stream(out / f"{aid}{FORMATS['stream']}", s))
+        return 0
+    _, missions = build(args)
+    for aid, m in missions.items():
+        path = out / f"{aid}{FORMATS[args.format]}"
+        if args.format == "waypoints":
+            files.write_waypoints(path, m.items)
+        else:
+            files.write_plan_file(path, m.items, dialect=m.dialect)
+        print(path)
+    return 0

@@ -1,0 +1,56 @@
+"""Fixtures: synthetic plans, a ground-station link on a free loopback port, scripted peers."""
+
+from __future__ import annotations
+
+import pytest
+
+from mavlink_bridge.link import Link
+from mavlink_bridge.planfile import parse_plan
+from planmaker import synthetic_plan
+
+
+@pytest.fixture(scope="session")
+def plan_doc():
+    return synthetic_plan()
+
+
+@pytest.fixture(scope="session")
+def plan(plan_doc):
+    return parse_plan(plan_doc)
+
+
+@pytest.fixture
+def gcs():
+    """A ground-station link bound to an OS-chosen UDP port on 127.0.0.1."""
+    link = Link("udpin:127.0.0.1:0")
+    yield link
+    link.close()
+
+
+@pytest.fixture
+def peers():
+    """Factory of scripted vehicles, all closed at teardown."""
+    from peer import ScriptedVehicle
+
+    made = []
+
+    def make(port, **kw):
+        v = ScriptedVehicle(port, **kw)
+        made.append(v)
+        return v
+
+    yield make
+    for v in made:
+        v.close()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Slow tests run only when selected with `-m slow` or SALVO_RUN_SLOW=1."""
+    import os
+
+    if "slow" in (config.getoption("-m") or "") or os.environ.get("SALVO_RUN_SLOW") == "1":
+        return
+    skip = pytest.mark.skip(reason="slow: run with -m slow or SALVO_RUN_SLOW=1")
+    for item in items:
+        if "slow" in item.keywords and "mavlink_bridge" in str(item.fspath):
+            item.add_marker(skip)
