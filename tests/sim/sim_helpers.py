@@ -3,37 +3,20 @@
 from __future__ import annotations
 
 import math
-import os
-import random
-import socket
 import time
 from pathlib import Path
 
 from mavlink_bridge.wire import MissionItem, mavlink
+from salvo.closedloop import free_udp_ports
 from salvo.geodesy import deg_e7, enu_to_geodetic
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "paper_strike.toml"
-_rng = random.Random(os.getpid() * 7919 + time.time_ns())
 
 
 def free_base_port(n: int) -> int:
-    """A base port in 25000-29999 with n consecutive UDP ports free on 127.0.0.1 and 0.0.0.0."""
-    for _ in range(200):
-        base = _rng.randrange(25000, 30000 - n)
-        socks = []
-        try:
-            for p in range(base, base + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("0.0.0.0", p))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free UDP port range in 25000-29999")
+    """A base port with n consecutive UDP ports free on loopback (the harness's own probe)."""
+    return free_udp_ports(n)
 
 
 def waypoint(sc, seq: int, east: float, north: float, *, radius: float = 2.0,
