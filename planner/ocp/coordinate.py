@@ -57,16 +57,10 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
     sc = heuristic.scenario
     keepouts = sc.keepout_union
     opts = {"keepouts": keepouts, "time_limit_s": time_limit_s, "deadline": deadline}
-    problems = {ap.aircraft.id: transit_problem(ap.aircraft, ap.corridor, ap.seed, sc.limits,
-                                                mesh=heuristic.mesh)
-                for ap in heuristic.aircraft}
-    fastest = {i: transit_leg(pb, **opts) for i, pb in problems.items()}
-    failures = [leg.message() for leg in fastest.values() if not leg.ok]
+    problems, fastest, turning, schedule, failures = _min_time_legs(heuristic, opts)
     if failures:
-        return _failed(fastest.values(), failures, t_start)
-    t_min = {i: leg.solution.duration_s for i, leg in fastest.items()}
-    lengths = {i: _length(leg) for i, leg in fastest.items()}
-    schedule, turning = _turning_schedule(heuristic, problems, fastest, t_min, lengths, opts)
+        return _failed([*fastest.values(), *(leg for _, leg in turning.values())], failures,
+                       t_start)
     transits, orbits, slots = {}, {}, {}
     for slot in schedule.slots:
         i = slot.aircraft_id
@@ -74,8 +68,9 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
             failures.append(f"{i}: schedule infeasible (slack not absorbable by orbits or a "
                             "slower transit)")
             continue
-        straight = (problems[i], fastest[i])
+        straight = (problems[i], fastest[i]) if i in fastest else turning[i]
         problem, quickest = turning.get(i, straight) if slot.orbit.count else straight
+        fastest[i] = quickest
         problems[i] = problem
         if slot.transit_time_s - quickest.solution.duration_s > 1e-9:
             transits[i] = transit_leg(problem, transit_time_s=slot.transit_time_s,
@@ -112,43 +107,74 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
     return OptimalResult("ok", plan, [], _stats([*fastest.values(), *legs], elapsed))
 
 
-def _turning_schedule(heuristic: Plan, problems, fastest, t_min, lengths, opts):
-    """The schedule, with each orbiting aircraft's transit posed from the orbit's end state.
+def _min_time_legs(heuristic: Plan, opts: dict):
+    """Minimum-time transits and the schedule they give: (straight problems, straight legs,
+    turning (problem, leg) by aircraft, schedule, failures).
 
-    Leaving an orbit the aircraft still turns at ±v/r (θ̇ is continuous, γ is bounded), so its
-    shortest transit differs from the one that starts straight. Re-derive the schedule with
-    those minimum times until the set of orbiting aircraft stops changing (at most 3 rounds).
-    Returns the schedule and, per orbiting aircraft whose turning start solved, (problem,
-    minimum-time leg). Where it does not (a narrow street leaves no room to unwind the turn
-    under the γ limit), that aircraft keeps the straight start: its trajectory then has a
-    heading-rate step at the orbit exit, reported as `orbit_exit_rate_step_rad_s`.
+    Leaving an orbit an aircraft still turns at ±v/r (θ̇ is continuous, γ is bounded), so an
+    aircraft that orbits flies its transit from that state, and one that does not from
+    straight flight. Who orbits follows from the minimum times, so: solve each aircraft in the
+    state the heuristic schedule predicts, re-derive the schedule, and solve what it asks for
+    that is still missing, until nothing is (at most 3 rounds). Where the turning start does
+    not solve (a narrow street leaves no room to unwind the turn under the γ limit), the
+    aircraft keeps the straight start: its trajectory then has a heading-rate step at the orbit
+    exit, reported as `orbit_exit_rate_step_rad_s`.
     """
     sc = heuristic.scenario
-    turning: dict = {}
-    tried: set[str] = set()
-    t_use, len_use = dict(t_min), dict(lengths)
-    first = {ap.aircraft.id: first_turn_of(ap.seed) for ap in heuristic.aircraft}
+    by_id = {ap.aircraft.id: ap for ap in heuristic.aircraft}
+    problems, fastest, turning, tried = {}, {}, {}, set()
+
+    def solve_straight(i):
+        problems[i] = transit_problem(by_id[i].aircraft, by_id[i].corridor, by_id[i].seed,
+                                      sc.limits, mesh=heuristic.mesh)
+        fastest[i] = transit_leg(problems[i], **opts)
+
+    def solve_turning(i, orbit):
+        ap = by_id[i]
+        sign = 1.0 if orbit.direction == "ccw" else -1.0
+        problem = transit_problem(ap.aircraft, ap.corridor, ap.seed, sc.limits,
+                                  mesh=heuristic.mesh, start_heading_rate_rad_s=sign
+                                  * ap.aircraft.start_speed_m_s / orbit.radius_m)
+        same = i in problems and np.array_equal(problem.triangles_m, problems[i].triangles_m)
+        leg = transit_leg(problem, warm=fastest[i].solution if same else None, **opts)
+        tried.add(i)
+        if leg.ok:
+            turning[i] = (problem, leg)
+        elif i not in fastest:
+            solve_straight(i)
+
+    wanted = {s.aircraft_id: s.orbit for s in heuristic.schedule.slots
+              if s.orbit.count and s.orbit.direction != "none"}
     for _ in range(3):
-        schedule = make_schedule(sc, len_use, min_transit_time_s=t_use, first_turn=first,
-                                 margin=heuristic.schedule.margin)
-        todo = [s for s in schedule.slots if s.orbit.count and s.aircraft_id not in tried]
-        for slot in todo:
-            i = slot.aircraft_id
-            ap = next(ap for ap in heuristic.aircraft if ap.aircraft.id == i)
-            sign = 1.0 if slot.orbit.direction == "ccw" else -1.0
-            problem = transit_problem(ap.aircraft, ap.corridor, ap.seed, sc.limits,
-                                      mesh=heuristic.mesh,
-                                      start_heading_rate_rad_s=sign
-                                      * ap.aircraft.start_speed_m_s / slot.orbit.radius_m)
-            same = np.array_equal(problem.triangles_m, problems[i].triangles_m)
-            leg = transit_leg(problem, warm=fastest[i].solution if same else None, **opts)
-            tried.add(i)
-            if leg.ok:
-                turning[i] = (problem, leg)
-                t_use[i], len_use[i] = leg.solution.duration_s, _length(leg)
-        if not todo:
+        for ap in heuristic.aircraft:
+            i = ap.aircraft.id
+            if i in wanted and i not in tried:
+                solve_turning(i, wanted[i])
+            elif i not in wanted and i not in fastest:
+                solve_straight(i)
+        failures = [leg.message() for leg in fastest.values() if not leg.ok]
+        if failures:
+            return problems, fastest, turning, None, failures
+        schedule = _schedule(heuristic, fastest, turning, set(wanted))
+        now = {s.aircraft_id: s.orbit for s in schedule.slots if s.orbit.count}
+        if set(now) == set(wanted):
             break
-    return schedule, turning
+        wanted = now
+    return problems, fastest, turning, schedule, []
+
+
+def _schedule(heuristic: Plan, fastest: dict, turning: dict, orbiting: set):
+    """The schedule from the minimum times: the turning-start time for an aircraft expected
+    to orbit, the straight-start time otherwise (whichever exists)."""
+    sc = heuristic.scenario
+    legs = {i: (turning[i][1] if i in turning and (i in orbiting or i not in fastest)
+                else fastest[i]) for i in {*fastest, *turning}}
+    return make_schedule(sc, {i: _length(leg) for i, leg in legs.items()},
+                         min_transit_time_s={i: leg.solution.duration_s
+                                             for i, leg in legs.items()},
+                         first_turn={ap.aircraft.id: first_turn_of(ap.seed)
+                                     for ap in heuristic.aircraft},
+                         margin=heuristic.schedule.margin)
 
 
 def table(plan: Plan) -> str:
