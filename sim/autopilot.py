@@ -20,23 +20,41 @@ position. MISSION_ITEM_REACHED is emitted for every item, including DO items and
 
 Replay hold: while `held`, the world freezes the vehicle at its start pose; the executor still
 runs DO items and NAV_DELAY timers, and the vehicle is released when a NAV_DELAY expires, on
-MISSION_START, or by its first GUIDED setpoint. `next_event_time()` lets the world split a
-physics step at a release instant.
+MISSION_START when no NAV_DELAY is pending (MAVSDK starts every mission with MISSION_START), or
+by its first GUIDED setpoint. `next_event_time()` lets the world split a
+physics step at a release instant. Hold state: while a NAV_DELAY waits whose timed track
+starts at the hold point (a first NAV_WAYPOINT within its acceptance radius of the vehicle,
+or a first LOITER_TURNS whose circle passes through it), `hold_pose` is that track's state
+there — its tangent, the first leg's speed (within the airspeed range) and turn rate
+θ̇ = v·κ(0) (for a LOITER_TURNS first: the circle's turn rate v/r) — as if the vehicle had
+arrived at the hold point on its holding circle, so at release it is already in the turn the
+track begins with; the world holds the frozen vehicle in that state. Otherwise `hold_pose` is
+None (frozen as it is, not turning). It is computed from the mission alone.
 
 Timed track (AUTO after a NAV_DELAY release): when a NAV_DELAY releases, the items after it
 (DO_CHANGE_SPEED, NAV_WAYPOINT, NAV_LOITER_TURNS, up to the first item it cannot time) become one
-`TimedTrack`: a C¹ path through the waypoints (loiters as circles at the commanded radius,
-joined radially and left where they were joined) sampled every TRACK_STEP_M, with the schedule
-the mission implies (each leg's length ÷ the ground speed of the last DO_CHANGE_SPEED, from
-the release instant). Curvature comes from the waypoint turns and is spread where it changes
-faster than PLAN_SHARE·γmax/v² allows (conserving each turn's heading change), so turns start
-early. Lateral guidance: curvature feed-forward TRACK_LEAD_S ahead (the rate loop's lag) plus
-a course loop onto the track (K_TRACK_COURSE, cross-track convergence TRACK_XTRACK_S), the
-course rate converted to a heading rate through the wind triangle. Speed: ground speed =
-box-averaged schedule speed + K_SCHEDULE·(scheduled − flown arc length), so along-track lag
-does not accumulate into arrival error; the box average (half window from the largest speed
-step and PLAN_SHARE·accel_max) ramps speed steps. Items on the track complete when the flown
-arc length passes their end. Other missions keep the L1/vector-field guidance above.
+`TimedTrack`: the mission's own path, sampled every TRACK_STEP_M. Through the waypoints it
+is a C¹ chain of cubic Hermite pieces whose vertex tangent and curvature are those of the
+circle through each waypoint and its neighbours (exact wherever the waypoints sample an arc;
+for optimal plans the waypoints are dense samples of a γ-feasible path, which is followed as
+it is), curvature linear between the vertices; loiters are exact circles at the commanded
+radius (joined where they pass within ON_CIRCLE_M of the entry point, else radially) and
+are left where they were joined. A first waypoint within its acceptance radius of the
+release position is reached at once. The schedule is the mission's own timing: each leg takes
+its chord (loiter: its arc) ÷ the ground speed of the last DO_CHANGE_SPEED, from the release
+instant, the path between two waypoints flown at the speed that keeps that time. Curvature
+is spread only where it changes faster than PLAN_SHARE·γmax/v² allows (seed plans; each turn's
+heading change kept). Lateral guidance: curvature feed-forward TRACK_LEAD_S ahead (the rate
+loop's lag) plus a course loop onto the track (K_TRACK_COURSE, cross-track convergence
+TRACK_XTRACK_S) whose correction is no faster than TRACK_FEEDBACK_GAMMA_SHARE·γmax can take
+out again (stable when the path itself uses the γ limit), the course rate converted to a
+heading rate through the wind triangle. Speed: ground speed = schedule speed +
+K_SCHEDULE·(scheduled − flown arc length) within the airspeed range, wind-corrected, so
+along-track lag does not accumulate into arrival error; every speed step of the schedule is
+ramped time-symmetrically (the box average of its kink) within PLAN_SHARE·accel_max and, on
+curved track, slowly enough that a·κ stays within STEP_GAMMA_SHARE·γmax. Items on the track
+complete when the flown arc length passes their end. Other missions keep the L1/vector-field
+guidance above.
 
 The autopilot talks to the link through return codes (MAV_RESULT / MAV_MISSION_RESULT values)
 and `events` (tuples the link turns into MISSION_ITEM_REACHED, MISSION_CURRENT, STATUSTEXT).
@@ -66,9 +84,30 @@ K_SPEED = 2.0
 #: Course loop gain [1/s], and the share of γmax it plans to brake with.
 K_COURSE = 1.0
 BRAKE_FRACTION = 0.6
-#: GUIDED position gain [1/s] and setpoint timeout [s, wall clock].
+#: GUIDED position gain [1/s] of a position-only setpoint, and the setpoint timeout [s, wall
+#: clock: the vehicle loiters when no setpoint came for this long].
 K_GUIDED = 0.3
 GUIDED_TIMEOUT_S = 3.0
+#: GUIDED trajectory tracking (setpoints with velocity): along-track position gain [1/s],
+#: cross-track convergence time [s], course gain [1/s] and feed-forward leads [s] (the rate
+#: and speed loops' time constants, so a ramping reference is met without lag).
+K_GUIDED_ALONG = 0.4
+GUIDED_XTRACK_S = 4.0
+K_GUIDED_COURSE = 0.6
+GUIDED_RATE_LEAD_S = 1.0 / K_RATE
+GUIDED_SPEED_LEAD_S = 1.0 / K_SPEED
+#: A setpoint's time_boot_ms is its time of validity on this vehicle's clock when it lies
+#: within [receive − STAMP_MAX_AGE_S, receive + STAMP_MAX_AHEAD_S] (else the receive time is);
+#: the reference is extrapolated from it by at most GUIDED_EXTRAPOLATE_S [s].
+GUIDED_STAMP_MAX_AGE_S = 1.0
+GUIDED_STAMP_MAX_AHEAD_S = 1.0
+GUIDED_EXTRAPOLATE_S = 1.0
+#: Consecutive setpoints further apart than this [s] give no course or speed rate.
+GUIDED_RATE_GAP_S = 0.5
+#: Setpoints kept as the path behind the reference, and the segments searched around the
+#: last located one.
+GUIDED_PATH_POINTS = 100
+GUIDED_SEARCH = 12
 #: Largest mission the vehicle stores (ArduPilot SITL stores several hundred).
 MAX_MISSION_ITEMS = 1000
 
@@ -260,7 +299,9 @@ class Circle:
 @dataclass(frozen=True)
 class GuidedTarget:
     """GUIDED setpoint: position (x, y [m], alt [m] or NaN) and velocity feed-forward [m/s]
-    (NaN when ignored by type_mask), stamped in sim time and wall time [s]."""
+    (NaN when ignored by type_mask), stamped in sim time and wall time [s] of receipt;
+    `yaw_rate` [rad/s, math convention, CCW] or NaN when ignored, `t_stamp` the sender's
+    time_boot_ms [s] (NaN when unknown)."""
 
     x: float
     y: float
@@ -269,6 +310,8 @@ class GuidedTarget:
     vy: float
     t_sim: float
     t_wall: float
+    yaw_rate: float = math.nan
+    t_stamp: float = math.nan
 
     @property
     def has_position(self) -> bool:
@@ -277,6 +320,176 @@ class GuidedTarget:
     @property
     def has_velocity(self) -> bool:
         return not math.isnan(self.vx)
+
+
+@dataclass(frozen=True)
+class GuidedReference:
+    """The trajectory a GUIDED setpoint with velocity implies around its time of validity t0
+    [s, sim clock]: position (NaN without one), course χ [rad], ground speed v [m/s], course
+    rate w [rad/s] and its rate wdot [rad/s²] and speed rate vdot [m/s²] (the yaw rate field,
+    or differences of consecutive setpoints), extrapolated along an arc of slowly changing
+    curvature."""
+
+    t0: float
+    x: float
+    y: float
+    chi: float
+    v: float
+    w: float
+    w_mid: float
+    wdot: float
+    vdot: float
+    w_max: float
+
+    @property
+    def has_position(self) -> bool:
+        return not math.isnan(self.x)
+
+    def rate(self, tau: float) -> float:
+        """Course rate [rad/s] at t0 + tau (clamped to the heading-rate limit)."""
+        tau = min(max(tau, -GUIDED_STAMP_MAX_AHEAD_S), GUIDED_EXTRAPOLATE_S)
+        w = self.w + self.wdot * tau
+        return max(-self.w_max, min(self.w_max, w))
+
+    def speed(self, tau: float) -> float:
+        """Ground speed [m/s] at t0 + tau."""
+        tau = min(max(tau, -GUIDED_STAMP_MAX_AHEAD_S), GUIDED_EXTRAPOLATE_S)
+        return max(0.0, self.v + self.vdot * tau)
+
+    def at(self, tau: float) -> tuple[float, float, float]:
+        """(x, y [m], course [rad]) at t0 + tau (position NaN without one)."""
+        tau = min(max(tau, -GUIDED_STAMP_MAX_AHEAD_S), GUIDED_EXTRAPOLATE_S)
+        chi = self.chi + self.w * tau + 0.5 * self.wdot * tau * tau
+        if not self.has_position:
+            return self.x, self.y, chi
+        # chord of the arc: the course half-way along it, the distance flown
+        chi_mid = self.chi + 0.5 * self.w * tau + 0.125 * self.wdot * tau * tau
+        d = self.v * tau + 0.5 * self.vdot * tau * tau
+        return self.x + d * math.cos(chi_mid), self.y + d * math.sin(chi_mid), chi
+
+
+def arc_errors(x: float, y: float, chi: float, kappa: float, px: float,
+               py: float) -> tuple[float, float, float]:
+    """Vehicle at (px, py) against a reference at (x, y) with course chi on an arc of
+    curvature kappa [1/m, > 0 turning left]: (along-arc lag [m, > 0 behind the reference],
+    offset [m, > 0 when the arc is to the vehicle's left], the arc's course where the vehicle
+    is abeam [rad])."""
+    c, s = math.cos(chi), math.sin(chi)
+    dx, dy = x - px, y - py
+    if abs(kappa) < 1e-4:
+        return dx * c + dy * s, dy * c - dx * s, chi
+    r = 1.0 / kappa
+    cx, cy = x - r * s, y + r * c  # centre: r to the left (right when r < 0)
+    rx, ry = px - cx, py - cy
+    d = math.hypot(rx, ry)
+    if d < 1e-3:
+        return dx * c + dy * s, dy * c - dx * s, chi
+    ox, oy = x - cx, y - cy
+    dphi = math.atan2(rx * oy - ry * ox, rx * ox + ry * oy)
+    lam = 1.0 if kappa > 0 else -1.0
+    return dphi * r, lam * (d - abs(r)), math.atan2(ry, rx) + lam * 0.5 * math.pi
+
+
+class GuidedPath:
+    """The path the recent setpoints with a position trace (points at their times of
+    validity: t0, x, y, course, curvature, arc length), to locate the vehicle on it."""
+
+    def __init__(self) -> None:
+        self.pts: list[tuple[float, float, float, float, float, float]] = []
+        self.hint = 0
+
+    def add(self, ref: GuidedReference) -> None:
+        s0 = 0.0
+        if self.pts:
+            q = self.pts[-1]
+            s0 = q[5] + math.hypot(ref.x - q[1], ref.y - q[2])
+        self.pts.append((ref.t0, ref.x, ref.y, ref.chi, ref.w / max(ref.v, 1.0), s0))
+        drop = len(self.pts) - GUIDED_PATH_POINTS
+        if drop > 0:
+            del self.pts[:drop]
+            self.hint = max(0, self.hint - drop)
+
+    def locate(self, t: float, x: float, y: float, chi: float, kappa_lead: float, px: float,
+               py: float, lookahead: float) -> tuple[float, float, float, float]:
+        """Vehicle at (px, py) on the path up to the reference point (x, y, course chi) at
+        time t: (lag along the path to the reference [m], offset [m, > 0 when the path is to
+        the vehicle's left], the path's course abeam [rad], its curvature `lookahead` [m]
+        further on [1/m]; the reference's `kappa_lead` beyond the reference point)."""
+        pts = self.pts
+        cut = len(pts)
+        while cut > 1 and pts[cut - 1][0] > t + 1e-6:
+            cut -= 1
+        last = pts[cut - 1]
+        s_ref = last[5] + math.hypot(x - last[1], y - last[2])
+        end = (t, x, y, chi, kappa_lead, s_ref)
+        n_seg = cut  # segments j: pts[j] → pts[j + 1] (the last one ends at the reference)
+        lo = max(0, min(self.hint - 2, n_seg - 1))
+        hi = min(n_seg, lo + GUIDED_SEARCH)
+        best = None
+        for j in range(lo, hi):
+            a = pts[j]
+            b = pts[j + 1] if j + 1 < cut else end
+            ux, uy = b[1] - a[1], b[2] - a[2]
+            seg = math.hypot(ux, uy)
+            if seg < 1e-6:
+                continue
+            ux, uy = ux / seg, uy / seg
+            f = ((px - a[1]) * ux + (py - a[2]) * uy) / seg
+            fc = min(max(f, 0.0), 1.0)
+            d2 = (a[1] + fc * seg * ux - px) ** 2 + (a[2] + fc * seg * uy - py) ** 2
+            if best is None or d2 < best[0]:
+                best = (d2, j, f, fc, seg, ux, uy, a, b)
+        if best is None:
+            return 0.0, 0.0, chi, kappa_lead
+        _, j, f, fc, seg, ux, uy, a, b = best
+        self.hint = j
+        if j == 0 and f < 0.0:
+            fc = f  # behind the oldest point kept: extend its first segment backwards
+        s_abeam = a[5] + fc * seg
+        qx, qy = a[1] + fc * seg * ux - px, a[2] + fc * seg * uy - py
+        cross = qx * -uy + qy * ux
+        course = a[3] + min(max(fc, 0.0), 1.0) * math.remainder(b[3] - a[3], TWO_PI)
+        s_look = s_abeam + lookahead
+        kappa = kappa_lead
+        for k in range(j, cut):
+            q = pts[k + 1] if k + 1 < cut else None
+            if q is None:
+                break
+            if q[5] >= s_look:
+                kappa = q[4]
+                break
+        return s_ref - s_abeam, cross, course, kappa
+
+
+def guided_reference(g: GuidedTarget, prev: GuidedReference | None, *,
+                     limits: Limits) -> GuidedReference:
+    """The reference of setpoint g (with velocity) following `prev` (the previous setpoint's
+    reference of the same stream, or None). Its time of validity is the setpoint's stamp when
+    that is plausible on the vehicle's clock (see GUIDED_STAMP_MAX_AGE_S), else its receipt."""
+    t0, stamp = g.t_sim, g.t_stamp
+    if (math.isfinite(stamp)
+            and t0 - GUIDED_STAMP_MAX_AGE_S <= stamp <= t0 + GUIDED_STAMP_MAX_AHEAD_S):
+        t0 = stamp
+    chi, v = math.atan2(g.vy, g.vx), math.hypot(g.vx, g.vy)
+    w_max = 1.5 * limits.heading_rate_max_rad_s
+    dt = t0 - prev.t0 if prev is not None else 0.0
+    paired = prev is not None and 1e-3 <= dt <= GUIDED_RATE_GAP_S
+    w = w_mid = wdot = vdot = 0.0
+    if not math.isnan(g.yaw_rate):
+        w = w_mid = g.yaw_rate
+        if paired:
+            wdot = (w - prev.w) / dt
+    elif paired and v > 0.5 and prev.v > 0.5:
+        w_mid = math.remainder(chi - prev.chi, TWO_PI) / dt
+        wdot = (w_mid - prev.w_mid) / dt
+        w = w_mid + 0.5 * wdot * dt
+    if paired and not math.isnan(g.x) and prev.has_position:
+        vdot = (v - prev.v) / dt
+    gmax, amax = 1.5 * limits.gamma_max_rad_s2, 1.5 * limits.accel_max_m_s2
+    return GuidedReference(
+        t0=t0, x=g.x, y=g.y, chi=chi, v=v, w=max(-w_max, min(w_max, w)),
+        w_mid=max(-w_max, min(w_max, w_mid)), wdot=max(-gmax, min(gmax, wdot)),
+        vdot=max(-amax, min(amax, vdot)), w_max=w_max)
 
 
 def l1_distance(nav: NavState, *, period: float, damping: float) -> float:
@@ -351,8 +564,10 @@ def delay_release_time(item: MissionItem, *, now_s: float, started_s: float,
 
 
 # ----------------------------------------------------------------- timed track (AUTO after release)
-#: Feed-forward lead [s] that cancels the first-order lag of the heading-rate loop.
-TRACK_LEAD_S = 1.0 / K_RATE
+#: Feed-forward lead [s]: the first-order lag of the heading-rate loop (1/K_RATE = 0.4 s)
+#: plus the lag of γ-limited transients on paths planned at the heading-acceleration limit
+#: (tuned on paper_strike: 0.4 s leaves metres of cross-track error in full-γ S-turns).
+TRACK_LEAD_S = 0.7
 #: Track course loop: gain [1/s] and cross-track convergence time T [s] (course demand
 #: tangent − atan(e / (T·v))).
 K_TRACK_COURSE = 0.9
@@ -367,6 +582,14 @@ TRACK_STEP_M = 1.0
 TRACK_SEARCH = 40
 #: Iteration cap of the curvature smoothing.
 SMOOTH_ITERATIONS = 20000
+#: A loiter circle passing this close [m] to where it is entered from is joined there.
+ON_CIRCLE_M = 0.5
+#: Speed steps on a curved track ramp so slowly that a·κ stays within this share of γmax,
+#: κ the largest curvature within STEP_KAPPA_WINDOW_S [s] of the step.
+STEP_GAMMA_SHARE = 0.3
+#: Share of γmax the track's course feedback may plan to take out its correction with.
+TRACK_FEEDBACK_GAMMA_SHARE = 0.3
+STEP_KAPPA_WINDOW_S = 2.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -392,6 +615,10 @@ class TimedTrack:
     end_s: dict
     v_before: float
     h: float
+    at_hold: bool = False
+    step_t: tuple = ()
+    step_dv: tuple = ()
+    step_h: tuple = ()
 
     @property
     def length(self) -> float:
@@ -420,10 +647,30 @@ class TimedTrack:
         return self.area[k] + self.s[k] * d + 0.5 * self.speed[k] * d * d
 
     def reference(self, tau: float) -> tuple[float, float]:
-        """(arc length [m], ground speed [m/s]) of the box-averaged schedule at tau."""
-        h = self.h
-        s_ref = (self._integral(tau + h) - self._integral(tau - h)) / (2.0 * h)
-        v_ref = (self.scheduled(tau + h) - self.scheduled(tau - h)) / (2.0 * h)
+        """(arc length [m], ground speed [m/s]) of the schedule at tau with every speed step
+        ramped over its own window: the box average of that kink over ±step_h (so the ramp
+        is time-symmetric and keeps the schedule's timing outside the window)."""
+        if not self.step_t:
+            h = self.h
+            s_ref = (self._integral(tau + h) - self._integral(tau - h)) / (2.0 * h)
+            v_ref = (self.scheduled(tau + h) - self.scheduled(tau - h)) / (2.0 * h)
+            return s_ref, v_ref
+        s_ref = self.scheduled(tau)
+        t = self.t
+        if tau <= 0.0:
+            v_ref = self.v_before
+        elif tau >= t[-1]:
+            v_ref = self.speed[-1]
+        else:
+            v_ref = self.speed[bisect.bisect_right(t, tau) - 1]
+        lo = bisect.bisect_left(self.step_t, tau - self.h)
+        hi = bisect.bisect_right(self.step_t, tau + self.h)
+        for j in range(lo, hi):
+            tj, dv, h = self.step_t[j], self.step_dv[j], self.step_h[j]
+            u = tau - tj
+            if -h < u < h:
+                s_ref += dv * ((u + h) ** 2 / (4.0 * h) - max(u, 0.0))
+                v_ref += dv * ((u + h) / (2.0 * h) - (1.0 if u > 0.0 else 0.0))
         return s_ref, v_ref
 
     def curvature(self, k: int, along: float) -> float:
@@ -456,15 +703,23 @@ class TimedTrack:
         return j, along, cross
 
 
-def build_track(mission: Mission, first: int, *, x: float, y: float, course: float,
-                t0: float, speed: float, rate: float, ground_speed: float,
-                limits: Limits) -> TimedTrack | None:
+def build_track(mission: Mission, first: int, *, x: float, y: float, course: float | None,
+                t0: float, speed: float, rate: float | None, ground_speed: float,
+                limits: Limits, wp_radius: float = 5.0) -> TimedTrack | None:
     """The timed track of mission items from `first` on, flown from (x, y) at release t0 [s],
     or None when no flyable leg follows. It stops before any item it cannot time (another
     NAV_DELAY, DO_JUMP, RTL, unlimited loiter). `speed` [m/s] is the ground speed before the
     first DO_CHANGE_SPEED; `course` [rad], `rate` [rad/s] and `ground_speed` [m/s] the state
-    at release."""
-    px, py, segs = [x], [y], []  # segs: (speed, seq)
+    at release (course = rate = None: the path's own tangent and curvature at (x, y), the
+    hold preview). A first NAV_WAYPOINT within its acceptance radius (param2, else
+    `wp_radius`) of (x, y) is reached at once, and a loiter whose circle passes within
+    ON_CIRCLE_M of the point it is entered from is joined where it passes (no radial leg):
+    then the track starts at the hold point (`at_hold`)."""
+    px, py = [x], [y]
+    fixed = [(math.nan, math.nan)]  # per vertex: exact (tangent, curvature), NaN = from waypoints
+    pieces = []  # per leg: (speed, seq, nominal length [m]: chord, or exact arc on a circle)
+    at_once: list[int] = []
+    at_hold = False
     v = speed
     for seq in range(first, len(mission.items)):
         item = mission.items[seq]
@@ -479,7 +734,12 @@ def build_track(mission: Mission, first: int, *, x: float, y: float, course: flo
         if math.isnan(wx):
             wx, wy = px[-1], py[-1]
         if cmd == NAV_WAYPOINT:
-            _append_line(px, py, segs, wx, wy, v, seq)
+            accept = item.param2 if math.isfinite(item.param2) and item.param2 > 0 else wp_radius
+            if not pieces and math.hypot(wx - x, wy - y) <= accept:
+                at_once.append(seq)
+                at_hold = True
+                continue
+            _append_line(px, py, fixed, pieces, wx, wy, v, seq)
             continue
         p3 = item.param3
         r = abs(p3) if math.isfinite(p3) and p3 != 0.0 else None
@@ -487,58 +747,122 @@ def build_track(mission: Mission, first: int, *, x: float, y: float, course: flo
             break
         lam = -1 if p3 > 0 else 1
         phi = math.atan2(py[-1] - wy, px[-1] - wx)
-        _append_line(px, py, segs, wx + r * math.cos(phi), wy + r * math.sin(phi), v, seq)
+        if abs(math.hypot(px[-1] - wx, py[-1] - wy) - r) > ON_CIRCLE_M:
+            _append_line(px, py, fixed, pieces, wx + r * math.cos(phi), wy + r * math.sin(phi),
+                         v, seq)
+        elif not pieces:
+            at_hold = True
+        fixed[-1] = (phi + lam * 0.5 * math.pi, lam / r)
         sweep = math.floor(item.param1) * TWO_PI
         n = max(8, math.ceil(sweep * r / TRACK_STEP_M))
         for i in range(1, n + 1):
             a = phi + lam * sweep * i / n
             px.append(wx + r * math.cos(a))
             py.append(wy + r * math.sin(a))
-            segs.append((v, seq))
-    if not segs:
+            fixed.append((a + lam * 0.5 * math.pi, lam / r))
+            pieces.append((v, seq, r * sweep / n))
+    if not pieces:
         return None
-    x, y, tangent, kappa, seg_v, seg_seq = _fine_path(np.asarray(px), np.asarray(py), segs,
-                                                      course)
-    seg_len = np.hypot(np.diff(x), np.diff(y))
-    weight = 0.5 * (np.r_[0.0, seg_len] + np.r_[seg_len, 0.0])
     v0 = max(ground_speed, 0.5)
-    kappa[0] = rate / v0
+    pin = None if course is None else (course, (rate or 0.0) / v0)
+    x, y, tangent, kappa, seg_piece = _fine_path(np.asarray(px), np.asarray(py), fixed, pin)
+    seg_len = np.hypot(np.diff(x), np.diff(y))
+    # each leg takes its nominal length ÷ its commanded speed (the mission's own timing);
+    # the path between the waypoints is flown at the speed that keeps that
+    piece_len = np.bincount(seg_piece, weights=seg_len, minlength=len(pieces))
+    piece_v = np.array([p[0] for p in pieces], dtype=float)
+    piece_t = np.array([p[2] for p in pieces], dtype=float) / piece_v
+    seg_v = (piece_len / piece_t)[seg_piece]
+    seg_seq = np.array([p[1] for p in pieces], dtype=int)[seg_piece]
+    weight = 0.5 * (np.r_[0.0, seg_len] + np.r_[seg_len, 0.0])
     kappa = smooth_curvature(kappa, weight, seg_len,
                              PLAN_SHARE * limits.gamma_max_rad_s2 / np.maximum(seg_v, v0) ** 2)
     s = np.r_[0.0, np.cumsum(seg_len)]
     dt = seg_len / seg_v
     t = np.r_[0.0, np.cumsum(dt)]
     area = np.r_[0.0, np.cumsum(s[:-1] * dt + 0.5 * seg_v * dt ** 2)]
-    steps = np.abs(np.diff(np.r_[ground_speed, seg_v]))
-    h = max(0.05, float(steps.max()) / (2.0 * PLAN_SHARE * limits.accel_max_m_s2))
-    end_s = {int(q): float(s[k + 1]) for k, q in enumerate(seg_seq)}
+    # speed steps of the schedule (the release included), each ramped at most at the
+    # acceleration limit and, where the track is curved, slowly enough that the heading
+    # acceleration a·κ of speeding up on the curve leaves STEP_GAMMA_SHARE of γmax
+    dv = np.diff(np.r_[ground_speed, seg_v])
+    at = np.flatnonzero(np.abs(dv) > 1e-9)
+    amax = PLAN_SHARE * limits.accel_max_m_s2
+    step_h = []
+    for i in at:
+        near = np.abs(t - t[i]) <= STEP_KAPPA_WINDOW_S
+        kap = float(np.max(np.abs(kappa[near]))) if near.any() else 0.0
+        accel = min(amax, STEP_GAMMA_SHARE * limits.gamma_max_rad_s2 / max(kap, 1e-9))
+        step_h.append(max(0.05, abs(float(dv[i])) / (2.0 * accel)))
+    h = max(step_h, default=0.05)
+    end_s = {int(q): 0.0 for q in at_once}
+    end_s.update({int(q): float(s[k + 1]) for k, q in enumerate(seg_seq)})
     return TimedTrack(t0=t0, x=x.tolist(), y=y.tolist(), s=s.tolist(), tangent=tangent.tolist(),
                       kappa=kappa.tolist(), t=t.tolist(), area=area.tolist(),
                       speed=seg_v.tolist(), seq=seg_seq.tolist(), end_s=end_s,
-                      v_before=ground_speed, h=h)
+                      v_before=ground_speed, h=h, at_hold=at_hold,
+                      step_t=tuple(float(t[i]) for i in at),
+                      step_dv=tuple(float(dv[i]) for i in at), step_h=tuple(step_h))
 
 
-def _fine_path(px: np.ndarray, py: np.ndarray, segs: list, course: float):
-    """Waypoint polyline → a C¹ path through the waypoints sampled at most TRACK_STEP_M apart:
-    cubic Hermite pieces whose end tangents bisect the adjacent legs (exact on circles), with
-    curvature interpolated linearly between the waypoints' turn ÷ mean adjacent leg length.
-    The path leaves the first waypoint along `course` [rad] (the pose at release). Returns
-    x, y, tangent, curvature (vertices) and speed, seq (segments)."""
+def _three_point_circle(ax, ay, bx, by, cx, cy) -> float:
+    """Signed curvature [1/m, CCW positive] of the circle through a, b, c (0 if collinear)."""
+    cross = (bx - ax) * (cy - by) - (by - ay) * (cx - bx)
+    d = math.hypot(bx - ax, by - ay) * math.hypot(cx - bx, cy - by) * math.hypot(cx - ax,
+                                                                                  cy - ay)
+    return 2.0 * cross / d if d > 1e-12 else 0.0
+
+
+def _vertex_geometry(px: np.ndarray, py: np.ndarray, fixed: list, pin) -> tuple:
+    """Tangent [rad, unwrapped along the chords] and curvature [1/m] at every vertex: exact
+    where given (loiter circles, `pin` at the first vertex), else those of the circle through
+    the vertex and its neighbours (the first and last vertex: through the nearest three),
+    which is exact wherever the waypoints sample a circle."""
     dx, dy = np.diff(px), np.diff(py)
     chord = np.hypot(dx, dy)
     direction = np.unwrap(np.arctan2(dy, dx))
-    turn = np.diff(direction)
-    start = direction[0] + math.remainder(course - direction[0], TWO_PI)
-    tangent = np.r_[start, direction[:-1] + 0.5 * turn, direction[-1]]
-    kappa = np.r_[0.0, turn / (0.5 * (chord[:-1] + chord[1:])), 0.0]
-    xs, ys, ts, ks, vs, qs = [px[:1]], [py[:1]], [tangent[:1]], [kappa[:1]], [], []
-    for i, (v, seq) in enumerate(segs):
+    n = len(px)
+    tangent, kappa = np.empty(n), np.empty(n)
+    for i in range(n):
+        ref = direction[min(i, n - 2)] if i == 0 else direction[i - 1]
+        given = pin if (i == 0 and pin is not None) else fixed[i]
+        if not math.isnan(given[0]):
+            tangent[i] = ref + math.remainder(given[0] - ref, TWO_PI)
+            kappa[i] = given[1]
+            continue
+        if n < 3:
+            tangent[i], kappa[i] = ref, 0.0
+            continue
+        j = min(max(i - 1, 0), n - 3)  # circle through vertices j, j+1, j+2
+        k = _three_point_circle(px[j], py[j], px[j + 1], py[j + 1], px[j + 2], py[j + 2])
+        kappa[i] = k
+        if i == 0:
+            tangent[i] = direction[0] - math.asin(max(-1.0, min(1.0, 0.5 * k * chord[0])))
+        else:
+            tangent[i] = direction[i - 1] + math.asin(max(-1.0, min(1.0,
+                                                                    0.5 * k * chord[i - 1])))
+    return tangent, kappa
+
+
+def _fine_path(px: np.ndarray, py: np.ndarray, fixed: list, pin):
+    """Waypoint polyline → a C¹ path through the waypoints sampled at most TRACK_STEP_M apart:
+    cubic Hermite pieces between the vertex tangents of `_vertex_geometry` (tangent length
+    as for a circular arc, so arcs are reproduced), with curvature interpolated linearly
+    between the vertex curvatures. Returns x, y, tangent, curvature (vertices) and the leg
+    index of every fine segment."""
+    dx, dy = np.diff(px), np.diff(py)
+    chord = np.hypot(dx, dy)
+    tangent, kappa = _vertex_geometry(px, py, fixed, pin)
+    xs, ys, ts, ks, qs = [px[:1]], [py[:1]], [tangent[:1]], [kappa[:1]], []
+    for i in range(len(chord)):
         n = max(1, math.ceil(chord[i] / TRACK_STEP_M))
         u = np.arange(1, n + 1) / n
+        delta = max(-3.0, min(3.0, tangent[i + 1] - tangent[i]))
+        mag = chord[i] * (2.0 * math.tan(0.25 * delta) / math.sin(0.5 * delta)
+                          if abs(delta) > 1e-6 else 1.0)
         h00, h10 = 2 * u ** 3 - 3 * u ** 2 + 1, u ** 3 - 2 * u ** 2 + u
         h01, h11 = -2 * u ** 3 + 3 * u ** 2, u ** 3 - u ** 2
-        c0, s0 = chord[i] * math.cos(tangent[i]), chord[i] * math.sin(tangent[i])
-        c1, s1 = chord[i] * math.cos(tangent[i + 1]), chord[i] * math.sin(tangent[i + 1])
+        c0, s0 = mag * math.cos(tangent[i]), mag * math.sin(tangent[i])
+        c1, s1 = mag * math.cos(tangent[i + 1]), mag * math.sin(tangent[i + 1])
         xs.append(h00 * px[i] + h10 * c0 + h01 * px[i + 1] + h11 * c1)
         ys.append(h00 * py[i] + h10 * s0 + h01 * py[i + 1] + h11 * s1)
         d00, d10 = 6 * u ** 2 - 6 * u, 3 * u ** 2 - 4 * u + 1
@@ -548,20 +872,21 @@ def _fine_path(px: np.ndarray, py: np.ndarray, segs: list, course: float):
         ts.append(tangent[i] + np.remainder(np.arctan2(ddy, ddx) - tangent[i] + math.pi,
                                             TWO_PI) - math.pi)
         ks.append(kappa[i] + u * (kappa[i + 1] - kappa[i]))
-        vs.append(np.full(n, v))
-        qs.append(np.full(n, seq))
+        qs.append(np.full(n, i))
     return (np.concatenate(xs), np.concatenate(ys), np.concatenate(ts), np.concatenate(ks),
-            np.concatenate(vs), np.concatenate(qs))
+            np.concatenate(qs))
 
 
-def _append_line(px: list, py: list, segs: list, x: float, y: float, v: float,
+def _append_line(px: list, py: list, fixed: list, pieces: list, x: float, y: float, v: float,
                  seq: int) -> None:
     """Append a leg to (x, y) unless it is degenerate (shorter than 1 mm)."""
-    if math.hypot(x - px[-1], y - py[-1]) < 1e-3:
+    length = math.hypot(x - px[-1], y - py[-1])
+    if length < 1e-3:
         return
     px.append(x)
     py.append(y)
-    segs.append((v, seq))
+    fixed.append((math.nan, math.nan))
+    pieces.append((v, seq, length))
 
 
 def smooth_curvature(kappa: np.ndarray, weight: np.ndarray, seg_len: np.ndarray,
@@ -592,7 +917,7 @@ class _Active:
     """Execution state of the current NAV item."""
 
     __slots__ = ("seq", "kind", "line", "circle", "radius", "reached_circle", "swept",
-                 "last_phi", "t_reached", "release_s")
+                 "last_phi", "t_reached", "release_s", "hold")
 
     def __init__(self, seq: int, kind: int):
         self.seq = seq
@@ -605,6 +930,7 @@ class _Active:
         self.last_phi = 0.0
         self.t_reached = 0.0
         self.release_s = math.inf
+        self.hold: tuple[float, float, float] | None = None
 
 
 class Autopilot:
@@ -642,6 +968,9 @@ class Autopilot:
         self._jumps: dict[int, int] = {}
         self._loiter: Circle | None = None
         self._guided: GuidedTarget | None = None
+        self._guided_ref: GuidedReference | None = None
+        self._guided_refs: list[GuidedReference] = []
+        self._guided_path = GuidedPath()
         self._last_nav: NavState | None = None
         self._t = 0.0
         self._rate = 0.0
@@ -741,8 +1070,18 @@ class Autopilot:
             self._start_auto()
         elif self.mission_state == MissionState.COMPLETE:
             self._start_auto()
-        self._release()
+        if not self._delay_pending():
+            self._release()  # else the pending NAV_DELAY releases it, as on ArduPilot
         return R_ACCEPTED, None
+
+    def _delay_pending(self) -> bool:
+        """True when the next NAV item from the current one is a NAV_DELAY."""
+        for item in self.mission.items[max(self.current, 1):]:
+            if item.command == NAV_DELAY:
+                return True
+            if item.command in POSITION_COMMANDS:
+                return False
+        return False
 
     def set_current(self, seq: float) -> tuple[int, str | None]:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT."""
@@ -785,6 +1124,23 @@ class Autopilot:
         vehicle (replay of a setpoint stream starts at its first setpoint)."""
         if self.mode != Mode.GUIDED:
             return f"setpoint ignored in mode {self.mode.name} (needs GUIDED {int(Mode.GUIDED)})"
+        if target.has_velocity:
+            refs = self._guided_refs
+            prev = refs[-1] if self._guided is not None and self._guided_ref is not None \
+                and refs else None
+            ref = guided_reference(target, prev, limits=self.limits)
+            if prev is None or prev.has_position != ref.has_position:
+                refs.clear()
+                self._guided_path = GuidedPath()
+            if prev is None or ref.t0 > prev.t0 + 1e-6:  # a stale or repeated one is dropped
+                refs.append(ref)
+                if len(refs) > GUIDED_PATH_POINTS:
+                    del refs[0]
+                if ref.has_position:
+                    self._guided_path.add(ref)
+            self._guided_ref = refs[-1]
+        else:
+            self._guided_ref = None
         self._guided = target
         self._release()
         return None
@@ -902,6 +1258,8 @@ class Autopilot:
             a.release_s = delay_release_time(item, now_s=t, started_s=t,
                                              epoch_utc_s=self.epoch_utc_s)
             self._enter_loiter_here()
+            if self.held:
+                a.hold = self._hold_preview(seq, nav)
         self._active = a
         self.events.append(("current", seq))
         return True
@@ -937,9 +1295,36 @@ class Autopilot:
         self._track = build_track(self.mission, a.seq + 1, x=nav.x, y=nav.y,
                                   course=nav.course, t0=a.release_s,
                                   speed=speed, rate=self._rate, ground_speed=nav.ground_speed,
-                                  limits=self.limits)
+                                  limits=self.limits, wp_radius=self.params["WP_RADIUS"])
         self._track_k = 0
         self._track_s = 0.0
+
+    def _hold_preview(self, seq: int, nav: NavState) -> tuple[float, float, float] | None:
+        """(heading [rad], heading rate [rad/s], speed [m/s]) a vehicle held at NAV_DELAY
+        `seq` is held in: the state of its first timed track at the hold point (tangent,
+        the first leg's speed within the airspeed range, speed × curvature), as if it had
+        arrived there on its holding circle; None when the track does not start at the hold
+        point."""
+        speed = self.speed_target if self.speed_is_ground else nav.ground_speed
+        tr = build_track(self.mission, seq + 1, x=nav.x, y=nav.y, course=None, t0=0.0,
+                         speed=speed, rate=None, ground_speed=nav.ground_speed,
+                         limits=self.limits, wp_radius=self.params["WP_RADIUS"])
+        if tr is None or not tr.at_hold:
+            return None
+        lo, hi = self.params["AIRSPEED_MIN"], self.params["AIRSPEED_MAX"]
+        v = max(lo, min(hi, tr.speed[0]))
+        rmax = self.limits.heading_rate_max_rad_s
+        rate = max(-rmax, min(rmax, v * tr.kappa[0]))
+        return math.remainder(tr.tangent[0], TWO_PI), rate, v
+
+    @property
+    def hold_pose(self) -> tuple[float, float, float] | None:
+        """(heading [rad], heading rate [rad/s], speed [m/s]) a held vehicle is held in while a
+        NAV_DELAY waits (see `_hold_preview`), or None: frozen as it is, not turning."""
+        a = self._active
+        if self.held and a is not None and a.kind == NAV_DELAY and self._auto_running():
+            return a.hold
+        return None
 
     def _loiter_done(self, t: float, nav: NavState, a: _Active) -> bool:
         c = a.circle
@@ -1053,7 +1438,12 @@ class Autopilot:
         tangent = tr.tangent[k] + f * (tr.tangent[k + 1] - tr.tangent[k])
         kappa = tr.curvature(k, along + vg * TRACK_LEAD_S)
         chi_d = tangent - math.atan(cross / (TRACK_XTRACK_S * vg))
-        chi_rate = vg * kappa + K_TRACK_COURSE * math.remainder(chi_d - nav.course, TWO_PI)
+        # course feedback no faster than the heading acceleration left beside the
+        # feed-forward can take out again without overshoot (stable when γ saturates)
+        e = math.remainder(chi_d - nav.course, TWO_PI)
+        g_fb = TRACK_FEEDBACK_GAMMA_SHARE * self.limits.gamma_max_rad_s2
+        chi_rate = vg * kappa + math.copysign(
+            min(K_TRACK_COURSE * abs(e), math.sqrt(2.0 * g_fb * abs(e))), e)
         # course rate → heading rate for the wind triangle (constant wind and airspeed)
         proj = nav.vx * math.cos(nav.heading) + nav.vy * math.sin(nav.heading)
         omega = chi_rate * vg * vg / (max(airspeed, 1.0) * max(proj, 0.5 * vg))
@@ -1081,9 +1471,11 @@ class Autopilot:
         elif mode == Mode.GUIDED:
             g = self._guided
             if g is not None and self.wall_clock() - g.t_wall <= GUIDED_TIMEOUT_S:
+                if self._guided_ref is not None:
+                    return self._guided_track(nav)[0]
                 vx, vy = self._guided_velocity(nav, g)
                 r, lam = self._loiter_radius(0.0)
-                if g.has_velocity or math.hypot(g.x - nav.x, g.y - nav.y) > 2.0 * r:
+                if math.hypot(g.x - nav.x, g.y - nav.y) > 2.0 * r:
                     return course_rate(nav, math.atan2(vy, vx), 0.0, gmax)
                 circle = Circle(g.x, g.y, r, lam)
             elif g is not None:
@@ -1098,30 +1490,74 @@ class Autopilot:
         return course_rate(nav, chi_d, ff, gmax)
 
     def _guided_velocity(self, nav: NavState, g: GuidedTarget) -> tuple[float, float]:
-        """Desired ground velocity [m/s]: feed-forward plus position correction."""
-        vx = g.vx if g.has_velocity else 0.0
-        vy = g.vy if g.has_velocity else 0.0
-        if g.has_position:
-            lead = self._t - g.t_sim
-            tx, ty = g.x + vx * lead, g.y + vy * lead
-            if g.has_velocity:
-                vx += K_GUIDED * (tx - nav.x)
-                vy += K_GUIDED * (ty - nav.y)
+        """Desired ground velocity [m/s] to a position-only setpoint: towards it at the
+        speed target."""
+        dx, dy = g.x - nav.x, g.y - nav.y
+        d = max(math.hypot(dx, dy), 1e-6)
+        s = self.speed_target
+        return s * dx / d, s * dy / d
+
+    def _guided_track(self, nav: NavState) -> tuple[float, float]:
+        """(heading-rate demand [rad/s], ground-speed demand [m/s]) tracking the trajectory a
+        setpoint with velocity implies (`GuidedReference`) at the vehicle's time.
+
+        With a position, the vehicle is located on the reference's osculating arc (the
+        circle of its course rate ÷ speed through the reference point): the along-arc lag
+        goes to the speed (K_GUIDED_ALONG, plus the speed an inner or outer lane needs), the
+        offset from the arc to a course offset onto it (converging in GUIDED_XTRACK_S), and
+        the course feed-forward is the arc's curvature at the vehicle's ground speed. Course
+        rate and speed feed-forward are led by the rate and speed loops' time constants; the
+        course rate goes through the wind triangle to a heading rate."""
+        t = self._t
+        ref = self._guided_at(t)
+        x, y, chi = ref.at(t - ref.t0)
+        r_s = self._guided_at(t + GUIDED_SPEED_LEAD_S)
+        v_lead = r_s.speed(t + GUIDED_SPEED_LEAD_S - r_s.t0)
+        vg = max(nav.ground_speed, 1.0)
+        r_w = self._guided_at(t + GUIDED_RATE_LEAD_S)
+        tau_w = t + GUIDED_RATE_LEAD_S - r_w.t0
+        kappa = r_w.rate(tau_w) / max(r_w.speed(tau_w), 1.0)
+        tau = t - ref.t0
+        if ref.has_position:
+            k_now = ref.rate(tau) / max(ref.speed(tau), 1.0)
+            along, cross, chi_p = arc_errors(x, y, chi, k_now, nav.x, nav.y)
+            if along > 0.0:  # behind the reference: on the path the setpoints traced
+                along, cross, chi_p, kappa = self._guided_path.locate(
+                    self._t, x, y, chi, kappa, nav.x, nav.y, vg * GUIDED_RATE_LEAD_S)
             else:
-                dx, dy = tx - nav.x, ty - nav.y
-                d = max(math.hypot(dx, dy), 1e-6)
-                s = self.speed_target
-                vx, vy = s * dx / d, s * dy / d
-        return vx, vy
+                self._guided_path.hint = len(self._guided_path.pts) - 1
+            lane = min(max(1.0 + kappa * cross, 0.5), 1.5)  # > 1: outside the turn
+            ground = v_lead * lane + K_GUIDED_ALONG * along
+            chi_d = chi_p + math.atan(cross / (GUIDED_XTRACK_S * vg))
+            ff = vg * kappa / min(max(1.0 + kappa * cross, 0.5), 2.0)
+        else:
+            ground, chi_d, ff = v_lead, chi, vg * kappa
+        e = math.remainder(chi_d - nav.course, TWO_PI)
+        gmax = self.limits.gamma_max_rad_s2
+        mag = min(K_GUIDED_COURSE * abs(e), math.sqrt(2.0 * BRAKE_FRACTION * gmax * abs(e)))
+        chi_rate = ff + math.copysign(mag, e)
+        # course rate → heading rate for the wind triangle (constant wind and airspeed)
+        air = max(math.hypot(nav.vx - nav.wind_e, nav.vy - nav.wind_n), 1.0)
+        proj = nav.vx * math.cos(nav.heading) + nav.vy * math.sin(nav.heading)
+        return chi_rate * vg * vg / (air * max(proj, 0.5 * vg)), max(0.5, ground)
+
+    def _guided_at(self, t: float) -> GuidedReference:
+        """The setpoint reference in force at sim time t: the latest valid by then (setpoints
+        may come ahead of their time of validity), else the earliest."""
+        refs = self._guided_refs
+        i = len(refs) - 1
+        while i > 0 and refs[i].t0 > t:
+            i -= 1
+        return refs[i]
 
     def _speed_demand(self, nav: NavState) -> float:
         """Airspeed demand [m/s] within AIRSPEED_MIN..MAX."""
         p = self.params
         lo, hi = p["AIRSPEED_MIN"], p["AIRSPEED_MAX"]
         ground, target = self.speed_is_ground, self.speed_target
-        if self.mode == Mode.GUIDED and self._guided is not None and self._guided.has_velocity:
-            gx, gy = self._guided_velocity(nav, self._guided)
-            ground, target = True, math.hypot(gx, gy)
+        if (self.mode == Mode.GUIDED and self._guided is not None
+                and self._guided_ref is not None):
+            ground, target = True, self._guided_track(nav)[1]
         if ground:
             return self._airspeed_for(nav, target)
         return max(lo, min(hi, target))
