@@ -7,9 +7,11 @@ for commands without a position):
 * ``ardupilot`` (ArduPlane): seq 0 home (MAV_FRAME_GLOBAL, the scenario origin, AMSL);
   NAV_DELAY with param1 = -1 and the release as UTC hour/min/sec (params 2-4, the vehicle's
   clock); NAV_WAYPOINT at the start pose (the hold point, reached at once from the start
-  pose); DO_CHANGE_SPEED + NAV_LOITER_TURNS about the orbit centre
-  (whole turns <= 255 per item, radius in whole metres as ArduPilot stores it, param3 > 0
-  clockwise, param2 = 1 exit on heading to the next waypoint, param4 = 1 track from the exit);
+  pose); DO_CHANGE_SPEED + NAV_LOITER_TURNS about the orbit centre moved so that the circle
+  of the whole-metre radius still passes through the start pose, tangent to the start heading
+  (`loiter_centre`) (whole turns <= 255 per item, radius in whole metres as ArduPilot stores
+  it, param3 > 0 clockwise, param2 = 1 exit on heading to the next waypoint, param4 = 1
+  track from the exit);
   then the transit as DO_CHANGE_SPEED + NAV_WAYPOINT items sampled from the trajectory.
 * ``px4`` (PX4 fixed-wing has neither LOITER_TURNS nor an absolute NAV_DELAY, and no home
   item): NAV_WAYPOINT at the start pose, then orbit and transit both as sampled waypoints.
@@ -27,7 +29,10 @@ an arrival error of up to the holding circle's period plus that leg (2π r / v �
 r = 11.6 m at 9.1 m/s); the mission form cannot remove it — use the setpoint stream (whose
 player corrects along-track lag) when that matters.
 
-Waypoint spacing: from each waypoint the next is the farthest trajectory sample such that the
+Waypoint spacing (`DENSE` options: the waypoints sample the planned path closely enough for
+an autopilot to follow the path itself, curvature from the waypoint sequence — what the
+closed-loop check flies): from each waypoint the next is the farthest trajectory sample such
+that the
 chord stays within `sagitta_m` of every sample in between (on an arc of radius R this gives
 spacing 2·sqrt(2·R·sagitta)), turns at most `max_turn_deg`, is at most `max_spacing_m` long
 and spans a planned-speed change of at most `speed_step_m_s`. Each NAV_WAYPOINT sets its
@@ -66,6 +71,9 @@ CHORD_SPEED_ALLOWANCE = 0.05
 SPEED_TOLERANCE = 2e-3
 #: Shortest run of one DO_CHANGE_SPEED [s] (unless the transit is shorter).
 MIN_RUN_S = 1.0
+#: Waypoint options that sample the planned path densely (sagitta 2 cm, legs at most 4 m and
+#: 10°): the path between the waypoints is then the plan's own to within centimetres.
+DENSE = {"sagitta_m": 0.02, "max_spacing_m": 4.0, "max_turn_deg": 10.0}
 
 _FRAME_POS = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 _FRAME_CMD = mavlink.MAV_FRAME_MISSION

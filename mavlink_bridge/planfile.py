@@ -154,8 +154,11 @@ def _aircraft(r: _Reader, a: Any, f: str) -> PlanAircraft:
     count = ob["count"]
     if isinstance(count, bool) or not isinstance(count, int) or count < 0:
         raise r.fail(f"{f}.orbit.count", f"expected a whole number of turns >= 0, got {count!r}")
-    if ob["direction"] not in ("ccw", "cw"):
-        raise r.fail(f"{f}.orbit.direction", f"expected 'ccw' or 'cw', got {ob['direction']!r}")
+    # "none": no orbit circle fits at the start (then the count is 0)
+    allowed = ("ccw", "cw") if count else ("ccw", "cw", "none")
+    if ob["direction"] not in allowed:
+        raise r.fail(f"{f}.orbit.direction", f"expected {' or '.join(map(repr, allowed))}, "
+                                             f"got {ob['direction']!r}")
     orbit = Orbit(count=count, time_s=r.number(ob["time_s"], f"{f}.orbit.time_s"),
                   center_m=r.point(ob["center_m"], f"{f}.orbit.center_m"),
                   radius_m=r.number(ob["radius_m"], f"{f}.orbit.radius_m"),

@@ -72,9 +72,10 @@ def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
     shortest transit each aircraft can fly [s] (default length / v_max; the optimal stage
     passes its minimum-time solutions). arrival_time_s: force a later common arrival [s].
     first_turn: per aircraft, "ccw" or "cw", the way its transit turns first (orbit side
-    preferred where both fit; default "ccw"). margin: timing margin, a fraction of the
-    longest transit added to the arrival time, so that even the lead aircraft flies below its
-    limits and can speed up against disturbances (0 = the paper's: the lead at its limits).
+    preferred where both fit; default "ccw"). margin: timing margin: every aircraft's transit
+    is planned (1 + margin) times its minimum time (orbits burn the rest of the slack), so
+    every aircraft flies below its limits and can speed up against disturbances (0 = the
+    paper's: transits at minimum time).
     """
     lim = scenario.limits
     if min_transit_time_s is None:
@@ -82,7 +83,10 @@ def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
     lead = max(scenario.aircraft, key=lambda a: min_transit_time_s[a.id])
     if margin < 0:
         raise ValueError(f"timing margin {margin:g} must be >= 0")
-    T = max(min_transit_time_s[lead.id] * (1.0 + margin), arrival_time_s or 0.0)
+    # every transit is planned (1 + margin) times its minimum, so every aircraft — not only
+    # the lead — flies below its limits and has speed in hand (a headwind on a final straight)
+    min_transit_time_s = {k: v * (1.0 + margin) for k, v in min_transit_time_s.items()}
+    T = max(min_transit_time_s[lead.id], arrival_time_s or 0.0)
     radius = lim.min_turn_radius_m
     first_turn = first_turn or {}
     slots = tuple(_slot(scenario, a, transit_length_m[a.id], min_transit_time_s[a.id], T,

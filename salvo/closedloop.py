@@ -106,7 +106,7 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
     progress(t_from_release_s, {aircraft: distance_to_arrival_m}) is called while flying.
     """
     from mavlink_bridge.fleet import Fleet, parse_connect
-    from mavlink_bridge.mission import build_missions
+    from mavlink_bridge.mission import DENSE, build_missions
     from mavlink_bridge.planfile import parse_plan
     from sim.vehicle import WindSpec
     from sim.world import World
@@ -119,7 +119,8 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
     n = len(scenario.aircraft)
     world = World.from_scenario(scenario, seed=conditions.seed, speedup=config.speedup,
                                 hold=True, wind=wind, gps_noise_m=conditions.gps_noise_m,
-                                base_port=free_udp_ports(n))
+                                base_port=free_udp_ports(n),
+                                clock_offsets_s=dict(conditions.start_skew_s))
     world.start()
     try:
         specs = [parse_connect(f"{ident}={url}")
@@ -129,9 +130,10 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
             lead = max(3.0, config.lead_wall_s * config.speedup)
             release = float(math.ceil(world.sim_time + lead))
             release_utc = dt.datetime.fromtimestamp(world.epoch_utc_s + release, dt.UTC)
-            end = release + float(plan_doc["arrival_time_s"]) + config.margin_s
+            late = max([0.0, *(float(s) for s in conditions.start_skew_s.values())])
+            end = release + float(plan_doc["arrival_time_s"]) + config.margin_s + late
             if config.mode == "mission":
-                missions = build_missions(bridge_plan, release_utc=release_utc)
+                missions = build_missions(bridge_plan, release_utc=release_utc, **DENSE)
                 fleet.upload(missions)
                 _start(fleet, "AUTO", config.timeout_s)
                 _watch(world, end, release, plan_doc, recorded, scenario, progress,
@@ -164,7 +166,8 @@ def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float,
     streams = build_streams(bridge_plan, rate_hz=STREAM_RATE_HZ, kind=config.stream_kind)
     _start(fleet, "GUIDED", config.timeout_s)
     player = StreamPlayer(fleet, streams, origin=scenario.origin,
-                          clock=lambda: world.sim_time, link_timeout_s=2.0)
+                          clock=lambda: world.sim_time, link_timeout_s=2.0,
+                          preview_s=STREAM_PREVIEW_S)
     _wait_sim(world, lambda: world.sim_time >= release - 1.0 / STREAM_RATE_HZ,
               config.timeout_s)
     thread = threading.Thread(target=player.play, kwargs={"start_at": release,
@@ -176,6 +179,9 @@ def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float,
 
 #: setpoint rate of the stream mode [Hz]
 STREAM_RATE_HZ = 10.0
+#: how far ahead of its time of validity the stream mode sends each setpoint [s] (stamped, so
+#: the simulator's GUIDED mode buffers it and starts a turn in time)
+STREAM_PREVIEW_S = 0.4
 
 
 def _conditions_dict(c: Conditions) -> dict:

@@ -971,8 +971,15 @@ class VehicleLink:
         if math.isnan(x) and math.isnan(vx):
             self._reject(f"position target type_mask {mask:#x} ignores position and velocity")
             return
+        # yaw rate: NED (clockwise) → math convention; time_boot_ms: the sender's stamp
+        yaw_rate = math.nan
+        if not mask & M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE and math.isfinite(
+                msg.yaw_rate) and abs(msg.yaw_rate) <= 100.0:
+            yaw_rate = -float(msg.yaw_rate)
         err = self.ap.set_guided_target(GuidedTarget(x=x, y=y, alt=alt, vx=vx, vy=vy,
-                                                     t_sim=self._t, t_wall=time.monotonic()))
+                                                     t_sim=self._t, t_wall=time.monotonic(),
+                                                     yaw_rate=yaw_rate,
+                                                     t_stamp=msg.time_boot_ms * 1e-3))
         if err is not None:
             self._reject(err)
         elif not math.isnan(alt):

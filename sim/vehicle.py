@@ -95,10 +95,20 @@ class Unicycle:
         self.ground_velocity = (c1 + we, s1 + wn)
         self.state = [x, y, math.remainder(th1, 2.0 * math.pi), om1, v1, h]
 
-    def freeze(self) -> None:
-        """Hold the pose (replay hold): ground velocity is the air velocity, no turn, no climb."""
+    def freeze(self, heading: float | None = None, rate: float = 0.0,
+               speed: float | None = None) -> None:
+        """Hold the position (replay hold): ground velocity is the air velocity, no climb; the
+        heading and airspeed are kept (or set to `heading` [rad], `speed` [m/s]) and the
+        heading rate set to `rate` [rad/s] (the turn the vehicle is in when released; the
+        pose does not move)."""
+        lim = self.limits
+        if heading is not None:
+            self.state[2] = math.remainder(heading, 2.0 * math.pi)
+        if speed is not None:
+            self.state[4] = max(lim.v_min_m_s, min(lim.v_max_m_s, speed))
         _, _, th, _, v, _ = self.state
-        self.state[3] = 0.0
+        rmax = self.limits.heading_rate_max_rad_s
+        self.state[3] = max(-rmax, min(rmax, rate))
         self.climb_rate = 0.0
         self.ground_velocity = (v * math.cos(th), v * math.sin(th))
 

@@ -15,7 +15,11 @@ Python API (what a harness uses)::
 
 Vehicles spawn airborne at the scenario start poses at the start speed, disarmed, in LOITER
 (circling tangent to the start pose). With `hold=True` each stays frozen at its start pose,
-flying, until its mission releases it (NAV_DELAY expiry or MISSION_START); the physics step
+flying, until its mission releases it (NAV_DELAY expiry or MISSION_START). While a NAV_DELAY
+waits whose timed track starts at the hold point (the salvo mission layout), the vehicle is
+held in that track's state there — heading, the first leg's speed and turn rate
+θ̇ = v·κ(0) (a LOITER_TURNS first: the circle's turn rate) — as if it had arrived on its
+holding circle (`Autopilot.hold_pose`); otherwise frozen as it is, not turning. The physics step
 is split at a NAV_DELAY release so the release happens at that exact sim instant. On release
 every random generator is reseeded from (seed, vehicle index) and the navigation filter is
 re-initialised on the frozen pose, so what a vehicle flies after release depends only on the
@@ -94,6 +98,7 @@ class SimVehicle:
                  options: SimOptions, epoch_utc_s: float):
         self.index = index
         self.ident = aircraft.id
+        self.epoch_utc_s = epoch_utc_s
         self.sysid = sysid
         self.scenario = scenario
         self.options = options
@@ -165,7 +170,7 @@ class SimVehicle:
         if ap.released_at is not None and not self._release_seen:
             self._on_release(t)
         if ap.held:
-            body.freeze()
+            body.freeze(*(ap.hold_pose or (None, 0.0, None)))
             est.propagate(dt, 0.0, 0.0)
         else:
             body.alt_cmd = ap.alt_cmd
@@ -236,7 +241,8 @@ class World:
                       listen: bool = False, physics_hz: float = 50.0,
                       telemetry: bool = True, tlog_dir: str | Path | None = None,
                       epoch_utc_s: float | None = None,
-                      signing_key: bytes | None = None) -> World:
+                      signing_key: bytes | None = None,
+                      clock_offsets_s: dict[str, float] | None = None) -> World:
         """Vehicles at the scenario start poses (or `vehicles` copies of them, cycling).
 
         Vehicle i gets sysid i+1 and UDP port base_port+i: it sends there (a ground station
@@ -245,6 +251,9 @@ class World:
         `signing_key` (32 bytes, e.g. from `salvo.signing.load_signing_key`): every vehicle
         signs what it sends (MAVLink 2 signing) and drops unsigned, wrongly signed and
         replayed frames (counted in its link's `stats`).
+        `clock_offsets_s` {aircraft id: s}: that vehicle's UTC clock is behind by s seconds
+        (its UTC is epoch + sim time − s), so its NAV_DELAY release and everything timed from
+        it are s late; its telemetry time stamps (SYSTEM_TIME) follow its own clock.
         """
         if signing_key is not None and (not isinstance(signing_key, bytes | bytearray)
                                         or len(signing_key) != 32):
@@ -258,6 +267,13 @@ class World:
         _check("heading_noise_rad", heading_noise_rad, 0.0, 1.0)
         n = len(scenario.aircraft) if vehicles is None else vehicles
         _check("vehicles", n, 1, 250)
+        offsets = dict(clock_offsets_s or {})
+        known = {a.id for a in scenario.aircraft}
+        for ident, skew in offsets.items():
+            if ident not in known:
+                raise SimError(f"clock offset for unknown aircraft {ident!r} "
+                               f"(have {', '.join(sorted(known))})")
+            _check(f"clock offset of {ident}", skew, -3600.0, 3600.0)
         if telemetry:
             _check("base_port", base_port, 1024, 65535 - n + 1)
         epoch = float(math.floor(time.time())) if epoch_utc_s is None else float(epoch_utc_s)
@@ -270,7 +286,7 @@ class World:
             if i >= len(scenario.aircraft):
                 ac = replace(ac, id=f"{ac.id}-{i + 1}")
             sims.append(SimVehicle(i, ac, scenario, sysid=i + 1, options=opts,
-                                   epoch_utc_s=epoch))
+                                   epoch_utc_s=epoch - float(offsets.get(ac.id, 0.0))))
         links = []
         if telemetry:
             tdir = Path(tlog_dir) if tlog_dir is not None else None
@@ -279,7 +295,7 @@ class World:
             for i, sv in enumerate(sims):
                 tlog = tdir / f"{sv.ident}.tlog" if tdir is not None else None
                 links.append(VehicleLink(sv, port=base_port + i, listen=listen,
-                                         tlog_path=tlog, epoch_utc_s=epoch,
+                                         tlog_path=tlog, epoch_utc_s=sv.epoch_utc_s,
                                          signing_key=signing_key))
         return cls(sims, links, speedup=speedup, physics_hz=physics_hz, epoch_utc_s=epoch)
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from sim_helpers import SCENARIO
 
 from salvo.scenario import load_scenario
+from sim_helpers import SCENARIO
 
 
 @pytest.fixture(scope="session")

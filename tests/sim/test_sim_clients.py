@@ -9,11 +9,11 @@ import time
 from pathlib import Path
 
 import pytest
-from sim_helpers import free_base_port, wait_for
 
 from salvo.geodesy import enu_to_geodetic
 from sim.autopilot import Mode
 from sim.world import World
+from sim_helpers import free_base_port, wait_for
 
 HERE = Path(__file__).resolve().parent
 BIN = Path(sys.executable).parent

@@ -11,11 +11,11 @@ import select
 import socket
 
 import pytest
-from sim_helpers import free_base_port, home_item, speed_item, waypoint
 
 from mavlink_bridge.wire import mavlink as M
 from mavlink_bridge.wire import mission_item_message
 from sim.world import World
+from sim_helpers import free_base_port, home_item, speed_item, waypoint
 
 HANDLED_COMMANDS = {M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE,
                     M.MAV_CMD_MISSION_START, M.MAV_CMD_DO_CHANGE_SPEED,

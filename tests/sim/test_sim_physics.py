@@ -7,12 +7,12 @@ import math
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from sim_helpers import home_item, speed_item, waypoint
 
 from mavlink_bridge.wire import MissionItem, mavlink
 from sim.autopilot import Mode
 from sim.vehicle import Unicycle, WindSpec
 from sim.world import World
+from sim_helpers import home_item, speed_item, waypoint
 
 DT = 0.02
 Y0 = 60 * 0.3048  # start north [m]

@@ -9,12 +9,12 @@ import sys
 from dataclasses import replace
 
 import pytest
-from sim_helpers import Gcs, free_base_port, home_item, speed_item, wait_for, waypoint
 
 from mavlink_bridge.wire import MissionItem
 from mavlink_bridge.wire import mavlink as M
 from sim import link as simlink
 from sim.world import World
+from sim_helpers import Gcs, free_base_port, home_item, speed_item, wait_for, waypoint
 
 A = M.MAV_RESULT_ACCEPTED
 

@@ -6,13 +6,13 @@ import hashlib
 import time
 
 import pytest
-from sim_helpers import Gcs, free_base_port, home_item, wait_for, waypoint
 
 from mavlink_bridge.wire import mavlink as M
 from salvo.signing import SigningKeyError, load_signing_key
 from sim import cli as simcli
 from sim.link import _FastFrames
 from sim.world import SimError, World
+from sim_helpers import Gcs, free_base_port, home_item, wait_for, waypoint
 
 KEY = hashlib.sha256(b"salvo-sim-test").digest()
 OTHER = hashlib.sha256(b"not-the-key").digest()
