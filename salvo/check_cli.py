@@ -14,7 +14,7 @@ from pathlib import Path
 from salvo.errors import SalvoError
 
 #: timing margin a closed-loop check plans with (fraction of the longest transit)
-DEFAULT_MARGIN = 0.1
+DEFAULT_MARGIN = 0.2
 
 
 class CheckOptionError(SalvoError):
@@ -57,6 +57,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                              f"wind (default {DEFAULT_MARGIN:g})")
     parser.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                         help="MAVLink 2 signing key (32 bytes, 64 hex chars or a passphrase)")
+    parser.add_argument("--link-loss", type=float, default=0.0, metavar="P",
+                        help="drop this fraction of datagrams on every link, each way "
+                             "(seeded relay, salvo linkem)")
 
 
 def parse_wind(text: str | None, scale: float) -> tuple[float, float]:
@@ -88,6 +91,21 @@ def parse_skews(items: list[str], ids: list[str]) -> dict[str, float]:
     return out
 
 
+def run_config(args: argparse.Namespace, signing_key: bytes | None):
+    """The RunConfig of the shared run options, validated."""
+    from salvo.closedloop import RunConfig
+    from salvo.verdict import Limits
+
+    if args.tolerance <= 0:
+        raise CheckOptionError(f"--tolerance: must be positive, got {args.tolerance:g}")
+    if not 0.0 <= args.link_loss < 1.0:
+        raise CheckOptionError(f"--link-loss: expected a probability in [0, 1), got "
+                               f"{args.link_loss:g}")
+    return RunConfig(mode=args.mode, speedup=args.speedup,
+                     limits=Limits(spread_s=args.tolerance), signing_key=signing_key,
+                     link_loss=args.link_loss)
+
+
 def make_plan(scenario, *, seed_only: bool, margin: float):
     """The plan to fly and its plan.json dict (optimal unless seed_only; the seed plan with
     its status when the optimal stage fails)."""
@@ -105,16 +123,14 @@ def run(args: argparse.Namespace) -> int:
 
     from planner.planjson import dumps_plan
     from salvo.atomic import write_atomic
-    from salvo.closedloop import Conditions, RunConfig, fly
+    from salvo.closedloop import Conditions, fly
     from salvo.scenario import UNIT_TO_M, load_scenario
-    from salvo.verdict import Limits, write_junit, write_report
+    from salvo.verdict import write_junit, write_report
 
     scenario = load_scenario(args.scenario)
     scale = UNIT_TO_M[scenario.units]
     wind_m_s, wind_to = parse_wind(args.wind, scale)
     skews = parse_skews(args.start_skew, [a.id for a in scenario.aircraft])
-    if args.tolerance <= 0:
-        raise CheckOptionError(f"--tolerance: must be positive, got {args.tolerance:g}")
     signing = None
     if args.signing_key is not None:
         from salvo.signing import load_signing_key
@@ -129,8 +145,7 @@ def run(args: argparse.Namespace) -> int:
     conditions = Conditions(wind_m_s=wind_m_s, wind_to_rad=wind_to,
                             gust_sigma_m_s=args.gusts * scale, gps_noise_m=args.gps_noise,
                             start_skew_s=skews, seed=args.seed)
-    config = RunConfig(mode=args.mode, speedup=args.speedup,
-                       limits=Limits(spread_s=args.tolerance), signing_key=signing)
+    config = run_config(args, signing)
     with _Progress(console, doc) as progress:
         flown = fly(scenario, doc, conditions=conditions, config=config, progress=progress)
     verdict = flown.verdict

@@ -12,6 +12,7 @@ carries whole UTC seconds on the vehicles' sim clock) and t = 0 of the plan is t
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import math
 import socket
@@ -51,7 +52,9 @@ class RunConfig:
 
     lead_wall_s: wall time [s] allowed for upload and start before the release; the release
     is that far ahead in sim time (at least 3 sim seconds). A NAV_DELAY time that has already
-    passed would hold a vehicle until the next day, as on ArduPilot.
+    passed would hold a vehicle until the next day, as on ArduPilot. signing_key: MAVLink 2
+    signing on both sides (32 bytes). link_loss: datagram loss probability on every link, each
+    way (a salvo.linkem relay per vehicle).
     """
 
     mode: str = "mission"
@@ -61,6 +64,7 @@ class RunConfig:
     margin_s: float = 4.0
     limits: Limits = Limits()
     signing_key: bytes | None = None
+    link_loss: float = 0.0
     timeout_s: float = 120.0
 
 
@@ -117,28 +121,34 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
                     north_m_s=conditions.wind_m_s * math.sin(conditions.wind_to_rad),
                     gust_sigma_m_s=conditions.gust_sigma_m_s)
     n = len(scenario.aircraft)
-    world = World.from_scenario(scenario, seed=conditions.seed, speedup=config.speedup,
+    vehicle_base = free_udp_ports(n)
+    speedup = config.speedup if config.mode != "stream" else min(config.speedup,
+                                                                  STREAM_MAX_SPEEDUP)
+    config = dataclasses.replace(config, speedup=speedup)
+    world = World.from_scenario(scenario, seed=conditions.seed, speedup=speedup,
                                 hold=True, wind=wind, gps_noise_m=conditions.gps_noise_m,
-                                base_port=free_udp_ports(n),
-                                clock_offsets_s=dict(conditions.start_skew_s))
+                                base_port=vehicle_base,
+                                clock_offsets_s=dict(conditions.start_skew_s),
+                                signing_key=config.signing_key)
+    relays = _relays(vehicle_base, n, config)
     world.start()
     try:
-        specs = [parse_connect(f"{ident}={url}")
-                 for ident, _sysid, url, _ in world.connection_strings()]
-        with Fleet(specs, heartbeat_timeout_s=10.0) as fleet:
+        specs = [parse_connect(f"{ident}={url}") for ident, url in
+                 _ground_urls(world, relays)]
+        with Fleet(specs, heartbeat_timeout_s=10.0, signing_key=config.signing_key) as fleet:
             recorded = {aid: ch.record_positions() for aid, ch in fleet.channels.items()}
-            lead = max(3.0, config.lead_wall_s * config.speedup)
-            release = float(math.ceil(world.sim_time + lead))
-            release_utc = dt.datetime.fromtimestamp(world.epoch_utc_s + release, dt.UTC)
             late = max([0.0, *(float(s) for s in conditions.start_skew_s.values())])
-            end = release + float(plan_doc["arrival_time_s"]) + config.margin_s + late
             if config.mode == "mission":
-                missions = build_missions(bridge_plan, release_utc=release_utc, **DENSE)
-                fleet.upload(missions)
+                release = _upload_timed(world, fleet, bridge_plan, config, build_missions,
+                                        DENSE)
+                end = release + float(plan_doc["arrival_time_s"]) + config.margin_s + late
                 _start(fleet, "AUTO", config.timeout_s)
                 _watch(world, end, release, plan_doc, recorded, scenario, progress,
                        config.timeout_s)
             elif config.mode == "stream":
+                release = float(math.ceil(world.sim_time
+                                          + max(3.0, config.lead_wall_s * config.speedup)))
+                end = release + float(plan_doc["arrival_time_s"]) + config.margin_s + late
                 player = _play_streams(world, fleet, bridge_plan, scenario, release, end,
                                        config)
                 _watch(world, end, release, plan_doc, recorded, scenario, progress,
@@ -149,9 +159,48 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
             tracks = _tracks(recorded, world, release, end, scenario)
     finally:
         world.stop()
+        for relay in relays:
+            relay.stop()
     verdict = judge(plan_doc, tracks, list(scenario.footprints), limits=config.limits,
                     extra={"mode": config.mode, "conditions": _conditions_dict(conditions)})
     return FlownRun(verdict, tracks, release, time.monotonic() - wall0)
+
+
+def _upload_timed(world, fleet, bridge_plan, config: RunConfig, build_missions, options) -> float:
+    """Upload missions released at a whole sim second far enough ahead; if the (verified,
+    possibly retried) upload took so long that the release is about to pass, upload again
+    with a later one. Returns the release [sim s]."""
+    lead = max(3.0, config.lead_wall_s * config.speedup)
+    for _ in range(4):
+        release = float(math.ceil(world.sim_time + lead))
+        release_utc = dt.datetime.fromtimestamp(world.epoch_utc_s + release, dt.UTC)
+        fleet.upload(build_missions(bridge_plan, release_utc=release_utc, **options))
+        if world.sim_time < release - config.lead_wall_s * config.speedup / 2:
+            return release
+        lead *= 3
+    raise CheckError(f"uploads take longer than {lead / config.speedup:.0f} s of wall time")
+
+
+def _relays(vehicle_base: int, n: int, config: RunConfig) -> list:
+    """With `config.link_loss`, a seeded lossy relay (salvo.linkem) in front of every vehicle:
+    vehicle i sends to the relay on vehicle_base + i, which forwards to a ground port."""
+    if config.link_loss <= 0:
+        return []
+    from salvo.linkem import Impairment, Relay
+
+    ground = free_udp_ports(n)
+    return [Relay(("127.0.0.1", vehicle_base + i), ("127.0.0.1", ground + i),
+                  impairment=Impairment(loss=config.link_loss), seed=i).start()
+            for i in range(n)]
+
+
+def _ground_urls(world, relays) -> list[tuple[str, str]]:
+    """(aircraft id, the URL the ground side listens on) per vehicle."""
+    urls = [(ident, url) for ident, _sysid, url, _ in world.connection_strings()]
+    if not relays:
+        return urls
+    return [(ident, f"udpin:0.0.0.0:{relay.forward_address[1]}")
+            for (ident, _), relay in zip(urls, relays, strict=True)]
 
 
 def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float, end: float,
@@ -179,6 +228,9 @@ def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float,
 
 #: setpoint rate of the stream mode [Hz]
 STREAM_RATE_HZ = 10.0
+#: fastest simulator acceleration for the stream mode: its player runs on the simulator's
+#: clock in this process, and beyond ~10x wall-clock jitter shows in the arrival times
+STREAM_MAX_SPEEDUP = 10.0
 #: how far ahead of its time of validity the stream mode sends each setpoint [s] (stamped, so
 #: the simulator's GUIDED mode buffers it and starts a turn in time)
 STREAM_PREVIEW_S = 0.4

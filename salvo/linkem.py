@@ -96,6 +96,10 @@ class Relay:
         self._thread: threading.Thread | None = None
 
     @property
+    def forward_address(self) -> tuple[str, int]:
+        return self._forward
+
+    @property
     def listen_address(self) -> tuple[str, int]:
         return self._a.getsockname()
 

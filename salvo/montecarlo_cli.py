@@ -10,7 +10,7 @@ import argparse
 import json
 from pathlib import Path
 
-from salvo.check_cli import CheckOptionError, add_run_options, make_plan
+from salvo.check_cli import CheckOptionError, add_run_options, make_plan, run_config
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -38,10 +38,8 @@ def run(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
     from salvo.atomic import write_atomic
-    from salvo.closedloop import RunConfig
     from salvo.montecarlo import Ranges, run_campaign, write_histogram
     from salvo.scenario import UNIT_TO_M, load_scenario
-    from salvo.verdict import Limits
 
     if args.runs < 1:
         raise CheckOptionError(f"--runs: must be at least 1, got {args.runs}")
@@ -56,8 +54,7 @@ def run(args: argparse.Namespace) -> int:
         from salvo.signing import load_signing_key
 
         signing = load_signing_key(args.signing_key)
-    config = RunConfig(mode=args.mode, speedup=args.speedup,
-                       limits=Limits(spread_s=args.tolerance), signing_key=signing)
+    config = run_config(args, signing)
     _, doc = make_plan(scenario, seed_only=args.seed_only, margin=args.margin)
     console = Console(stderr=True)
     with Progress(TextColumn("runs"), BarColumn(), MofNCompleteColumn(),

@@ -590,6 +590,13 @@ STEP_GAMMA_SHARE = 0.3
 #: Share of γmax the track's course feedback may plan to take out its correction with.
 TRACK_FEEDBACK_GAMMA_SHARE = 0.3
 STEP_KAPPA_WINDOW_S = 2.0
+#: Re-timing for the wind (`retime_track`): period [s], how far ahead of now the schedule is
+#: re-timed [s] (the nearer part is kept, so the reference is continuous), speed headroom
+#: [m/s] left to the schedule loop, and share of the turn-rate limit a re-timed curve may use.
+RETIME_PERIOD_S = 1.0
+RETIME_LEAD_S = 1.0
+RETIME_HEADROOM_M_S = 0.25
+RETIME_RATE_SHARE = 0.95
 
 
 @dataclass(frozen=True, eq=False)
@@ -619,6 +626,8 @@ class TimedTrack:
     step_t: tuple = ()
     step_dv: tuple = ()
     step_h: tuple = ()
+    plan_speed: tuple = ()
+    t_end: float = math.nan
 
     @property
     def length(self) -> float:
@@ -778,6 +787,21 @@ def build_track(mission: Mission, first: int, *, x: float, y: float, course: flo
     kappa = smooth_curvature(kappa, weight, seg_len,
                              PLAN_SHARE * limits.gamma_max_rad_s2 / np.maximum(seg_v, v0) ** 2)
     s = np.r_[0.0, np.cumsum(seg_len)]
+    sched = _schedule(s, seg_v, kappa, ground_speed, limits)
+    end_s = {int(q): 0.0 for q in at_once}
+    end_s.update({int(q): float(s[k + 1]) for k, q in enumerate(seg_seq)})
+    return TimedTrack(t0=t0, x=x.tolist(), y=y.tolist(), s=s.tolist(), tangent=tangent.tolist(),
+                      kappa=kappa.tolist(), seq=seg_seq.tolist(), end_s=end_s,
+                      v_before=ground_speed, at_hold=at_hold, plan_speed=tuple(seg_v.tolist()),
+                      t_end=sched["t"][-1], **sched)
+
+
+def _schedule(s: np.ndarray, seg_v: np.ndarray, kappa: np.ndarray, ground_speed: float,
+              limits: Limits) -> dict:
+    """The schedule of a track flown at segment ground speeds `seg_v` from the release at
+    `ground_speed`: vertex times, running integral of s(t), and every speed step with its ramp
+    half window (the TimedTrack fields t, area, speed, h, step_t, step_dv, step_h)."""
+    seg_len = np.diff(s)
     dt = seg_len / seg_v
     t = np.r_[0.0, np.cumsum(dt)]
     area = np.r_[0.0, np.cumsum(s[:-1] * dt + 0.5 * seg_v * dt ** 2)]
@@ -787,21 +811,62 @@ def build_track(mission: Mission, first: int, *, x: float, y: float, course: flo
     dv = np.diff(np.r_[ground_speed, seg_v])
     at = np.flatnonzero(np.abs(dv) > 1e-9)
     amax = PLAN_SHARE * limits.accel_max_m_s2
+    lo = np.searchsorted(t, t[at] - STEP_KAPPA_WINDOW_S, side="left")
+    hi = np.searchsorted(t, t[at] + STEP_KAPPA_WINDOW_S, side="right")
+    akap = np.abs(kappa)
     step_h = []
-    for i in at:
-        near = np.abs(t - t[i]) <= STEP_KAPPA_WINDOW_S
-        kap = float(np.max(np.abs(kappa[near]))) if near.any() else 0.0
+    for i, a, b in zip(at, lo, hi, strict=True):
+        kap = float(np.max(akap[a:b])) if b > a else 0.0
         accel = min(amax, STEP_GAMMA_SHARE * limits.gamma_max_rad_s2 / max(kap, 1e-9))
         step_h.append(max(0.05, abs(float(dv[i])) / (2.0 * accel)))
-    h = max(step_h, default=0.05)
-    end_s = {int(q): 0.0 for q in at_once}
-    end_s.update({int(q): float(s[k + 1]) for k, q in enumerate(seg_seq)})
-    return TimedTrack(t0=t0, x=x.tolist(), y=y.tolist(), s=s.tolist(), tangent=tangent.tolist(),
-                      kappa=kappa.tolist(), t=t.tolist(), area=area.tolist(),
-                      speed=seg_v.tolist(), seq=seg_seq.tolist(), end_s=end_s,
-                      v_before=ground_speed, h=h, at_hold=at_hold,
-                      step_t=tuple(float(t[i]) for i in at),
-                      step_dv=tuple(float(dv[i]) for i in at), step_h=tuple(step_h))
+    return {"t": t.tolist(), "area": area.tolist(), "speed": seg_v.tolist(),
+            "h": max(step_h, default=0.05), "step_t": tuple(float(t[i]) for i in at),
+            "step_dv": tuple(float(dv[i]) for i in at), "step_h": tuple(step_h)}
+
+
+def retime_track(tr: TimedTrack, tau: float, wind_e: float, wind_n: float, *,
+                 v_lo: float, v_hi: float, limits: Limits) -> TimedTrack:
+    """The track with its schedule beyond tau + RETIME_LEAD_S [s from release] re-timed for
+    the wind (wind_e, wind_n) [m/s] so that it stays flyable and still ends at the planned
+    arrival: segment j is flown at u_j = clip(c·v_j, lo_j, hi_j), v_j its planned speed and c
+    the one factor that keeps the planned end time; hi_j is the ground speed airspeed v_hi
+    gives along the segment (less RETIME_HEADROOM_M_S for the schedule loop where c raises
+    the speed above the plan, and no faster than RETIME_RATE_SHARE of the turn-rate limit
+    allows on curves), lo_j likewise from v_lo. Calm and feasible: unchanged (c = 1). The
+    schedule before the re-timed part is kept, so the reference does not jump."""
+    t = np.asarray(tr.t)
+    n = len(t) - 1
+    k1 = int(np.searchsorted(t, tau + RETIME_LEAD_S, side="left"))
+    if k1 >= n or not tr.plan_speed:
+        return tr
+    v = np.asarray(tr.plan_speed[k1:])
+    s = np.asarray(tr.s)
+    seg_len = np.diff(s)[k1:]
+    tang = np.asarray(tr.tangent)
+    mid = 0.5 * (tang[k1:-1] + tang[k1 + 1:])
+    kap = np.asarray(tr.kappa)
+    kmax = np.maximum(np.abs(kap[k1:-1]), np.abs(kap[k1 + 1:]))
+    # ground speed along the tangent at airspeed va: w∥ + sqrt(va² − w⊥²)
+    w_par = wind_e * np.cos(mid) + wind_n * np.sin(mid)
+    w_perp2 = (wind_e * wind_e + wind_n * wind_n) - w_par * w_par
+    cap = w_par + np.sqrt(np.maximum(v_hi * v_hi - w_perp2, 0.0))
+    floor = np.maximum(w_par + np.sqrt(np.maximum(v_lo * v_lo - w_perp2, 0.0)), 0.5)
+    turn = RETIME_RATE_SHARE * limits.heading_rate_max_rad_s / np.maximum(kmax, 1e-9)
+    hi = np.minimum(cap, np.maximum(v, np.minimum(cap - RETIME_HEADROOM_M_S, turn)))
+    lo = np.minimum(np.maximum(floor, np.minimum(v, floor + RETIME_HEADROOM_M_S)), hi)
+    budget = tr.t_end - t[k1]
+    if not budget > 0.0:
+        return tr
+    a, b = 0.1, 10.0
+    for _ in range(60):
+        c = 0.5 * (a + b)
+        if float(np.sum(seg_len / np.clip(c * v, lo, hi))) > budget:
+            a = c
+        else:
+            b = c
+    u = np.clip(0.5 * (a + b) * v, lo, hi)
+    seg_v = np.r_[np.asarray(tr.speed[:k1]), u]
+    return replace(tr, **_schedule(s, seg_v, kap, tr.v_before, limits))
 
 
 def _three_point_circle(ax, ay, bx, by, cx, cy) -> float:
@@ -971,12 +1036,14 @@ class Autopilot:
         self._guided_ref: GuidedReference | None = None
         self._guided_refs: list[GuidedReference] = []
         self._guided_path = GuidedPath()
+        self._guided_release_s = math.inf
         self._last_nav: NavState | None = None
         self._t = 0.0
         self._rate = 0.0
         self._track: TimedTrack | None = None
         self._track_k = 0
         self._track_s = 0.0
+        self._retime_at = math.inf
 
     # ----------------------------------------------------------------- missions (storage)
     @property
@@ -1142,7 +1209,14 @@ class Autopilot:
         else:
             self._guided_ref = None
         self._guided = target
-        self._release()
+        if self.held:
+            # a stamped setpoint sent ahead releases the vehicle at its time of validity, in
+            # the state it describes (as if arriving on its holding circle)
+            ref = self._guided_ref
+            self._guided_release_s = min(self._guided_release_s,
+                                         ref.t0 if ref is not None else self._t)
+            if self._guided_release_s <= self._t:
+                self._release()
         return None
 
     # ----------------------------------------------------------------- state helpers
@@ -1192,10 +1266,13 @@ class Autopilot:
 
     # ----------------------------------------------------------------- executor
     def next_event_time(self) -> float:
-        """Sim time [s] of the next pending NAV_DELAY release, or +inf."""
+        """Sim time [s] of the next pending release (NAV_DELAY or a stamped first GUIDED
+        setpoint), or +inf."""
         a = self._active
         if a is not None and a.kind == NAV_DELAY and self._auto_running():
             return a.release_s
+        if self.held and self.mode == Mode.GUIDED:
+            return self._guided_release_s
         return math.inf
 
     def _auto_running(self) -> bool:
@@ -1298,6 +1375,7 @@ class Autopilot:
                                   limits=self.limits, wp_radius=self.params["WP_RADIUS"])
         self._track_k = 0
         self._track_s = 0.0
+        self._retime_at = a.release_s
 
     def _hold_preview(self, seq: int, nav: NavState) -> tuple[float, float, float] | None:
         """(heading [rad], heading rate [rad/s], speed [m/s]) a vehicle held at NAV_DELAY
@@ -1324,6 +1402,10 @@ class Autopilot:
         a = self._active
         if self.held and a is not None and a.kind == NAV_DELAY and self._auto_running():
             return a.hold
+        ref = self._guided_ref
+        if self.held and self.mode == Mode.GUIDED and ref is not None:
+            rmax = self.limits.heading_rate_max_rad_s
+            return ref.chi, max(-rmax, min(rmax, ref.w)), ref.v
         return None
 
     def _loiter_done(self, t: float, nav: NavState, a: _Active) -> bool:
@@ -1408,6 +1490,8 @@ class Autopilot:
             self._enter_loiter_here()
         if self._auto_running():
             self._run_mission(t, nav)
+        if self.held and self.mode == Mode.GUIDED and self._guided_release_s <= t + 1e-9:
+            self._release()
         if self.held:
             return 0.0, 0.0
         if self._on_track():
@@ -1447,6 +1531,12 @@ class Autopilot:
         # course rate → heading rate for the wind triangle (constant wind and airspeed)
         proj = nav.vx * math.cos(nav.heading) + nav.vy * math.sin(nav.heading)
         omega = chi_rate * vg * vg / (max(airspeed, 1.0) * max(proj, 0.5 * vg))
+        if self._t >= self._retime_at:
+            lo, hi = self.params["AIRSPEED_MIN"], self.params["AIRSPEED_MAX"]
+            tr = self._track = retime_track(tr, self._t - tr.t0, nav.wind_e, nav.wind_n,
+                                            v_lo=lo, v_hi=hi, limits=self.limits)
+            while self._retime_at <= self._t:
+                self._retime_at += RETIME_PERIOD_S
         s_ref, v_ref = tr.reference(self._t - tr.t0)
         ground = max(0.5, v_ref + K_SCHEDULE * (s_ref - self._track_s))
         return omega, ground
