@@ -76,7 +76,7 @@ def _timeline(ax, plan_doc: dict, verdict: Verdict) -> None:
         else:
             ax.annotate("did not arrive", (planned, i), color=c, fontsize=8)
     ax.set_yticks(range(len(verdict.aircraft)), [a.id for a in verdict.aircraft])
-    ax.invert_yaxis()
+    ax.set_ylim(len(verdict.aircraft) - 0.4, -0.6)
     spread = "n/a" if verdict.arrival_spread_s is None else f"{verdict.arrival_spread_s:.3f} s"
     ax.set_title(f"arrival times (edge crossings), spread {spread}")
     ax.set_xlabel("time from release [s]")
