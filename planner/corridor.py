@@ -123,9 +123,11 @@ def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: floa
 
 
 def corridor_along_path(mesh: Mesh, aircraft_id: str, points_m: np.ndarray,
-                        start_heading_rad: float) -> tuple[Corridor, np.ndarray]:
+                        start_heading_rad: float, *,
+                        arc_s_m: np.ndarray | None = None) -> tuple[Corridor, np.ndarray]:
     """The chain of triangles a polyline (N, 2) [m] crosses, in order (exact segment walk),
-    and the 1-based corridor phase of each point (N,).
+    and where along the path each is entered: (K,) arc lengths [m] (`arc_s_m` (N,) gives the
+    path's arc length at each point, default the chord lengths; crossings interpolate it).
 
     Used to make each aircraft's final corridor the triangles its flyable seed actually
     crosses, so the corridor always contains the seed path.
@@ -133,23 +135,25 @@ def corridor_along_path(mesh: Mesh, aircraft_id: str, points_m: np.ndarray,
     t = mesh.locate(points_m[0], start_heading_rad)
     if t < 0:
         raise ValueError(f"{aircraft_id}: path start {points_m[0]} is outside the mesh")
-    chain = [t]
-    phase = np.ones(len(points_m), dtype=np.int64)
+    if arc_s_m is None:
+        arc_s_m = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points_m, axis=0),
+                                                                  axis=1))])
+    chain, entry = [t], [float(arc_s_m[0])]
     coords = mesh.coords.tolist()
     _, _, nbrs = mesh.lists
-    pts = points_m.tolist()
-    for i, (p, q) in enumerate(zip(pts[:-1], pts[1:], strict=True), start=1):
+    pts, arc = points_m.tolist(), arc_s_m.tolist()
+    for i, (p, q) in enumerate(zip(pts[:-1], pts[1:], strict=True)):
         for _ in range(len(coords)):
             lq = barycentric(coords[t], q)
             if min(lq) >= -1e-9:
                 break
             lp = barycentric(coords[t], p)
-            exits = [(lp[k] / (lp[k] - lq[k]), k) for k in range(3) if lq[k] < -1e-12
-                     and nbrs[t][k] >= 0]
+            exits = [(lp[k] / (lp[k] - lq[k]), k) for k in range(3)
+                     if lq[k] < -1e-12 and lp[k] >= -1e-12 and nbrs[t][k] >= 0]
             if not exits:
                 raise ValueError(f"{aircraft_id}: path leaves the free space near {q}")
-            t = nbrs[t][min(exits)[1]]
+            frac, k = min(exits)
+            t = nbrs[t][k]
             chain.append(t)
-        phase[i] = len(chain)
-    return corridor_from_triangles(mesh, aircraft_id, chain), phase
-
+            entry.append(arc[i] + min(max(frac, 0.0), 1.0) * (arc[i + 1] - arc[i]))
+    return corridor_from_triangles(mesh, aircraft_id, chain), np.array(entry)

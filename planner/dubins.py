@@ -44,6 +44,21 @@ class Seed:
         """(N, 3) poses [x, y, heading_unwrapped] ≤ spacing_m apart and their arc length (N,)."""
         return sample_segments(self.segments, spacing_m)
 
+    def polyline(self, arc_spacing_m: float = SAMPLE_SPACING_M
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) vertices [m] of the path — lines as their two ends, arcs sampled every
+        arc_spacing_m (chords inside the arc by at most spacing²/8R) — and their arc length
+        along the seed (N,) [m]."""
+        pts = [np.array(self.segments[0].start_m, dtype=float)[None, :]]
+        arc, s0 = [np.zeros(1)], 0.0
+        for seg in self.segments:
+            n = 1 if seg.kind == "line" else max(1, math.ceil(seg.length_m / arc_spacing_m))
+            s = np.linspace(0.0, seg.length_m, n + 1)[1:]
+            pts.append(seg.poses(s)[:, :2])
+            arc.append(s0 + s)
+            s0 += seg.length_m
+        return np.vstack(pts), np.concatenate(arc)
+
     def _locate(self, s: np.ndarray):
         ends = np.cumsum([seg.length_m for seg in self.segments])
         idx = np.clip(np.searchsorted(ends, s, side="left"), 0, len(self.segments) - 1)

@@ -9,6 +9,8 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from planner.corridor import Corridor, corridor_along_path, find_corridor
 from planner.dubins import Seed, build_seed
 from planner.funnel import string_pull
@@ -20,8 +22,9 @@ from salvo.scenario import Aircraft, Scenario
 
 SCHEMA = "salvo.plan"
 VERSION = 1
-#: A* width penalties tried in turn, in turn radii (0 = the paper's plain length metric).
-WIDTH_WEIGHTS = (0.0, 1.0, 2.0)
+#: A* portal-width penalties in turn radii (0 = the paper's plain length metric), in tiers: a
+#: tier is searched only when the ones before it gave no flyable seed.
+WIDTH_WEIGHTS = ((0.0, 1.0), (2.0,))
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,17 +92,14 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:
         mesh = triangulate(scenario)
         goals = {a.id: mesh.locate(a.arrival_point_m, a.final_heading_rad + math.pi)
                  for a in scenario.aircraft}
-    seeds, corridors, phases = {}, {}, {}
+    seeds, corridors, entries = {}, {}, {}
     for i, a in enumerate(scenario.aircraft):
         found = _flyable_seed(scenario, mesh, a, goals, lap)
         if isinstance(found, str):
             raise ScenarioError(scenario.path, f"aircraft[{i}]", f"{a.id}: {found}")
         seeds[a.id] = found
         with lap("corridor"):
-            poses, _ = found.sample()
-            poses[-1, :2] = a.arrival_point_m
-            corridors[a.id], phases[a.id] = corridor_along_path(mesh, a.id, poses[:, :2],
-                                                                a.start_heading_rad)
+            corridors[a.id], entries[a.id] = _crossed_corridor(mesh, a, found)
     with lap("schedule"):
         schedule = make_schedule(scenario, {k: s.length_m for k, s in seeds.items()},
                                  first_turn={k: first_turn_of(s) for k, s in seeds.items()},
@@ -107,45 +107,57 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:
     with lap("trajectory"):
         plans = tuple(
             AircraftPlan(a, corridors[a.id], seeds[a.id], schedule.slot(a.id),
-                         seed_trajectory(a, seeds[a.id], schedule.slot(a.id), phases[a.id]))
+                         seed_trajectory(a, seeds[a.id], schedule.slot(a.id), entries[a.id]))
             for a in scenario.aircraft)
     return Plan(scenario, mesh, "seed", schedule, plans, "ok", lap.totals)
+
+
+def _crossed_corridor(mesh: Mesh, a: Aircraft, seed: Seed) -> tuple[Corridor, np.ndarray]:
+    """The chain of triangles the seed crosses (lines walked exactly, arcs as 0.5 m chords)
+    and the seed arc length [m] at which it enters each."""
+    pts, arc = seed.polyline()
+    pts[-1] = a.arrival_point_m  # on the target edge exactly
+    return corridor_along_path(mesh, a.id, pts, a.start_heading_rad, arc_s_m=arc)
 
 
 def _flyable_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, goals: dict, lap) -> Seed | str:
     """The shortest flyable seed over the corridors A* finds with each width penalty, or why
     there is none. Corridors are tried in order of their funnel (shortest-path) length, a
-    lower bound on any seed through them, until that bound cannot beat the best seed."""
+    lower bound on any seed through them, until that bound cannot beat the best seed; the
+    wider penalty tiers are searched only when the narrower ones gave no flyable seed."""
     radius = scenario.limits.min_turn_radius_m
     barred = frozenset(g for k, g in goals.items() if k != a.id)
-    candidates = {}
-    with lap("corridor"):
-        for weight in WIDTH_WEIGHTS:
-            corridor = find_corridor(mesh, a.id, a.start_m, a.start_heading_rad, goals[a.id],
-                                     a.arrival_point_m, barred=barred,
-                                     min_width_m=scenario.min_portal_width_m,
-                                     width_weight_m=weight * radius)
-            if corridor is None:
-                return f"no corridor from its start to target edge {a.target_edge}"
-            key = tuple(corridor.triangles.tolist())
-            if key not in candidates:
-                bound = string_pull(corridor, a.start_m, a.arrival_point_m).length_m
-                candidates[key] = (bound, len(candidates), corridor)
+    seen: set[tuple] = set()
     best = None
-    for bound, _, corridor in sorted(candidates.values(), key=lambda c: c[:2]):
-        if best is not None and bound >= best.length_m:
-            break
-        with lap("seed"):
-            seed = build_seed(a.id, (*a.start_m, a.start_heading_rad),
-                              (*a.arrival_point_m, a.final_heading_rad), corridor,
-                              mesh.free_tolerant, scenario.keepout_union, radius_m=radius,
-                              v_max_m_s=scenario.limits.v_max_m_s)
-        if seed is not None and (best is None or seed.length_m < best.length_m):
-            best = seed
-    if best is None:
-        return (f"no flyable corridor to target edge {a.target_edge}: every corridor found is "
-                f"too tight for turn radius {radius:.2f} m")
-    return best
+    for tier in WIDTH_WEIGHTS:
+        candidates = []
+        with lap("corridor"):
+            for weight in tier:
+                corridor = find_corridor(mesh, a.id, a.start_m, a.start_heading_rad,
+                                         goals[a.id], a.arrival_point_m, barred=barred,
+                                         min_width_m=scenario.min_portal_width_m,
+                                         width_weight_m=weight * radius)
+                if corridor is None:
+                    return f"no corridor from its start to target edge {a.target_edge}"
+                key = tuple(corridor.triangles.tolist())
+                if key not in seen:
+                    seen.add(key)
+                    bound = string_pull(corridor, a.start_m, a.arrival_point_m).length_m
+                    candidates.append((bound, len(seen), corridor))
+        for bound, _, corridor in sorted(candidates, key=lambda c: c[:2]):
+            if best is not None and bound >= best.length_m:
+                break
+            with lap("seed"):
+                seed = build_seed(a.id, (*a.start_m, a.start_heading_rad),
+                                  (*a.arrival_point_m, a.final_heading_rad), corridor,
+                                  mesh.free_tolerant, scenario.keepout_union, radius_m=radius,
+                                  v_max_m_s=scenario.limits.v_max_m_s)
+            if seed is not None and (best is None or seed.length_m < best.length_m):
+                best = seed
+        if best is not None:
+            return best
+    return (f"no flyable corridor to target edge {a.target_edge}: every corridor found is "
+            f"too tight for turn radius {radius:.2f} m")
 
 
 def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None = None,

@@ -42,11 +42,12 @@ class Trajectory:
         return float(self.t_s[-1])
 
 
-def seed_trajectory(aircraft: Aircraft, seed: Seed, slot: Slot, phases: np.ndarray, *,
+def seed_trajectory(aircraft: Aircraft, seed: Seed, slot: Slot, entry_s: np.ndarray, *,
                     rate_hz: float = 10.0) -> Trajectory:
     """The seed flown as scheduled: k orbits at the orbit speed, then the transit at the
-    slot's constant speed. phases: (M,) corridor phase (1-based) of each transit sample of
-    `seed.sample()`. γ and a are 0: the seed turns and changes speed instantly."""
+    slot's constant speed. entry_s: (K,) seed arc length [m] at which the path enters each
+    corridor triangle (phase k+1). γ and a are 0: the seed turns and changes speed
+    instantly."""
     orbit = slot.orbit
     start = (*aircraft.start_m, aircraft.start_heading_rad)
     dt = 1.0 / rate_hz
@@ -58,16 +59,14 @@ def seed_trajectory(aircraft: Aircraft, seed: Seed, slot: Slot, phases: np.ndarr
         poses = seg.poses(t * orbit.speed_m_s)
         rate = np.full(n, orbit.speed_m_s * seg.curvature_1_m)
         pieces.append((t, poses, rate, np.full(n, orbit.speed_m_s), np.zeros(n, int)))
-    poses, s = seed.sample()
     v = slot.transit_speed_m_s
     n = max(2, math.ceil(slot.transit_time_s / dt) + 1)
     t = np.linspace(0.0, slot.transit_time_s, n)
-    s_t = np.minimum(t * v, s[-1])
-    idx = np.clip(np.searchsorted(s, s_t, side="right") - 1, 0, len(s) - 2)
+    s_t = np.minimum(t * v, seed.length_m)
     seg_pose = seed.poses_at(s_t)
     rate = v * seed.curvature_at(s_t)
     tt = t + orbit.time_s
-    ph = phases[idx]
+    ph = np.searchsorted(entry_s, s_t, side="right")
     if pieces:
         tt, seg_pose, rate, ph = tt[1:], seg_pose[1:], rate[1:], ph[1:]
     pieces.append((tt, seg_pose, rate, np.full(len(tt), v), ph))

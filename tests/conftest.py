@@ -28,3 +28,13 @@ def paper_plan(paper_scenario):
 def paper_dict():
     """The reference scenario as a mutable TOML table."""
     return copy.deepcopy(tomllib.loads(PAPER.read_text()))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked slow (the long variants) run only when selected: `pytest -m slow`."""
+    if "slow" in (config.getoption("-m") or ""):
+        return
+    skip = pytest.mark.skip(reason="slow: run with -m slow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)

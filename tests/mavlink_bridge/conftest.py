@@ -42,15 +42,3 @@ def peers():
     yield make
     for v in made:
         v.close()
-
-
-def pytest_collection_modifyitems(config, items):
-    """Slow tests run only when selected with `-m slow` or SALVO_RUN_SLOW=1."""
-    import os
-
-    if "slow" in (config.getoption("-m") or "") or os.environ.get("SALVO_RUN_SLOW") == "1":
-        return
-    skip = pytest.mark.skip(reason="slow: run with -m slow or SALVO_RUN_SLOW=1")
-    for item in items:
-        if "slow" in item.keywords and "mavlink_bridge" in str(item.fspath):
-            item.add_marker(skip)
