@@ -18,7 +18,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString
 
-from planner.path import Segment, sample_segments
+from planner.path import Segment, polyline, sample_segments
 
 #: spacing of seed samples [m]; the plan file promises ≤ 1 m.
 SAMPLE_SPACING_M = 0.5
@@ -46,18 +46,8 @@ class Seed:
 
     def polyline(self, arc_spacing_m: float = SAMPLE_SPACING_M
                  ) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 2) vertices [m] of the path — lines as their two ends, arcs sampled every
-        arc_spacing_m (chords inside the arc by at most spacing²/8R) — and their arc length
-        along the seed (N,) [m]."""
-        pts = [np.array(self.segments[0].start_m, dtype=float)[None, :]]
-        arc, s0 = [np.zeros(1)], 0.0
-        for seg in self.segments:
-            n = 1 if seg.kind == "line" else max(1, math.ceil(seg.length_m / arc_spacing_m))
-            s = np.linspace(0.0, seg.length_m, n + 1)[1:]
-            pts.append(seg.poses(s)[:, :2])
-            arc.append(s0 + s)
-            s0 += seg.length_m
-        return np.vstack(pts), np.concatenate(arc)
+        """Path vertices (N, 2) [m], lines unsampled, and their arc length (N,) [m]."""
+        return polyline(self.segments, arc_spacing_m)
 
     def _locate(self, s: np.ndarray):
         ends = np.cumsum([seg.length_m for seg in self.segments])
@@ -191,7 +181,7 @@ def build_seed(aircraft_id: str, start_pose, final_pose, corridor, free_space, k
 
     xf, yf, hf = (float(v) for v in final_pose)
     ux, uy = math.cos(hf), math.sin(hf)
-    step = approach_step_m or radius_m / 4
+    step = approach_step_m or radius_m / 2
     first = radius_m if min_approach_m is None else min_approach_m
     coords = corridor.coords_m
     best = None
@@ -221,9 +211,9 @@ def build_seed(aircraft_id: str, start_pose, final_pose, corridor, free_space, k
         for length, _, _, segs in sorted(options, key=lambda o: o[:3]):
             if best is not None and length >= best[0]:
                 break
-            poses, _ = sample_segments(segs, SAMPLE_SPACING_M)
-            poses[-1, :2] = xf, yf  # the arrival point lies on the free-space boundary exactly
-            line = LineString(poses[:, :2])
+            pts, _ = polyline(segs, SAMPLE_SPACING_M)
+            pts[-1] = xf, yf  # the arrival point lies on the free-space boundary exactly
+            line = LineString(pts)
             if free_space.covers(line):
                 best = (length, segs, funnel, line)
                 break

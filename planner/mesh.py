@@ -9,7 +9,6 @@ on one of its edges.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -50,15 +49,13 @@ class Mesh:
     def portals(self) -> list[list[tuple]]:
         """Per triangle, per edge k (opposite vertex k): (neighbour, ax, ay, dx, dy, width) —
         the edge from a to a + d [m] as Python floats, for the A* inner loop."""
-        verts, tris, nbrs = self.lists
-        table = []
-        for tri, nb in zip(tris, nbrs, strict=True):
-            row = []
-            for k in range(3):
-                (ax, ay), (bx, by) = verts[tri[(k + 1) % 3]], verts[tri[(k + 2) % 3]]
-                row.append((nb[k], ax, ay, bx - ax, by - ay, math.hypot(bx - ax, by - ay)))
-            table.append(row)
-        return table
+        v = self.vertices[self.triangles]            # (T, 3, 2)
+        a = v[:, [1, 2, 0]]                          # edge k runs from vertex k+1 ...
+        d = v[:, [2, 0, 1]] - a                      # ... to vertex k+2
+        width = np.hypot(d[..., 0], d[..., 1])
+        table = np.stack([self.neighbors, a[..., 0], a[..., 1], d[..., 0], d[..., 1], width],
+                         axis=-1).tolist()
+        return [[(int(e[0]), *e[1:]) for e in row] for row in table]
 
     @cached_property
     def coords(self) -> np.ndarray:

@@ -62,6 +62,20 @@ def sample_segments(segments, spacing_m: float) -> tuple[np.ndarray, np.ndarray]
     return np.vstack(poses), np.concatenate(arc)
 
 
+def polyline(segments, arc_spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) vertices [m] of a path — lines as their two ends, arcs sampled every
+    arc_spacing_m (chords inside an arc by at most spacing²/8R) — and their arc length (N,)."""
+    pts = [np.array(segments[0].start_m, dtype=float)[None, :]]
+    arc, s0 = [np.zeros(1)], 0.0
+    for seg in segments:
+        n = 1 if seg.kind == "line" else max(1, math.ceil(seg.length_m / arc_spacing_m))
+        s = np.linspace(0.0, seg.length_m, n + 1)[1:]
+        pts.append(seg.poses(s)[:, :2])
+        arc.append(s0 + s)
+        s0 += seg.length_m
+    return np.vstack(pts), np.concatenate(arc)
+
+
 def circle_segment(start_pose, radius_m: float, direction: str, turns: float) -> Segment:
     """`turns` full circles of radius_m [m], "ccw" or "cw", from pose (x, y, heading)."""
     k = (1.0 if direction == "ccw" else -1.0) / radius_m
