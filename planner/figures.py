@@ -14,6 +14,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 from planner.plan import Plan  # noqa: E402
+from salvo.atomic import save_figure  # noqa: E402
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
           "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
@@ -90,8 +91,6 @@ def write_plan_figure(plan: Plan, path: Path) -> Path:
     ax.set_title(f"{sc.name}: {plan.stage} plan, common arrival {plan.arrival_time_s:.2f} s")
     ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, metadata={"Software": None})
+    out = save_figure(fig, path, dpi=110, metadata={"Software": None})
     plt.close(fig)
-    return path
+    return out

@@ -23,3 +23,13 @@ def write_atomic(path: Path, data: bytes | str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def save_figure(fig, path: Path, **savefig_options) -> Path:
+    """A matplotlib figure as a PNG, written atomically (rendered in memory, then renamed)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", **savefig_options)
+    write_atomic(path, buf.getvalue())
+    return Path(path)

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from planner.figures import aircraft_color, draw_map  # noqa: E402
+from salvo.atomic import save_figure  # noqa: E402
 from salvo.verdict import Track, Verdict  # noqa: E402
 
 
@@ -51,11 +52,9 @@ def write_check_figure(plan, plan_doc: dict, tracks: dict[str, Track], verdict: 
     zoom.set_title("arrival at the target")
     _timeline(timeline, plan_doc, verdict)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100, metadata={"Software": None})
+    out = save_figure(fig, path, dpi=100, metadata={"Software": None})
     plt.close(fig)
-    return path
+    return out
 
 
 def _timeline(ax, plan_doc: dict, verdict: Verdict) -> None:

@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from salvo.atomic import save_figure
 from salvo.closedloop import Conditions, RunConfig
 
 
@@ -187,5 +188,5 @@ def write_histogram(campaign: Campaign, path) -> None:
     ax2.set_ylabel("worst heading error [deg]")
     ax2.set_title("terminal errors per run")
     fig.tight_layout()
-    fig.savefig(path, dpi=100, metadata={"Software": None})
+    save_figure(fig, path, dpi=100, metadata={"Software": None})
     plt.close(fig)

@@ -411,12 +411,14 @@ class World:
                 for link in self.links]
 
     def write_truth_csv(self, path: str | Path) -> None:
-        """All vehicles' truth in one CSV: id, sysid and the TruthLog columns."""
-        with open(path, "w", encoding="utf-8") as f:
-            f.write("id,sysid," + ",".join(TRUTH_FIELDS) + "\n")
-            for v in self.vehicles:
-                for row in v.truth_rows():
-                    f.write(f"{v.ident},{v.sysid}," + ",".join(f"{c:.6f}" for c in row) + "\n")
+        """All vehicles' truth in one CSV: id, sysid and the TruthLog columns (atomic)."""
+        from salvo.atomic import write_atomic
+
+        lines = ["id,sysid," + ",".join(TRUTH_FIELDS)]
+        for v in self.vehicles:
+            lines.extend(f"{v.ident},{v.sysid}," + ",".join(f"{c:.6f}" for c in row)
+                         for row in v.truth_rows())
+        write_atomic(Path(path), "\n".join(lines) + "\n")
 
 
 def _check(name: str, value: float, lo: float, hi: float) -> None:

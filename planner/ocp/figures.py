@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from salvo.atomic import save_figure
+
 
 def write_figures(plan, out_dir) -> list[Path]:
     """Write paths.png, controls.png and states.png into out_dir; return their paths."""
@@ -60,7 +62,7 @@ def write_figures(plan, out_dir) -> list[Path]:
 
 def _save(fig, path: Path, plt) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110, metadata={"Software": None})
     plt.close(fig)
     return path
 
