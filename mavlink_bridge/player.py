@@ -3,13 +3,26 @@
 Each tick (the streams' rate) sends, for every vehicle still playing, the setpoint due at t =
 clock() − start (the shared start epoch; `clock` is the local monotonic clock, or an
 accelerated simulator's clock in a closed-loop check; link-loss detection stays wall-clock).
-Along-track lag correction: from the vehicle's last GLOBAL_POSITION_INT the lag behind the
-setpoint along the planned track is lag = (p_setpoint − p_vehicle) · track direction [m]; the
-commanded velocity gets `lag_gain_per_s` · lag added along the track (clamped to
-±`max_correction_m_s`), so a velocity stream does not drift and a position stream's feed-
-forward catches up. When no message has come from a vehicle for `link_timeout_s`, or at the end
-of its stream, the player stops that vehicle safely: it commands the hold mode (LOITER) and
-sends it nothing more.
+
+Time stamps: every setpoint's time_boot_ms is its time of validity (start + its t) on the
+vehicle's boot clock, so the vehicle can extrapolate it to its own time and a setpoint that
+travelled for a while is not flown late. The offset between the player's clock and the
+vehicle's comes from the vehicle's GLOBAL_POSITION_INT stamps (the smallest clock() −
+time_boot seen: the clock offset plus the link's shortest latency).
+
+Position feedback from the vehicle's last GLOBAL_POSITION_INT, compared with the stream at that
+message's own time: the along-track lag lag = (p_setpoint − p_vehicle) · track direction [m]
+scales the commanded velocity by `lag_gain_per_s` · lag along the track (clamped to
+±`max_correction_m_s`), and the cross-track offset turns it by atan(cross_gain · offset / v)
+(at most `MAX_CROSS_TURN_RAD`), so a velocity stream does not drift. By default only a velocity
+stream is corrected: a position stream carries the position and the vehicle closes the loop
+itself (gains `DEFAULT_GAINS`). When no message has come from a vehicle for
+`link_timeout_s`, or at the end of its stream, the player stops that vehicle safely: it
+commands the hold mode (LOITER) and sends it nothing more.
+
+Preview: with `preview_s` > 0 each setpoint goes out that long before its time of validity (its
+stamp says when; the first tick sends every one up to then), so a vehicle that buffers them
+sees a turn coming and starts it in time (the simulator's GUIDED mode does).
 """
 
 from __future__ import annotations
@@ -28,6 +41,11 @@ from mavlink_bridge.stream import SetpointStream, StreamError
 from salvo.geodesy import geodetic_to_enu
 from salvo.scenario import Origin
 
+#: (along-track lag gain [1/s], cross-track gain [1/s]) by stream kind when not given.
+DEFAULT_GAINS = {"position": (0.0, 0.0), "velocity": (0.5, 0.3)}
+#: Largest course change of the cross-track correction [rad].
+MAX_CROSS_TURN_RAD = math.radians(30.0)
+
 
 @dataclass(frozen=True)
 class PlayOutcome:
@@ -44,9 +62,10 @@ class StreamPlayer:
     """Plays streams (by aircraft id) to a fleet's vehicles on one clock."""
 
     def __init__(self, fleet: Fleet, streams: Mapping[str, SetpointStream], *, origin: Origin,
-                 lag_gain_per_s: float = 0.5, max_correction_m_s: float = 2.0,
-                 link_timeout_s: float = 1.0, hold_mode: str = "LOITER",
-                 clock: Callable[[], float] = time.monotonic):
+                 lag_gain_per_s: float | None = None, cross_gain_per_s: float | None = None,
+                 max_correction_m_s: float = 2.0, link_timeout_s: float = 1.0,
+                 hold_mode: str = "LOITER", clock: Callable[[], float] = time.monotonic,
+                 preview_s: float = 0.0):
         rates = {s.rate_hz for s in streams.values()}
         if len(rates) != 1:
             raise StreamError(f"streams must share one rate, got {sorted(rates)} Hz")
@@ -57,23 +76,40 @@ class StreamPlayer:
         self.streams = dict(streams)
         self.origin = origin
         self.period_s = 1.0 / rates.pop()
-        self.gain = lag_gain_per_s
+        self.gains = {aid: (DEFAULT_GAINS[st.kind][0] if lag_gain_per_s is None
+                            else lag_gain_per_s,
+                            DEFAULT_GAINS[st.kind][1] if cross_gain_per_s is None
+                            else cross_gain_per_s)
+                      for aid, st in self.streams.items()}
         self.max_corr = max_correction_m_s
         self.link_timeout_s = link_timeout_s
         self.hold_mode = hold_mode
         self.clock = clock
+        self.preview = max(0, int(round(preview_s / self.period_s)))
+        self._track = {}
+        for aid, st in self.streams.items():
+            sp = st.setpoints
+            e, n, _ = geodetic_to_enu(origin, np.array([p.lat_e7 for p in sp]) / 1e7,
+                                      np.array([p.lon_e7 for p in sp]) / 1e7)
+            self._track[aid] = (np.array([p.t_s for p in sp]), np.asarray(e, float),
+                                np.asarray(n, float), np.array([p.ve_m_s for p in sp]),
+                                np.array([p.vn_m_s for p in sp]))
+        self._offset: dict[str, float] = {}
+        self._sent_upto: dict[str, int] = {}
 
     def play(self, *, start_at: float | None = None,
              until_s: float | None = None) -> dict[str, PlayOutcome]:
         """Play until every stream ended (or `until_s` [s] after the start) or its link
         dropped; returns per-aircraft outcomes."""
         start = self.clock() if start_at is None else start_at
+        self._sent_upto = {}
         active = {aid: {"sent": 0, "max_lag": 0.0} for aid in self.streams}
         outcomes: dict[str, PlayOutcome] = {}
         tick = 0
         while active:
             self._sleep_until(start + tick * self.period_s)
-            t = self.clock() - start
+            now = self.clock()
+            t = now - start
             for aid in list(active):
                 stream, ch = self.streams[aid], self.fleet.channels[aid]
                 state = active[aid]
@@ -83,7 +119,8 @@ class StreamPlayer:
                 elif t > stream.duration_s or (until_s is not None and t > until_s):
                     reason = f"stream ended at t = {t:.2f} s"
                 else:
-                    state["max_lag"] = max(state["max_lag"], self._send(aid, stream, ch, t))
+                    lag = self._send(aid, stream, ch, start, now)
+                    state["max_lag"] = max(state["max_lag"], lag)
                     state["sent"] += 1
                     continue
                 outcomes[aid] = PlayOutcome(aid, state["sent"], reason, state["max_lag"],
@@ -101,29 +138,72 @@ class StreamPlayer:
         while self.clock() < due:
             time.sleep(0.0005)
 
-    def _send(self, aid, stream: SetpointStream, ch, t: float) -> float:
-        k = min(int(t / self.period_s + 1e-9), len(stream.setpoints) - 1)
-        sp = stream.setpoints[k]
-        lag = self._lag(sp, ch)
+    def _send(self, aid, stream: SetpointStream, ch, start: float, now: float) -> float:
+        """Send the setpoint `preview` ticks after the one due at `now` (player clock; on the
+        first tick every one up to it); the along-track lag [m]."""
+        t = now - start
+        n = len(stream.setpoints)
+        k = min(int(t / self.period_s + 1e-9), n - 1)
+        offset = self._clock_offset(aid, ch, now)
+        last = min(k + self.preview, n - 1)
+        lag = 0.0
+        for j in range(self._sent_upto.get(aid, -1) + 1, last + 1):
+            lag = self._send_one(aid, stream, ch, start, offset, stream.setpoints[j])
+        if last <= self._sent_upto.get(aid, -1):  # stream's end already sent: repeat it
+            lag = self._send_one(aid, stream, ch, start, offset, stream.setpoints[last])
+        self._sent_upto[aid] = last
+        return lag
+
+    def _send_one(self, aid, stream: SetpointStream, ch, start: float, offset: float,
+                  sp) -> float:
+        lag, cross = self._errors(aid, sp, ch, start, offset)
+        gain, cross_gain = self.gains[aid]
         speed = math.hypot(sp.vn_m_s, sp.ve_m_s)
-        corr = float(np.clip(self.gain * lag, -self.max_corr, self.max_corr))
-        scale = 1.0 + corr / speed if speed > 0 else 1.0
+        vn, ve = sp.vn_m_s, sp.ve_m_s
+        if speed > 0 and (gain or cross_gain):
+            corr = float(np.clip(gain * lag, -self.max_corr, self.max_corr))
+            turn = float(np.clip(math.atan(cross_gain * cross / speed), -MAX_CROSS_TURN_RAD,
+                                 MAX_CROSS_TURN_RAD))
+            scale = 1.0 + corr / speed
+            c, s = math.cos(turn), math.sin(turn)  # turn left (counter-clockwise) positive
+            ve, vn = scale * (c * ve - s * vn), scale * (s * ve + c * vn)
+        stamp = start + sp.t_s - offset if math.isfinite(offset) else 0.0
         target = wire.PositionTarget(
-            time_boot_ms=int(t * 1e3), type_mask=stream.type_mask, lat_e7=sp.lat_e7,
-            lon_e7=sp.lon_e7, alt_m=sp.alt_m, vn_m_s=sp.vn_m_s * scale, ve_m_s=sp.ve_m_s * scale,
-            vd_m_s=sp.vd_m_s, yaw_rad=sp.yaw_rad, yaw_rate_rad_s=sp.yaw_rate_rad_s)
+            time_boot_ms=int(round(stamp * 1e3)) % 2**32 if stamp > 0 else 0,
+            type_mask=stream.type_mask, lat_e7=sp.lat_e7, lon_e7=sp.lon_e7, alt_m=sp.alt_m,
+            vn_m_s=vn, ve_m_s=ve, vd_m_s=sp.vd_m_s, yaw_rad=sp.yaw_rad,
+            yaw_rate_rad_s=sp.yaw_rate_rad_s)
         ch.send(wire.position_target_message(target, ch.sysid, ch.compid))
         return abs(lag)
 
-    def _lag(self, sp, ch) -> float:
-        """Along-track distance the vehicle is behind the setpoint [m] (0 without position)."""
+    def _clock_offset(self, aid: str, ch, now: float) -> float:
+        """Player clock − vehicle boot clock [s] (inf before any position report)."""
         pos = ch.telemetry.position
-        speed = math.hypot(sp.vn_m_s, sp.ve_m_s)
-        if pos is None or speed == 0:
-            return 0.0
-        e0, n0, _ = geodetic_to_enu(self.origin, sp.lat_e7 / 1e7, sp.lon_e7 / 1e7)
+        best = self._offset.get(aid, math.inf)
+        if pos is not None:
+            best = min(best, now - pos.time_boot_s)
+            self._offset[aid] = best
+        return best
+
+    def _errors(self, aid: str, sp, ch, start: float, offset: float) -> tuple[float, float]:
+        """(along-track lag, cross-track offset) [m] of the vehicle's last reported position
+        from the stream at that report's time (the setpoint's track direction; the cross
+        offset positive when the stream is to the vehicle's left); (0, 0) without one."""
+        pos = ch.telemetry.position
+        if pos is None:
+            return 0.0, 0.0
+        ts, xs, ys, ves, vns = self._track[aid]
+        t_rep = pos.time_boot_s + offset - start if math.isfinite(offset) else sp.t_s
+        t_rep = min(max(t_rep, ts[0]), ts[-1])
+        ve, vn = float(np.interp(t_rep, ts, ves)), float(np.interp(t_rep, ts, vns))
+        speed = math.hypot(ve, vn)
+        if speed == 0:
+            return 0.0, 0.0
+        e0, n0 = float(np.interp(t_rep, ts, xs)), float(np.interp(t_rep, ts, ys))
         e1, n1, _ = geodetic_to_enu(self.origin, pos.lat_e7 / 1e7, pos.lon_e7 / 1e7)
-        return float(((e0 - e1) * sp.ve_m_s + (n0 - n1) * sp.vn_m_s) / speed)
+        de, dn = e0 - float(e1), n0 - float(n1)
+        ue, un = ve / speed, vn / speed
+        return de * ue + dn * un, dn * ue - de * un
 
     def _hold(self, aid: str, ch) -> str:
         """Command the hold mode; the result name (a dropped link usually gives a timeout)."""

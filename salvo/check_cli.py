@@ -14,7 +14,7 @@ from pathlib import Path
 from salvo.errors import SalvoError
 
 #: timing margin a closed-loop check plans with (fraction of the longest transit)
-DEFAULT_MARGIN = 0.2
+DEFAULT_MARGIN = 0.3
 
 
 class CheckOptionError(SalvoError):

@@ -597,6 +597,9 @@ RETIME_PERIOD_S = 1.0
 RETIME_LEAD_S = 1.0
 RETIME_HEADROOM_M_S = 0.25
 RETIME_RATE_SHARE = 0.95
+#: Estimated wind [m/s] below which the schedule is re-timed for calm (the mission's own
+#: timing wherever it is flyable).
+RETIME_MIN_WIND_M_S = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -1533,10 +1536,12 @@ class Autopilot:
         omega = chi_rate * vg * vg / (max(airspeed, 1.0) * max(proj, 0.5 * vg))
         if self._t >= self._retime_at:
             lo, hi = self.params["AIRSPEED_MIN"], self.params["AIRSPEED_MAX"]
-            tr = self._track = retime_track(tr, self._t - tr.t0, nav.wind_e, nav.wind_n,
-                                            v_lo=lo, v_hi=hi, limits=self.limits)
-            while self._retime_at <= self._t:
-                self._retime_at += RETIME_PERIOD_S
+            windy = math.hypot(nav.wind_e, nav.wind_n) >= RETIME_MIN_WIND_M_S
+            tr = self._track = retime_track(tr, self._t - tr.t0, nav.wind_e * windy,
+                                            nav.wind_n * windy, v_lo=lo, v_hi=hi,
+                                            limits=self.limits)
+        while self._retime_at <= self._t:
+            self._retime_at += RETIME_PERIOD_S
         s_ref, v_ref = tr.reference(self._t - tr.t0)
         ground = max(0.5, v_ref + K_SCHEDULE * (s_ref - self._track_s))
         return omega, ground

@@ -1,6 +1,7 @@
-"""Closed loop: the paper_strike optimal plan (timing margin 0.1) flown as MAVLink missions in
-the accelerated built-in simulator — simultaneous arrival calm and in wind, a skewed start
-caught by the verdict, and the `salvo check` CLI's exit codes and reports."""
+"""Closed loop: the paper_strike optimal plan (the `salvo check` default timing margin) flown
+as MAVLink missions in the accelerated built-in simulator — simultaneous arrival calm and in
+wind, a skewed start caught by the verdict, and the `salvo check` CLI's exit codes and
+reports."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import pytest
 from factories import PAPER
 from planner.plan import plan
 from planner.planjson import plan_to_dict
+from salvo.check_cli import DEFAULT_MARGIN
 from salvo.closedloop import Conditions, RunConfig, fly
 from salvo.scenario import load_scenario
 
@@ -28,7 +30,7 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def plan_doc(scenario):
-    return plan_to_dict(plan(scenario, margin=0.1))
+    return plan_to_dict(plan(scenario, margin=DEFAULT_MARGIN))
 
 
 def _assert_within_limits(verdict, spread_s: float) -> None:
@@ -46,8 +48,10 @@ def test_calm_arrival_within_a_tenth_of_a_second(scenario, plan_doc):
     _assert_within_limits(run.verdict, 0.1)
 
 
-def test_wind_and_gps_noise_within_half_a_second(scenario, plan_doc):
-    cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(90.0), gps_noise_m=1.0, seed=2)
+@pytest.mark.parametrize("wind_to_deg, seed", [(0.0, 1), (90.0, 2), (180.0, 3), (270.0, 4)])
+def test_wind_and_gps_noise_within_half_a_second(scenario, plan_doc, wind_to_deg, seed):
+    cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(wind_to_deg), gps_noise_m=1.0,
+                      seed=seed)
     run = fly(scenario, plan_doc, conditions=cond, config=CONFIG)
     _assert_within_limits(run.verdict, 0.5)
 
