@@ -1378,7 +1378,10 @@ class Autopilot:
                                   limits=self.limits, wp_radius=self.params["WP_RADIUS"])
         self._track_k = 0
         self._track_s = 0.0
-        self._retime_at = a.release_s
+        # first re-timing one period after release: at the release step the navigation
+        # estimate is still the held one (the world resets it just after), and what is flown
+        # after release must not depend on how long the vehicle was held
+        self._retime_at = a.release_s + RETIME_PERIOD_S
 
     def _hold_preview(self, seq: int, nav: NavState) -> tuple[float, float, float] | None:
         """(heading [rad], heading rate [rad/s], speed [m/s]) a vehicle held at NAV_DELAY
