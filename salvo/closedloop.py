@@ -60,7 +60,7 @@ class RunConfig:
     mode: str = "mission"
     stream_kind: str = "position"
     speedup: float = 40.0
-    lead_wall_s: float = 2.0
+    lead_wall_s: float = 1.0
     margin_s: float = 4.0
     limits: Limits = Limits()
     signing_key: bytes | None = None
