@@ -23,7 +23,8 @@ ARRAYS = ("t_s", "x_m", "y_m", "heading_rad", "heading_rate_rad_s", "speed_m_s",
 @dataclass(frozen=True, eq=False)
 class Trajectory:
     """Arrays (N,) sampled at ≥ 10 Hz over orbit and transit; phase 0 = orbit, i ≥ 1 = the i-th
-    corridor triangle of the transit. source: "seed" or "optimal"."""
+    corridor triangle of the transit. source: "seed" or "optimal" (or "reintegrated": one
+    OCP's fine re-integration, t from that OCP's start, phase 0-based within it)."""
 
     source: str
     t_s: np.ndarray

@@ -16,6 +16,7 @@ from shapely.geometry import LineString, Point
 from shapely.geometry.base import BaseGeometry
 
 from planner.ocp.collocation import Collocation
+from planner.trajectory import Trajectory
 from salvo.scenario import Limits
 
 #: the issue's accuracy requirement: 0.1 ft ≈ 0.03 m
@@ -24,20 +25,6 @@ POSITION_TOL_M = 0.03
 STEP_S = 0.02
 _BOUND_TOL = 1e-6
 
-
-@dataclass(frozen=True, eq=False)
-class Dense:
-    """Re-integrated samples (N,), t_s from the start of the OCP; phase 0-based."""
-
-    t_s: np.ndarray
-    x_m: np.ndarray
-    y_m: np.ndarray
-    heading_rad: np.ndarray
-    heading_rate_rad_s: np.ndarray
-    speed_m_s: np.ndarray
-    gamma_rad_s2: np.ndarray
-    accel_m_s2: np.ndarray
-    phase: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -53,7 +40,7 @@ class Report:
     problems: tuple[str, ...]
 
 
-def reintegrate(sol: Collocation, *, step_s: float = STEP_S) -> tuple[Dense, np.ndarray]:
+def reintegrate(sol: Collocation, *, step_s: float = STEP_S) -> tuple[Trajectory, np.ndarray]:
     """Dense re-integration and the (M,) position error of each interval [m]."""
     s = sol.interval_starts
     h = sol.t_s[s + 2] - sol.t_s[s]
@@ -89,14 +76,15 @@ def reintegrate(sol: Collocation, *, step_s: float = STEP_S) -> tuple[Dense, np.
         body = arr[:-1].T.reshape(-1)
         return np.concatenate([body, arr[-1, -1:]]) if arr.shape[1] else body
 
-    dense = Dense(flat(t), flat(traj[:, 0]), flat(traj[:, 1]), flat(traj[:, 2]),
-                  flat(traj[:, 3]), flat(traj[:, 4]), flat(gam), flat(acc), flat(phase))
+    dense = Trajectory("reintegrated", flat(t), flat(traj[:, 0]), flat(traj[:, 1]),
+                       flat(traj[:, 2]), flat(traj[:, 3]), flat(traj[:, 4]), flat(gam),
+                       flat(acc), flat(phase))
     return dense, err
 
 
 def check(sol: Collocation, limits: Limits, *, keepouts: BaseGeometry | None = None,
           corridor: BaseGeometry | None = None, tol_m: float = POSITION_TOL_M,
-          bound_scale: float = 1.0) -> tuple[Report, Dense]:
+          bound_scale: float = 1.0) -> tuple[Report, Trajectory]:
     """Judge a solved transcription; see the module docstring. bound_scale: the limits the
     solve was posed with (continuation steps are checked against their own loose limits)."""
     dense, err = reintegrate(sol)
@@ -118,7 +106,7 @@ def check(sol: Collocation, limits: Limits, *, keepouts: BaseGeometry | None = N
     return Report(not problems, worst, err, inside, clear, held, tuple(problems)), dense
 
 
-def _bounds_held(d: Dense, lim: Limits, scale: float) -> bool:
+def _bounds_held(d: Trajectory, lim: Limits, scale: float) -> bool:
     def within(arr, lo, hi):
         pad = _BOUND_TOL * max(abs(lo), abs(hi), 1.0)
         return bool(np.all(arr >= lo - pad) and np.all(arr <= hi + pad))

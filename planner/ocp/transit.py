@@ -21,9 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 from shapely.geometry.base import BaseGeometry
 
-from planner.ocp.check import POSITION_TOL_M, Dense, Report, check
+from planner.ocp.check import POSITION_TOL_M, Report, check
 from planner.ocp.collocation import INTERVAL_S, Collocation, solve_orbit, solve_transit
 from planner.ocp.problem import OrbitProblem, TransitProblem
+from planner.trajectory import Trajectory
 
 REFINEMENTS = 3
 CONTINUATION = (2.0, 1.4, 1.0)
@@ -51,7 +52,7 @@ class Leg:
     status: str
     solution: Collocation | None
     report: Report | None
-    dense: Dense | None
+    dense: Trajectory | None
     attempts: tuple[Attempt, ...]
 
     @property
