@@ -169,16 +169,19 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
 def _upload_timed(world, fleet, bridge_plan, config: RunConfig, build_missions, options) -> float:
     """Upload missions released at a whole sim second far enough ahead; if the (verified,
     possibly retried) upload took so long that the release is about to pass, upload again
-    with a later one. Returns the release [sim s]."""
-    lead = max(3.0, config.lead_wall_s * config.speedup)
+    with a release as far ahead as that upload took, and more. Returns the release [sim s]."""
+    lead_wall = config.lead_wall_s
     for _ in range(4):
-        release = float(math.ceil(world.sim_time + lead))
+        release = float(math.ceil(world.sim_time + max(3.0, lead_wall * config.speedup)))
         release_utc = dt.datetime.fromtimestamp(world.epoch_utc_s + release, dt.UTC)
+        t0 = time.monotonic()
         fleet.upload(build_missions(bridge_plan, release_utc=release_utc, **options))
+        took = time.monotonic() - t0
         if world.sim_time < release - config.lead_wall_s * config.speedup / 2:
             return release
-        lead *= 3
-    raise CheckError(f"uploads take longer than {lead / config.speedup:.0f} s of wall time")
+        lead_wall = 2.0 * took + config.lead_wall_s
+    raise CheckError(f"uploads keep taking longer than the lead ({took:.1f} s wall, the last "
+                     f"lead {lead_wall:.1f} s)")
 
 
 def _relays(vehicle_base: int, n: int, config: RunConfig) -> list:
