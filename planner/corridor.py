@@ -78,19 +78,22 @@ def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: floa
     gx, gy = float(goal_point_m[0]), float(goal_point_m[1])
     px, py = float(start_m[0]), float(start_m[1])
     w2 = width_weight_m ** 2
-    best_g = {start_tri: 0.0}
-    parent: dict[int, int] = {}
-    point = {start_tri: (px, py)}
+    inf = math.inf
+    best_g = [inf] * len(table)
+    best_g[start_tri] = 0.0
+    parent = [-1] * len(table)
+    point: list = [None] * len(table)
+    point[start_tri] = (px, py)
     heap = [(math.hypot(gx - px, gy - py), 0.0, start_tri)]
-    hypot = math.hypot
+    hypot, push, pop = math.hypot, heapq.heappush, heapq.heappop
     while heap:
-        _, g, t = heapq.heappop(heap)
+        _, g, t = pop(heap)
         if t == goal_tri:
             chain = [t]
             while chain[-1] != start_tri:
                 chain.append(parent[chain[-1]])
             return corridor_from_triangles(mesh, aircraft_id, chain[::-1])
-        if g > best_g.get(t, math.inf):
+        if g > best_g[t]:
             continue
         px, py = point[t]
         rx, ry = gx - px, gy - py
@@ -114,11 +117,11 @@ def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: floa
             u = min(max(u, inset), 1.0 - inset)
             qx, qy = ax + u * dx, ay + u * dy
             ng = g + hypot(qx - px, qy - py) + (w2 / width if w2 > 0 else 0.0)
-            if ng < best_g.get(n, math.inf):
+            if ng < best_g[n]:
                 best_g[n] = ng
                 parent[n] = t
                 point[n] = (qx, qy)
-                heapq.heappush(heap, (ng + hypot(gx - qx, gy - qy), ng, n))
+                push(heap, (ng + hypot(gx - qx, gy - qy), ng, n))
     return None
 
 
