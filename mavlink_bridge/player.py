@@ -21,8 +21,10 @@ itself (gains `DEFAULT_GAINS`). When no message has come from a vehicle for
 commands the hold mode (LOITER) and sends it nothing more.
 
 Preview: with `preview_s` > 0 each setpoint goes out that long before its time of validity (its
-stamp says when; the first tick sends every one up to then), so a vehicle that buffers them
-sees a turn coming and starts it in time (the simulator's GUIDED mode does).
+stamp says when), so a vehicle that buffers them sees a turn coming and starts it in time (the
+simulator's GUIDED mode does); playback then begins `preview_s` before the start epoch, so a
+vehicle held for the start has the first setpoints — the state it starts in, turning or not —
+before it is released.
 """
 
 from __future__ import annotations
@@ -105,7 +107,7 @@ class StreamPlayer:
         self._sent_upto = {}
         active = {aid: {"sent": 0, "max_lag": 0.0} for aid in self.streams}
         outcomes: dict[str, PlayOutcome] = {}
-        tick = 0
+        tick = -self.preview
         while active:
             self._sleep_until(start + tick * self.period_s)
             now = self.clock()
@@ -139,13 +141,13 @@ class StreamPlayer:
             time.sleep(0.0005)
 
     def _send(self, aid, stream: SetpointStream, ch, start: float, now: float) -> float:
-        """Send the setpoint `preview` ticks after the one due at `now` (player clock; on the
-        first tick every one up to it); the along-track lag [m]."""
+        """Send the setpoint `preview` ticks after the one due at `now` (player clock; on a
+        late first tick every one up to it); the along-track lag [m]."""
         t = now - start
         n = len(stream.setpoints)
-        k = min(int(t / self.period_s + 1e-9), n - 1)
-        offset = self._clock_offset(aid, ch, now)
-        last = min(k + self.preview, n - 1)
+        k = math.floor(t / self.period_s + 1e-9)
+        offset = self._clock_offset(aid, ch)
+        last = max(0, min(k + self.preview, n - 1))
         lag = 0.0
         for j in range(self._sent_upto.get(aid, -1) + 1, last + 1):
             lag = self._send_one(aid, stream, ch, start, offset, stream.setpoints[j])
@@ -176,12 +178,13 @@ class StreamPlayer:
         ch.send(wire.position_target_message(target, ch.sysid, ch.compid))
         return abs(lag)
 
-    def _clock_offset(self, aid: str, ch, now: float) -> float:
-        """Player clock − vehicle boot clock [s] (inf before any position report)."""
+    def _clock_offset(self, aid: str, ch) -> float:
+        """Player clock − vehicle boot clock [s] (inf before any position report); the clock
+        is read after the report, so a report newer than the tick does not bias it low."""
         pos = ch.telemetry.position
         best = self._offset.get(aid, math.inf)
         if pos is not None:
-            best = min(best, now - pos.time_boot_s)
+            best = min(best, self.clock() - pos.time_boot_s)
             self._offset[aid] = best
         return best
 

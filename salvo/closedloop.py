@@ -220,8 +220,8 @@ def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float,
     player = StreamPlayer(fleet, streams, origin=scenario.origin,
                           clock=lambda: world.sim_time, link_timeout_s=2.0,
                           preview_s=STREAM_PREVIEW_S)
-    _wait_sim(world, lambda: world.sim_time >= release - 1.0 / STREAM_RATE_HZ,
-              config.timeout_s)
+    _wait_sim(world, lambda: world.sim_time >= release - STREAM_PREVIEW_S
+              - 1.0 / STREAM_RATE_HZ, config.timeout_s)
     thread = threading.Thread(target=player.play, kwargs={"start_at": release,
                                                           "until_s": end - release},
                               name="stream-player", daemon=True)

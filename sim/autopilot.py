@@ -1408,10 +1408,15 @@ class Autopilot:
         a = self._active
         if self.held and a is not None and a.kind == NAV_DELAY and self._auto_running():
             return a.hold
-        ref = self._guided_ref
-        if self.held and self.mode == Mode.GUIDED and ref is not None:
+        refs = self._guided_refs
+        if self.held and self.mode == Mode.GUIDED and self._guided_ref is not None and refs:
+            # the setpoint valid at the release, turning at the rate towards the next one
+            # (a first setpoint has no rate of its own)
+            i = refs.index(self._guided_at(self._guided_release_s))
+            ref = refs[i]
+            w = refs[i + 1].w_mid if i + 1 < len(refs) else ref.w
             rmax = self.limits.heading_rate_max_rad_s
-            return ref.chi, max(-rmax, min(rmax, ref.w)), ref.v
+            return ref.chi, max(-rmax, min(rmax, w)), ref.v
         return None
 
     def _loiter_done(self, t: float, nav: NavState, a: _Active) -> bool:

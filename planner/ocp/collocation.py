@@ -36,7 +36,7 @@ from planner.ocp.problem import (
 
 NX, NU = 5, 2  # (q0, q1, θ, θ̇, v), (γ, a)
 _PHASE_PARAMS = 10  # P2 (2), E (2×2, row-major), E⁻¹ (2×2, row-major)
-_WEIGHTS = 3  # time weight, γ² weight, a² weight
+_WEIGHTS = 5  # time weight, γ² weight, a² weight, cruise-speed weight, cruise speed [m/s]
 _SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 _STATUS = {
     "Infeasible_Problem_Detected": "infeasible",
@@ -47,6 +47,10 @@ _STATUS = {
 }
 #: default phase interval length in seeded time [s]; keeps the position error ≪ 3 cm
 INTERVAL_S = 1.0
+#: weight of the cruise-speed term of a fixed-time transit, per (v_max − v_min)²: keeps the
+#: speed near the mean the time asks for rather than, for the least effort, running it down
+#: towards a limit (speed in hand both ways for tracking in wind)
+CRUISE_WEIGHT = 1.0
 #: Cartesian keep-out exclusion: log-sum-exp sharpness [1/m]
 SHARPNESS_1_M = 2.0
 
@@ -153,7 +157,8 @@ def solve_transit(problem: TransitProblem, *, transit_time_s: float | None = Non
                   time_limit_s: float | None = None) -> Collocation:
     """Solve OCP 2. transit_time_s None: minimum time (plus `effort_weight` × normalised
     ∫ γ² + a² dt, which regularises the singular arcs); else that fixed total time [s] with the
-    normalised control effort as the cost. limits_scale ≥ 1 loosens θ̇, γ, a (continuation).
+    normalised control effort plus `CRUISE_WEIGHT` × normalised ∫ (v − v̄)² dt as the cost (v̄
+    the guess path's length over that time). limits_scale ≥ 1 loosens θ̇, γ, a (continuation).
     warm: a previous solution to start from (any layout). space: solve the Cartesian
     comparison form with these keep-outs instead of the barycentric one."""
     if intervals is None:
@@ -170,10 +175,18 @@ def solve_transit(problem: TransitProblem, *, transit_time_s: float | None = Non
     solver, layout = _solver(structure)
     lim = problem.limits
     gmax, amax = lim.gamma_max_rad_s2 * limits_scale, lim.accel_max_m_s2 * limits_scale
-    if transit_time_s is None:
-        weights = (1.0, effort_weight / gmax ** 2, effort_weight / amax ** 2)
+    if warm is not None:
+        guess = _guess_from_solution(warm, structure)
     else:
-        weights = (0.0, 1.0 / gmax ** 2, 1.0 / amax ** 2)
+        guess = _guess_from_path(problem, structure)
+    if transit_time_s is None:
+        weights = (1.0, effort_weight / gmax ** 2, effort_weight / amax ** 2, 0.0, 0.0)
+    else:
+        length = sum(float(np.hypot(*np.diff(st[:, :2], axis=0).T).sum()) for st in guess[1])
+        weights = (0.0, 1.0 / gmax ** 2, 1.0 / amax ** 2,
+                   CRUISE_WEIGHT / (lim.v_max_m_s - lim.v_min_m_s) ** 2,
+                   length / transit_time_s)
+        guess = (guess[0] * transit_time_s / guess[0].sum(), *guess[1:])
     p = np.concatenate([weights, _phase_params(problem, structure)])
     lbx, ubx = _state_bounds(layout, lim, limits_scale)
     lbg, ubg = np.zeros(layout.n_g), np.zeros(layout.n_g)
@@ -182,19 +195,14 @@ def solve_transit(problem: TransitProblem, *, transit_time_s: float | None = Non
         lbg[layout.total_time_row] = ubg[layout.total_time_row] = transit_time_s
     else:
         lbg[layout.total_time_row], ubg[layout.total_time_row] = -np.inf, np.inf
-    if warm is not None:
-        guess = _guess_from_solution(warm, structure)
-    else:
-        guess = _guess_from_path(problem, structure)
-    if transit_time_s is not None:
-        guess = (guess[0] * transit_time_s / guess[0].sum(), *guess[1:])
     z0 = _pack(problem, structure, layout, *guess)
     return _run(solver, structure, layout, problem.triangles_m, z0, p, lbx, ubx, lbg, ubg)
 
 
 def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
                 time_limit_s: float | None = None) -> Collocation:
-    """Solve OCP 1: fixed time, back to the start state, min ∫ a² dt, on the circle.
+    """Solve OCP 1: fixed time, back to the start state, on the circle; min ∫ a² dt plus the
+    cruise-speed term of the fixed-time transit (`CRUISE_WEIGHT`, about the orbit's mean speed).
 
     The path constraint (x − xc)² + (y − yc)² = r² holds by construction: the position is the
     angle φ travelled along the circle, φ̇ = v / r, so the states are (φ, v) and the control a;
@@ -215,7 +223,8 @@ def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
     z0 = np.concatenate([np.linspace(0.0, 2 * math.pi * problem.count, m), np.full(m, v_avg),
                          np.zeros(n)])
     t0 = time.perf_counter()
-    out = solver(x0=z0, p=[problem.time_s, r], lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+    c_speed = CRUISE_WEIGHT * (lim.accel_max_m_s2 / (lim.v_max_m_s - lim.v_min_m_s)) ** 2
+    out = solver(x0=z0, p=[problem.time_s, r, c_speed, v_avg], lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
     elapsed = time.perf_counter() - t0
     stats = solver.stats()
     word = stats.get("return_status", "unknown")
@@ -235,10 +244,11 @@ def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
 
 @functools.lru_cache(maxsize=16)
 def _orbit_solver(n: int, time_limit_s: float | None) -> ca.Function:
-    """Orbit NLP: z = [φ (2n+1), v (2n+1), a (n)], p = [T, r]; HS defects; cost h Σ a²."""
+    """Orbit NLP: z = [φ (2n+1), v (2n+1), a (n)], p = [T, r, cruise weight, cruise speed];
+    HS defects; cost h Σ a² + the cruise term (Simpson)."""
     m = 2 * n + 1
     z = ca.SX.sym("z", 2 * m + n)
-    p = ca.SX.sym("p", 2)
+    p = ca.SX.sym("p", 4)
     h = p[0] / n
     phi, v, a = z[:m], z[m:2 * m], z[2 * m:]
     i0, im, i1 = (list(range(j, 2 * n + j, 2)) for j in (0, 1, 2))
@@ -248,7 +258,10 @@ def _orbit_solver(n: int, time_limit_s: float | None) -> ca.Function:
         phi[i1] - phi[i0] - h / 6 * (dphi[i0] + 4 * dphi[im] + dphi[i1]),
         v[im] - (v[i0] + v[i1]) / 2,
         v[i1] - v[i0] - h * a)
-    return ca.nlpsol("orbit", "ipopt", {"x": z, "p": p, "f": h * ca.sumsqr(a), "g": g},
+    dv = v - p[3]
+    cruise = ca.sumsqr(dv[i0]) + 4 * ca.sumsqr(dv[im]) + ca.sumsqr(dv[i1])
+    cost = h * ca.sumsqr(a) + h / 6 * p[2] * cruise
+    return ca.nlpsol("orbit", "ipopt", {"x": z, "p": p, "f": cost, "g": g},
                      _options(time_limit_s))
 
 
@@ -262,7 +275,7 @@ def _solver(structure: Structure) -> tuple[ca.Function, Layout]:
     k_count = len(structure.intervals)
     n_p = _WEIGHTS + (_PHASE_PARAMS * k_count if structure.position == "barycentric" else 0)
     p = ca.SX.sym("p", n_p)
-    w_time, c_gamma, c_accel = p[0], p[1], p[2]
+    w_time, c_gamma, c_accel, c_speed, v_cruise = p[0], p[1], p[2], p[3], p[4]
     g: list = []
     rows: dict[str, list] = {"defect": [], "alpha2": [], "obstacle": [], "edge": []}
     cost = w_time * ca.sum1(z[layout.tau.tolist()])
@@ -295,6 +308,8 @@ def _solver(structure: Structure) -> tuple[ca.Function, Layout]:
         add(xm - (x0 + x1) / 2 - h / 8 * (f0 - f1), "defect")
         add(x1 - x0 - h / 6 * (f0 + 4 * fm + f1), "defect")
         cost += h * (c_gamma * ca.sumsqr(u[0, :]) + c_accel * ca.sumsqr(u[1, :]))
+        dv0, dvm, dv1 = (xi[4, :] - v_cruise for xi in (x0, xm, x1))
+        cost += h / 6 * c_speed * (ca.sumsqr(dv0) + 4 * ca.sumsqr(dvm) + ca.sumsqr(dv1))
         if structure.position == "barycentric":
             add(1 - x[0, :] - x[1, :], "alpha2")
         if structure.obstacles:

@@ -138,3 +138,35 @@ def test_type_mask_yaw_rate_and_stamp_decoded(scenario):
     assert math.isnan(used.x) and (used.vx, used.vy) == (4.0, 3.0)
     assert used.yaw_rate == -0.25 and used.t_stamp == 2.5
     assert math.isnan(ignored.yaw_rate)
+
+
+def test_held_vehicle_fed_ahead_is_released_in_its_first_turn(scenario):
+    """Setpoints sent before the release (a player's preview): the held vehicle starts in the
+    state they describe, turning at the rate between the first two, not straight."""
+    world = guided_world(scenario)
+    a = scenario.aircraft[0]
+    v, w0 = a.start_speed_m_s, 0.5
+    t = np.arange(0.0, 8.0, 0.01)
+    chi = a.start_heading_rad + w0 * t
+    r = v / w0
+    cx, cy = a.start_m[0] - r * math.sin(a.start_heading_rad), \
+        a.start_m[1] + r * math.cos(a.start_heading_rad)
+    x, y = cx + r * np.sin(chi), cy - r * np.cos(chi)
+    ref = (t, x, y, chi, np.full_like(t, v), np.full_like(t, w0))
+    ap = world.vehicles[0].autopilot
+    release = math.ceil(world.sim_time) + 1.0
+    preview = 4
+    for k in range(-preview, int(7.0 * RATE_HZ)):
+        world.run_for(release + k / RATE_HZ - world.sim_time)
+        m = k + preview
+        j = int(round(m / RATE_HZ / 0.01))
+        ap.set_guided_target(GuidedTarget(
+            x=x[j], y=y[j], alt=30.0, vx=v * math.cos(chi[j]), vy=v * math.sin(chi[j]),
+            t_sim=world.sim_time, t_wall=0.0, yaw_rate=math.nan,
+            t_stamp=release + m / RATE_HZ))
+        if k < 0:
+            assert ap.held  # fed ahead: still waiting for its first setpoint's time
+    log = world.truth_log(0)
+    at = np.searchsorted(log.t, release + 0.05)
+    assert abs(log.heading_rate[at] - w0) < 0.05
+    assert errors(release, log, ref, 0.0).max() < 0.3
