@@ -421,7 +421,9 @@ def _boundary_conditions(problem: TransitProblem, structure: Structure, layout: 
         for k, (o0, o1) in enumerate(problem.portal_opposite):
             _fix_weight(layout, k, -1, o0, lbx, ubx, lbg, ubg)
             _fix_weight(layout, k + 1, 0, o1, lbx, ubx, lbg, ubg)
-        _fix_weight(layout, k_count - 1, -1, problem.arrival_vertex, lbx, ubx, lbg, ubg)
+        for vertex in range(3):
+            _bound_weight(layout, k_count - 1, -1, vertex, problem.final_lo[vertex],
+                          problem.final_hi[vertex], lbx, ubx, lbg, ubg)
         q0 = to_barycentric(problem.triangles_m[0], (s.x_m, s.y_m))[:2]
     else:
         xmin, ymin, xmax, ymax = space.box_m
@@ -436,13 +438,19 @@ def _boundary_conditions(problem: TransitProblem, structure: Structure, layout: 
 
 
 def _fix_weight(layout: Layout, k: int, point: int, vertex: int, lbx, ubx, lbg, ubg) -> None:
-    """α_vertex = 0 at one collocation point of phase k (a portal or the arrival edge)."""
+    """α_vertex = 0 at one collocation point of phase k (a portal)."""
+    _bound_weight(layout, k, point, vertex, 0.0, 0.0, lbx, ubx, lbg, ubg)
+
+
+def _bound_weight(layout: Layout, k: int, point: int, vertex: int, lo: float, hi: float,
+                  lbx, ubx, lbg, ubg) -> None:
+    """lo ≤ α_vertex ≤ hi at one collocation point of phase k."""
     if vertex < 2:
         idx = layout.states[k][point, vertex]
-        lbx[idx] = ubx[idx] = 0.0
+        lbx[idx], ubx[idx] = lo, hi
     else:
         row = layout.alpha2_rows[k][point]
-        lbg[row] = ubg[row] = 0.0
+        lbg[row], ubg[row] = lo, hi
 
 
 def _guess_from_path(problem: TransitProblem, structure: Structure):

@@ -63,7 +63,9 @@ class TransitProblem:
     opposite the portal in phase k and in phase k+1; arrival_vertex: vertex of the last triangle
     opposite its edge on the target edge — the final position is anywhere on that edge (α = 0),
     with `final_heading_rad` fixed (unwrapped consistently with the seed). alpha_lo/alpha_hi:
-    (K, 3) bounds on every weight (wall and vertex clearance). guess: the Dubins seed,
+    (K, 3) bounds on every weight (wall and vertex clearance); final_lo/final_hi: (3,) those of
+    the final point, which keep it on the middle part of the target edge (`ARRIVAL_SPAN`).
+    guess: the Dubins seed,
     guess_breaks_m (K+1,) its arc length at each phase boundary, flown at guess_speed_m_s.
     """
 
@@ -76,6 +78,8 @@ class TransitProblem:
     limits: Limits
     alpha_lo: np.ndarray
     alpha_hi: np.ndarray
+    final_lo: np.ndarray
+    final_hi: np.ndarray
     guess: Guess
     corridor: Corridor
 
@@ -176,6 +180,7 @@ def transit_problem(aircraft: Aircraft, corridor: Corridor, seed: Seed, limits: 
         raise ValueError(f"{aircraft.id}: the corridor's last triangle has no edge on target "
                          f"edge {aircraft.target_edge}")
     lo, hi = _alpha_bounds(tris, opposite, arrival, wall_margin_m)
+    final_lo, final_hi = _final_bounds(tris[-1], arrival, aircraft.edge_m, lo[-1], hi[-1])
     lam0 = to_barycentric(tris[0], aircraft.start_m)
     lo[0] = np.minimum(lo[0], np.maximum(lam0 / 2, 0.0))
     hi[0] = np.maximum(hi[0], np.minimum((1 + lam0) / 2, 1.0))
@@ -186,7 +191,8 @@ def transit_problem(aircraft: Aircraft, corridor: Corridor, seed: Seed, limits: 
     return TransitProblem(
         aircraft_id=aircraft.id, triangles_m=tris, portal_opposite=opposite,
         arrival_vertex=arrival, start=start, final_heading_rad=final, limits=limits,
-        alpha_lo=lo, alpha_hi=hi, guess=guess, corridor=corridor)
+        alpha_lo=lo, alpha_hi=hi, final_lo=final_lo, final_hi=final_hi, guess=guess,
+        corridor=corridor)
 
 
 _PATH_FIELDS = ("t_s", "x_m", "y_m", "heading_rad", "heading_rate_rad_s", "speed_m_s")
@@ -314,6 +320,35 @@ def _arrival_vertex(tri: np.ndarray, edge_m) -> int:
         if np.all(off < 1e-6 * scale) and np.all((u > -1e-9) & (u < 1 + 1e-9)):
             return k
     return -1
+
+
+#: the arrival point lies within this part of its target edge (fractions of its length from
+#: the first vertex): an aircraft that arrives a little off the planned point still crosses
+#: its own edge, not the corner next to it
+ARRIVAL_SPAN = (0.25, 0.75)
+
+
+def _final_bounds(tri: np.ndarray, arrival: int, edge_m, lo: np.ndarray,
+                  hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Weight bounds (3,) of the final point in the last triangle `tri`: on its edge opposite
+    `arrival` (weight 0) and inside `ARRIVAL_SPAN` of the target edge, where that part of the
+    edge meets the triangle's (else only the phase bounds `lo`, `hi`)."""
+    a, b = (np.asarray(p, dtype=float) for p in edge_m)
+    d = b - a
+    i, j = (arrival + 1) % 3, (arrival + 2) % 3
+    ui, uj = ((tri[k] - a) @ d / (d @ d) for k in (i, j))
+    f_lo, f_hi = lo.copy(), hi.copy()
+    f_lo[arrival] = f_hi[arrival] = 0.0
+    if abs(uj - ui) < 1e-12:
+        return f_lo, f_hi
+    # u = ui + w_j (uj − ui) along the triangle's edge, with w_i = 1 − w_j
+    w = sorted((s - ui) / (uj - ui) for s in ARRIVAL_SPAN)
+    wj_lo, wj_hi = max(w[0], lo[j], 1.0 - hi[i], 0.0), min(w[1], hi[j], 1.0 - lo[i], 1.0)
+    if wj_lo > wj_hi:
+        return f_lo, f_hi
+    f_lo[j], f_hi[j] = wj_lo, wj_hi
+    f_lo[i], f_hi[i] = 1.0 - wj_hi, 1.0 - wj_lo
+    return f_lo, f_hi
 
 
 def _alpha_bounds(tris: np.ndarray, opposite: np.ndarray, arrival: int,

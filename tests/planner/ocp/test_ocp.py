@@ -12,7 +12,14 @@ from hypothesis import strategies as st
 
 from planner.ocp.check import POSITION_TOL_M, check
 from planner.ocp.collocation import solve_orbit, solve_transit
-from planner.ocp.problem import OrbitProblem, State, to_barycentric, to_cartesian, transit_problem
+from planner.ocp.problem import (
+    ARRIVAL_SPAN,
+    OrbitProblem,
+    State,
+    to_barycentric,
+    to_cartesian,
+    transit_problem,
+)
 from planner.ocp.transit import transit_leg
 
 V = LIMITS.v_max_m_s
@@ -100,3 +107,32 @@ def test_impossible_final_heading_is_infeasible_not_success():
     assert not leg.ok
     assert leg.status in ("infeasible", "max_iterations", "failed", "check_failed")
     assert "S: transit (2 phases)" in leg.message()
+
+
+def test_fixed_time_transit_with_slack_cruises_at_its_mean_speed():
+    """Slack in a fixed-time transit is spread as a steady cruise, not run down towards v_min
+    at the end (that aircraft would have no speed in hand there against a tailwind)."""
+    pb = _strip_problem(300.0)
+    fast = solve_transit(pb)
+    total = 1.3 * fast.duration_s
+    sol = solve_transit(pb, transit_time_s=total, warm=fast)
+    assert sol.ok
+    later = sol.speed_m_s[sol.t_s > 0.5 * total]
+    # measured: 6.85-6.86 m/s at a mean of 7.03 m/s; the effort cost alone runs it down
+    # from 6.76 to 5.98 m/s
+    assert later.max() - later.min() < 0.2
+    assert later.min() > 300.0 / total - 0.4
+
+
+def test_arrival_point_stays_on_the_middle_of_its_edge():
+    """From a start near the strip's wall, the straight minimum-time path would cross the
+    target edge 2 m from its corner; the arrival is held inside ARRIVAL_SPAN of the edge."""
+    mesh, corridor = strip(100.0)
+    ac = aircraft((0.0, 2.0), 0.0, ((100.0, 0.0), (100.0, 20.0)), 0.0)
+    pb = transit_problem(ac, corridor, seed_of([line((0.0, 2.0), 0.0, 100.0)]), LIMITS,
+                         mesh=mesh)
+    sol = solve_transit(pb)
+    assert sol.ok
+    lo, hi = ARRIVAL_SPAN
+    assert sol.x_m[-1] == pytest.approx(100.0, abs=1e-6)
+    assert 20.0 * lo - 1e-6 <= sol.y_m[-1] <= 20.0 * hi + 1e-6
