@@ -159,6 +159,11 @@ class MissionState(IntEnum):
     COMPLETE = 5
 
 
+#: Members compared on every physics step, bound once (an Enum class attribute costs ~0.2 µs).
+_MANUAL, _CIRCLE, _AUTO, _GUIDED = Mode.MANUAL, Mode.CIRCLE, Mode.AUTO, Mode.GUIDED
+_ACTIVE = MissionState.ACTIVE
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """One parameter: default, inclusive range, unit; read-only ones refuse PARAM_SET."""
@@ -494,7 +499,8 @@ def guided_reference(g: GuidedTarget, prev: GuidedReference | None, *,
 
 def l1_distance(nav: NavState, *, period: float, damping: float) -> float:
     """L1 look-ahead distance ζ·T·|v_g|/π [m] (ArduPilot's NAVL1_PERIOD/NAVL1_DAMPING)."""
-    return max(damping * period * nav.ground_speed / math.pi, 2.0)
+    d = damping * period * nav.ground_speed / math.pi
+    return d if d > 2.0 else 2.0
 
 
 def l1_course(nav: NavState, line: Line, l1: float) -> float:
@@ -531,8 +537,8 @@ def course_rate(nav: NavState, chi_d: float, ff: float, gamma_max: float) -> flo
     """Heading-rate demand [rad/s] turning the course onto chi_d [rad]: proportional near
     it, and never faster than the heading acceleration limit can stop without overshoot."""
     e = math.remainder(chi_d - nav.course, TWO_PI)
-    mag = min(K_COURSE * abs(e), math.sqrt(2.0 * BRAKE_FRACTION * gamma_max * abs(e)))
-    return ff + math.copysign(mag, e)
+    prop, brake = K_COURSE * abs(e), math.sqrt(2.0 * BRAKE_FRACTION * gamma_max * abs(e))
+    return ff + math.copysign(prop if prop < brake else brake, e)
 
 
 def _angle_to(vx: float, vy: float, tx: float, ty: float) -> float:
@@ -1274,13 +1280,13 @@ class Autopilot:
         a = self._active
         if a is not None and a.kind == NAV_DELAY and self._auto_running():
             return a.release_s
-        if self.held and self.mode == Mode.GUIDED:
+        if self.held and self.mode == _GUIDED:
             return self._guided_release_s
         return math.inf
 
     def _auto_running(self) -> bool:
-        return (self.mode == Mode.AUTO and self.armed and self.mission.runnable
-                and self.mission_state == MissionState.ACTIVE)
+        return (self.mode == _AUTO and self.armed and self.mission.runnable
+                and self.mission_state == _ACTIVE)
 
     def _run_mission(self, t: float, nav: NavState) -> None:
         items = self.mission.items
@@ -1501,7 +1507,7 @@ class Autopilot:
             self._enter_loiter_here()
         if self._auto_running():
             self._run_mission(t, nav)
-        if self.held and self.mode == Mode.GUIDED and self._guided_release_s <= t + 1e-9:
+        if self.held and self.mode == _GUIDED and self._guided_release_s <= t + 1e-9:
             self._release()
         if self.held:
             return 0.0, 0.0
@@ -1512,13 +1518,13 @@ class Autopilot:
             omega = self._rate_demand(nav)
             speed = self._speed_demand(nav)
         rmax = self.limits.heading_rate_max_rad_s
-        omega = max(-rmax, min(rmax, omega))
+        omega = -rmax if omega < -rmax else (rmax if omega > rmax else omega)
         gamma = K_RATE * (omega - rate)
         return gamma, K_SPEED * (speed - airspeed)
 
     def _on_track(self) -> bool:
         """True while AUTO flies the timed track (released, track not yet complete)."""
-        return (self._track is not None and self.mode == Mode.AUTO and self._auto_running()
+        return (self._track is not None and self.mode == _AUTO and self._auto_running()
                 and self._track_s < self._track.length)
 
     def _track_guidance(self, nav: NavState, airspeed: float) -> tuple[float, float]:
@@ -1556,22 +1562,22 @@ class Autopilot:
 
     def _rate_demand(self, nav: NavState) -> float:
         mode = self.mode
-        if mode == Mode.MANUAL:
+        if mode == _MANUAL:
             return 0.0
-        if mode == Mode.CIRCLE:
+        if mode == _CIRCLE:
             r, lam = self._loiter_radius(0.0)
             return lam * nav.ground_speed / r
-        p = self.params
+        p = self.params.values
         l1 = l1_distance(nav, period=p["NAVL1_PERIOD"], damping=p["NAVL1_DAMPING"])
         gmax = self.limits.gamma_max_rad_s2
         circle = self._loiter
-        if mode == Mode.AUTO and self._auto_running():
+        if mode == _AUTO and self._auto_running():
             a = self._active
             if a is not None and a.kind != NAV_DELAY:
                 if a.circle is None:
                     return course_rate(nav, l1_course(nav, a.line, l1), 0.0, gmax)
                 circle = a.circle
-        elif mode == Mode.GUIDED:
+        elif mode == _GUIDED:
             g = self._guided
             if g is not None and self.wall_clock() - g.t_wall <= GUIDED_TIMEOUT_S:
                 if self._guided_ref is not None:
@@ -1655,20 +1661,20 @@ class Autopilot:
 
     def _speed_demand(self, nav: NavState) -> float:
         """Airspeed demand [m/s] within AIRSPEED_MIN..MAX."""
-        p = self.params
+        p = self.params.values
         lo, hi = p["AIRSPEED_MIN"], p["AIRSPEED_MAX"]
         ground, target = self.speed_is_ground, self.speed_target
-        if (self.mode == Mode.GUIDED and self._guided is not None
+        if (self.mode == _GUIDED and self._guided is not None
                 and self._guided_ref is not None):
             ground, target = True, self._guided_track(nav)[1]
         if ground:
             return self._airspeed_for(nav, target)
-        return max(lo, min(hi, target))
+        return lo if target < lo else (hi if target > hi else target)
 
     def _airspeed_for(self, nav: NavState, ground: float) -> float:
         """Airspeed [m/s, within AIRSPEED_MIN..MAX] that gives `ground` m/s along the course."""
         chi = nav.course if nav.ground_speed > 0.5 else nav.heading
         ax = ground * math.cos(chi) - nav.wind_e
         ay = ground * math.sin(chi) - nav.wind_n
-        return max(self.params["AIRSPEED_MIN"], min(self.params["AIRSPEED_MAX"],
-                                                    math.hypot(ax, ay)))
+        p = self.params.values
+        return max(p["AIRSPEED_MIN"], min(p["AIRSPEED_MAX"], math.hypot(ax, ay)))

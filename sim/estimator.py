@@ -1,9 +1,15 @@
-"""Estimator stage: the vehicle's own navigation, a filterpy extended Kalman filter.
+"""Estimator stage: the vehicle's own navigation, an extended Kalman filter run by filterpy.
 
 State [x, y, θ, w_e, w_n]: ENU position [m], heading [rad, math convention] and wind [m/s].
 Inputs are the gyro heading rate [rad/s] and the airspeed [m/s]; the mean is dead-reckoned
-every physics step (`propagate`), the covariance is carried to each GPS fix and the fix is
-fused (`fuse`) with a latency-compensated measurement model z = [p - L·v_g, v_g, θ_compass].
+every physics step (`propagate`). At each GPS fix (`fuse`) the model is linearised about the
+mean and filterpy's `KalmanFilter` predicts the covariance over the time since the last fix
+and fuses the fix with a latency-compensated measurement model z = [p - L·v_g, v_g,
+θ_compass], in error-state form: the filter's state is the correction to the mean (zero
+before each fix), its measurement the residual z - h(mean) (heading wrapped) with H = ∂h/∂x,
+and the correction is then added to the mean — the EKF's arithmetic, with the nonlinear parts
+outside the linear filter. F, Q, H and R are filled in place, and filterpy's `inv` option
+inverts the 5 × 5 innovation covariance by LAPACK's LU (a third of numpy's general inverse).
 Guidance reads `nav()`: a `NavState` record. `converged` gates arming.
 """
 
@@ -13,9 +19,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg as linalg
-from filterpy.kalman import ExtendedKalmanFilter
-from numpy import dot
+from filterpy.kalman import KalmanFilter
+from scipy.linalg import lapack
 
 from sim.vehicle import GpsFix
 
@@ -33,10 +38,15 @@ MIN_HEADING_SIGMA_RAD = 0.005
 Q_POS, Q_HEADING, Q_WIND = 0.01, 1e-4, 0.01
 
 
-class NavState(NamedTuple):
-    """Navigation solution: ENU position [m], heading [rad], ground velocity and wind [m/s].
+_new_tuple = tuple.__new__
 
-    Immutable (a named tuple: built once per physics step, so it must be cheap)."""
+
+class NavState(NamedTuple):
+    """Navigation solution: ENU position [m], heading [rad], ground velocity and wind [m/s],
+    ground speed |v_g| [m/s] and course (direction of v_g) [rad, math convention].
+
+    Immutable (a named tuple: built once per physics step, so it must be cheap; build it with
+    `of`, which derives the speed and course guidance reads several times per step)."""
 
     x: float
     y: float
@@ -45,40 +55,27 @@ class NavState(NamedTuple):
     vy: float
     wind_e: float
     wind_n: float
+    ground_speed: float
+    course: float
 
-    @property
-    def ground_speed(self) -> float:
-        """|v_g| [m/s]."""
-        return math.hypot(self.vx, self.vy)
-
-    @property
-    def course(self) -> float:
-        """Direction of the ground velocity [rad, math convention]."""
-        return math.atan2(self.vy, self.vx)
+    @classmethod
+    def of(cls, x: float, y: float, heading: float, vx: float, vy: float, wind_e: float,
+           wind_n: float) -> NavState:
+        """The solution with ground speed and course derived from (vx, vy)."""
+        # tuple.__new__ as namedtuple's own _make does: skips the generated __new__'s call
+        return _new_tuple(cls, (x, y, heading, vx, vy, wind_e, wind_n, math.hypot(vx, vy),
+                                math.atan2(vy, vx)))
 
 
-_EYE5 = np.eye(5)
 _Q_DENSITY = np.diag([Q_POS, Q_POS, Q_HEADING, Q_WIND, Q_WIND])
+TWO_PI = 2.0 * math.pi
 
 
-def _residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    y = a - b
-    y[4] = math.remainder(y[4], 2.0 * math.pi)
-    return y
-
-
-def _ekf_update(ekf: ExtendedKalmanFilter, z: np.ndarray, h_jacobian, hx) -> None:
-    """`ekf.update(z, h_jacobian, hx, residual=_residual)`: filterpy's arithmetic, operation for
-    operation (so bit for bit the same x and P), without its bookkeeping copies (z, x_post,
-    P_post, likelihood caches) that nothing here reads."""
-    x, P, R = ekf.x, ekf.P, ekf.R
-    H = h_jacobian(x)
-    PHT = dot(P, H.T)
-    S = dot(H, PHT) + R
-    K = PHT.dot(linalg.inv(S))
-    ekf.x = x = x + dot(K, _residual(z, hx(x)))
-    I_KH = ekf._I - dot(K, H)
-    ekf.P = dot(I_KH, P).dot(I_KH.T) + dot(K, R).dot(K.T)
+def _lu_inverse(a: np.ndarray) -> np.ndarray:
+    """a⁻¹ by LAPACK LU (getrf, getri): the filter's `inv` (S = HPHᵀ + R is never singular,
+    R being positive definite)."""
+    lu, piv, _ = lapack.dgetrf(a)
+    return lapack.dgetri(lu, piv)[0]
 
 
 class NavEstimator:
@@ -91,8 +88,17 @@ class NavEstimator:
         sv = max(gps_vel_noise_m_s, MIN_VEL_SIGMA_M_S)
         sh = max(heading_noise_rad, MIN_HEADING_SIGMA_RAD)
         self._pos_sigma = sp
-        self.ekf = ExtendedKalmanFilter(dim_x=5, dim_z=5)
-        self.ekf.R = np.diag([sp * sp, sp * sp, sv * sv, sv * sv, sh * sh])
+        self.kf = kf = KalmanFilter(dim_x=5, dim_z=5)
+        kf.R = np.diag([sp * sp, sp * sp, sv * sv, sv * sv, sh * sh])
+        kf.inv = _lu_inverse
+        #: F and H: identity and the constant entries; the rest is filled in at each fix.
+        self._F = np.eye(5)
+        L = latency_s
+        self._H = np.array([[1.0, 0.0, 0.0, -L, 0.0],
+                            [0.0, 1.0, 0.0, 0.0, -L],
+                            [0.0, 0.0, 0.0, 1.0, 0.0],
+                            [0.0, 0.0, 0.0, 0.0, 1.0],
+                            [0.0, 0.0, 1.0, 0.0, 0.0]])
         self.mean = [0.0, 0.0, 0.0, 0.0, 0.0]
         self.airspeed = 0.0
         self.rate = 0.0
@@ -105,8 +111,8 @@ class NavEstimator:
               heading_sigma_rad: float, wind_sigma_m_s: float, converged: bool) -> None:
         """Restart from a pose with the given 1-σ uncertainties; wind estimate zero."""
         self.mean = [x, y, heading, 0.0, 0.0]
-        self.ekf.P = np.diag([pos_sigma_m ** 2, pos_sigma_m ** 2, heading_sigma_rad ** 2,
-                              wind_sigma_m_s ** 2, wind_sigma_m_s ** 2])
+        self.kf.P = np.diag([pos_sigma_m ** 2, pos_sigma_m ** 2, heading_sigma_rad ** 2,
+                             wind_sigma_m_s ** 2, wind_sigma_m_s ** 2])
         self.fixes = CONVERGED_MIN_FIXES if converged else 0
         self._since_fix = 0.0
         self.initialised = True
@@ -118,7 +124,7 @@ class NavEstimator:
         th = m[2] + 0.5 * rate * dt
         m[0] += (airspeed * math.cos(th) + m[3]) * dt
         m[1] += (airspeed * math.sin(th) + m[4]) * dt
-        m[2] = math.remainder(m[2] + rate * dt, 2.0 * math.pi)
+        m[2] = math.remainder(m[2] + rate * dt, TWO_PI)
         self.airspeed = airspeed
         self.rate = rate
         self._since_fix += dt
@@ -130,43 +136,30 @@ class NavEstimator:
             self.reset(x=fix.x, y=fix.y, heading=compass_heading, pos_sigma_m=sp,
                        heading_sigma_rad=0.5, wind_sigma_m_s=3.0, converged=False)
             return
-        ekf = self.ekf
-        m = self.mean
-        T = self._since_fix
-        va, th = self.airspeed, m[2]
+        kf = self.kf
+        x, y, th, we, wn = self.mean
+        T, va, L = self._since_fix, self.airspeed, self.latency_s
         c, s = math.cos(th), math.sin(th)
-        F = _EYE5.copy()
+        F = self._F
         F[0, 2], F[0, 3] = -va * s * T, T
         F[1, 2], F[1, 4] = va * c * T, T
-        Q = _Q_DENSITY * T  # = np.diag([Q_POS * T, ...]) exactly (off-diagonal 0 * T = 0)
-        ekf.P = F @ ekf.P @ F.T + Q
-        ekf.x = np.array(m)
-        L = self.latency_s
-
-        def h_jacobian(_x):
-            return np.array([[1.0, 0.0, L * va * s, -L, 0.0],
-                             [0.0, 1.0, -L * va * c, 0.0, -L],
-                             [0.0, 0.0, -va * s, 1.0, 0.0],
-                             [0.0, 0.0, va * c, 0.0, 1.0],
-                             [0.0, 0.0, 1.0, 0.0, 0.0]])
-
-        def hx(x):
-            vgx = va * math.cos(x[2]) + x[3]
-            vgy = va * math.sin(x[2]) + x[4]
-            return np.array([x[0] - L * vgx, x[1] - L * vgy, vgx, vgy, x[2]])
-
-        z = np.array([fix.x, fix.y, fix.vx, fix.vy, compass_heading])
-        _ekf_update(ekf, z, h_jacobian, hx)
-        x = ekf.x
-        self.mean = [float(x[0]), float(x[1]), math.remainder(float(x[2]), 2.0 * math.pi),
-                     float(x[3]), float(x[4])]
+        kf.x = np.zeros(5)
+        kf.predict(F=F, Q=_Q_DENSITY * T)
+        H = self._H
+        H[0, 2], H[1, 2] = L * va * s, -L * va * c
+        H[2, 2], H[3, 2] = -va * s, va * c
+        vgx, vgy = va * c + we, va * s + wn
+        kf.update(np.array([fix.x - (x - L * vgx), fix.y - (y - L * vgy), fix.vx - vgx,
+                            fix.vy - vgy, math.remainder(compass_heading - th, TWO_PI)]), H=H)
+        dx, dy, dth, dwe, dwn = kf.x.tolist()
+        self.mean = [x + dx, y + dy, math.remainder(th + dth, TWO_PI), we + dwe, wn + dwn]
         self.fixes += 1
         self._since_fix = 0.0
         self._judge()
 
     def _judge(self) -> None:
         """Update `converged`: enough fixes and small position and heading uncertainty."""
-        P = self.ekf.P
+        P = self.kf.P
         self.converged = (self.fixes >= CONVERGED_MIN_FIXES
                           and math.sqrt(P[0, 0] + P[1, 1]) < CONVERGED_POS_SIGMA_M
                           and math.sqrt(P[2, 2]) < CONVERGED_HEADING_SIGMA_RAD)
@@ -175,4 +168,4 @@ class NavEstimator:
         """The current navigation solution."""
         x, y, th, we, wn = self.mean
         va = self.airspeed
-        return NavState(x, y, th, va * math.cos(th) + we, va * math.sin(th) + wn, we, wn)
+        return NavState.of(x, y, th, va * math.cos(th) + we, va * math.sin(th) + wn, we, wn)

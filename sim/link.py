@@ -125,9 +125,10 @@ HALF_PI = math.pi / 2
 class _FastFrames:
     """Unsigned MAVLink 2 frames of the hot telemetry messages without building a pymavlink
     message object: the payload is packed with the pymavlink class's own `unpacker` (fields in
-    its wire order, trailing zeros trimmed), the header comes from pymavlink's `MAVLink_header`
-    (cached per (id, length, seq)) and the checksum from pymavlink's `x25crc` with the class's
-    CRC_EXTRA — byte for byte what `cls(*args).pack(mav)` returns (tests/sim checks that)."""
+    its wire order, trailing zeros trimmed), the header is packed in `MAVLink_header`'s
+    MAVLink 2 layout (no flags: unsigned) and the checksum comes from pymavlink's `x25crc` with
+    the class's CRC_EXTRA — byte for byte what `cls(*args).pack(mav)` returns (tests/sim checks
+    that)."""
 
     #: Stream messages encoded this way (no array fields).
     CLASSES = (M.MAVLink_heartbeat_message, M.MAVLink_sys_status_message,
@@ -139,11 +140,10 @@ class _FastFrames:
 
     def __init__(self, src_system: int, src_component: int):
         self.src = (src_system, src_component)
-        self._headers: dict[tuple[int, int, int], bytes] = {}
 
     @classmethod
     def layout(cls, msg_cls) -> tuple:
-        """(msg id, payload packer taking the constructor's arguments, CRC_EXTRA byte,
+        """(msg id, constructor order → wire order, payload struct packer, CRC_EXTRA byte,
         extension defaults, parameter count) of a pymavlink message class."""
         lay = cls._layouts.get(msg_cls)
         if lay is None:
@@ -152,26 +152,21 @@ class _FastFrames:
             wire = [0] * len(msg_cls.orders)
             for i, w in enumerate(msg_cls.orders):
                 wire[w] = i
-            pack = msg_cls.unpacker.pack
-            order = operator.itemgetter(*wire)
-            lay = (msg_cls.id, lambda args: pack(*order(args)), bytes([msg_cls.crc_extra]),
-                   defaults, len(params))
+            lay = (msg_cls.id, operator.itemgetter(*wire), msg_cls.unpacker.pack,
+                   bytes([msg_cls.crc_extra]), defaults, len(params))
             cls._layouts[msg_cls] = lay
         return lay
 
     def frame(self, msg_cls, args: tuple, seq: int) -> bytes:
         """The frame of msg_cls(*args) with sequence number seq."""
-        msgid, pack, extra, defaults, nparams = self.layout(msg_cls)
+        msgid, order, pack, extra, defaults, nparams = (self._layouts.get(msg_cls)
+                                                        or self.layout(msg_cls))
         if len(args) < nparams:
-            args = args + defaults[len(defaults) - (nparams - len(args)):]
-        payload = pack(args).rstrip(b"\0") or b"\0"
-        key = (msgid, len(payload), seq)
-        header = self._headers.get(key)
-        if header is None:
-            header = M.MAVLink_header(msgid, mlen=len(payload), seq=seq, srcSystem=self.src[0],
-                                      srcComponent=self.src[1]).pack()
-            self._headers[key] = header
-        body = header + payload
+            args += defaults[len(defaults) - (nparams - len(args)):]
+        payload = pack(*order(args)).rstrip(b"\0") or b"\0"
+        src_system, src_component = self.src
+        body = _HEADER_V2.pack(253, len(payload), 0, 0, seq, src_system, src_component,
+                               msgid & 0xFFFF, msgid >> 16) + payload
         return body + _U16.pack(_crc(body[1:] + extra))
 
 
@@ -184,6 +179,9 @@ def _crc(data: bytes) -> int:
 
 _MCRF4XX = getattr(M, "mcrf4xx", None)
 _U16 = struct.Struct("<H")
+#: MAVLink 2 header as `MAVLink_header.pack` lays it out: magic, length, incompat and compat
+#: flags, seq, system, component, msg id (24 bits).
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
 _FAST_CLASSES = frozenset(_FastFrames.CLASSES)
 
 
@@ -308,6 +306,8 @@ class VehicleLink:
         self._snap_t = -1.0
         self._snap: tuple = ()
         self._projector = _Projector(self.origin)
+        #: GPS_RAW_INT eph/epv [cm]: twice the configured 1-σ noise.
+        self._eph = min(int(100 * max(vehicle.options.gps_noise_m, 0.01) * 2), 65534)
         self._home_key: tuple | None = None
         self._home_geo: tuple = ()
         self._t = 0.0
@@ -387,11 +387,10 @@ class VehicleLink:
 
     def _emit(self, msg_cls, args: tuple) -> None:
         """Queue msg_cls(*args): the fast encoder when unsigned, pymavlink's pack when signed."""
-        tx = self.tx
         if self.signing_key is None and msg_cls in _FAST_CLASSES:
-            self._queue(self._fast.frame(msg_cls, args, tx.seq))
+            self._queue(self._fast.frame(msg_cls, args, self.tx.seq))
         else:
-            self._queue(msg_cls(*args).pack(tx))
+            self._queue(msg_cls(*args).pack(self.tx))
 
     def _queue(self, buf: bytes) -> None:
         tx = self.tx
@@ -574,8 +573,8 @@ class VehicleLink:
         nav, lat, lon, alt, yaw, climb = self._snapshot()
         hdg = int(math.degrees(yaw) * 100) % 36000
         return M.MAVLink_global_position_int_message, (
-            self._boot_ms(), int(round(lat * 1e7)), int(round(lon * 1e7)),
-            int(round((self.origin.alt_m + alt) * 1000)), int(round(alt * 1000)),
+            self._boot_ms(), round(lat * 1e7), round(lon * 1e7),
+            round((self.origin.alt_m + alt) * 1000), round(alt * 1000),
             _cm(nav.vy), _cm(nav.vx), _cm(-climb), hdg)
 
     def _local_position(self):
@@ -607,10 +606,10 @@ class VehicleLink:
                                                    65535, 65535, 65535, 0)
         lat, lon = self._projector.latlon(fix.x, fix.y)
         cog = math.degrees(_yaw(math.atan2(fix.vy, fix.vx)))
-        eph = min(int(100 * max(self.vehicle.options.gps_noise_m, 0.01) * 2), 65534)
+        eph = self._eph
         return M.MAVLink_gps_raw_int_message, (
-            usec, M.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)), int(round(lon * 1e7)),
-            int(round((self.origin.alt_m + alt) * 1000)), eph, eph,
+            usec, M.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7), round(lon * 1e7),
+            round((self.origin.alt_m + alt) * 1000), eph, eph,
             _cm(math.hypot(fix.vx, fix.vy)), int(cog * 100) % 36000, 12)
 
     def _home_position(self):
@@ -1031,4 +1030,5 @@ def _yaw(heading: float) -> float:
 
 def _cm(v: float) -> int:
     """m/s → cm/s clipped to int16."""
-    return max(-32767, min(32767, int(round(v * 100))))
+    c = round(v * 100)
+    return -32767 if c < -32767 else (32767 if c > 32767 else c)

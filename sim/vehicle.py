@@ -89,7 +89,8 @@ class Unicycle:
         x += dt * ((c0 + 4.0 * cm + c1) / 6.0 + we)
         y += dt * ((s0 + 4.0 * sm + s1) / 6.0 + wn)
         climb = (self.alt_cmd - h) / CLIMB_TAU_S
-        climb = max(-CLIMB_RATE_MAX_M_S, min(CLIMB_RATE_MAX_M_S, climb))
+        cmax = CLIMB_RATE_MAX_M_S
+        climb = -cmax if climb < -cmax else (cmax if climb > cmax else climb)
         h += climb * dt
         self.climb_rate = climb
         self.ground_velocity = (c1 + we, s1 + wn)
@@ -135,7 +136,7 @@ class Wind:
         if s.gust_sigma_m_s > 0.0:
             phi = math.exp(-dt / s.gust_tau_s)
             scale = s.gust_sigma_m_s * math.sqrt(1.0 - phi * phi)
-            ne, nn = self.rng.standard_normal(2)
+            ne, nn = self.rng.standard_normal(2).tolist()  # floats, not numpy scalars
             self.gust_e = phi * self.gust_e + scale * ne
             self.gust_n = phi * self.gust_n + scale * nn
         return s.east_m_s + self.gust_e, s.north_m_s + self.gust_n
@@ -189,7 +190,7 @@ class Gps:
             if rec[0] <= want + 1e-9:
                 chosen = rec
                 break
-        n = self.rng.standard_normal(4)
+        n = self.rng.standard_normal(4).tolist()  # floats: numpy scalars would spread
         pn, vn = self.noise_m, self.vel_noise_m_s
         return GpsFix(t_valid_s=chosen[0], x=chosen[1] + pn * n[0], y=chosen[2] + pn * n[1],
                       vx=chosen[3] + vn * n[2], vy=chosen[4] + vn * n[3])

@@ -139,8 +139,7 @@ class SimVehicle:
         if nav is None:
             if self.autopilot.held:
                 x, y, th, _, v, _ = self.body.state
-                nav = NavState(x=x, y=y, heading=th, vx=v * math.cos(th), vy=v * math.sin(th),
-                               wind_e=0.0, wind_n=0.0)
+                nav = NavState.of(x, y, th, v * math.cos(th), v * math.sin(th), 0.0, 0.0)
             else:
                 nav = self.estimator.nav()
             self._nav = nav
@@ -336,6 +335,12 @@ class World:
         """Run in this thread until `request_stop()` (or for duration_s sim seconds)."""
         self._run(math.inf if duration_s is None else self.sim_time + duration_s)
 
+    def set_speedup(self, speedup: float) -> None:
+        """Change the acceleration K of a running world from the next step on (0 or inf: as
+        fast as possible); sim time stays continuous."""
+        _check("speedup", speedup, 0.0, math.inf)
+        self.speedup = math.inf if speedup == 0 else speedup
+
     def request_stop(self) -> None:
         """Ask the running loop to return (safe from signal handlers and other threads)."""
         self._stop.set()
@@ -343,8 +348,11 @@ class World:
     def _run(self, t_end: float) -> None:
         wall0, sim0 = time.perf_counter(), self.sim_time
         last_poll = wall0
+        speedup = self.speedup
         while not self._stop.is_set() and self.sim_time < t_end - 1e-9:
             now = time.perf_counter()
+            if self.speedup != speedup:  # set_speedup: pace anew from here
+                wall0, sim0, speedup = now, self.sim_time, self.speedup
             if math.isinf(self.speedup):
                 self.step()
                 if now - last_poll >= POLL_INTERVAL_S:

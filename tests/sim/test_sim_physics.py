@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 
 from mavlink_bridge.wire import MissionItem, mavlink
 from sim.autopilot import Mode
-from sim.vehicle import Unicycle, WindSpec
+from sim.estimator import Q_HEADING, Q_POS, Q_WIND, NavEstimator
+from sim.vehicle import GpsFix, Unicycle, WindSpec
 from sim.world import World
 from sim_helpers import home_item, speed_item, waypoint
 
@@ -199,3 +200,48 @@ def test_hold_release_exact_and_deterministic(scenario):
     assert np.array_equal(a.x[after_a][:n], b.x[after_b][:n])
     assert np.array_equal(a.heading[after_a][:n], b.heading[after_b][:n])
     assert not np.array_equal(a.x[after_a], c.x[c.t > rel + 1e-5])
+
+
+def test_fix_fusion_is_the_textbook_ekf_update():
+    """One fix through the error-state filterpy filter equals the EKF predict and update
+    written out (F, Q, H, h(x), wrapped heading residual, Joseph-form covariance)."""
+    L, va, T = 0.1, 12.0, 0.2
+    est = NavEstimator(gps_noise_m=0.5, gps_vel_noise_m_s=0.1, heading_noise_rad=0.01,
+                       latency_s=L)
+    est.reset(x=10.0, y=-5.0, heading=3.1, pos_sigma_m=2.0, heading_sigma_rad=0.1,
+              wind_sigma_m_s=2.0, converged=False)
+    for _ in range(10):
+        est.propagate(T / 10, 0.05, va)
+    m, P0, R = np.array(est.mean), est.kf.P.copy(), est.kf.R.copy()
+    est.fuse(GpsFix(0.0, 12.1, -3.2, -11.0, 1.5), -3.1)  # compass across ±π
+
+    x, y, th, we, wn = m
+    c, s = math.cos(th), math.sin(th)
+    F = np.eye(5)
+    F[0, 2], F[0, 3], F[1, 2], F[1, 4] = -va * s * T, T, va * c * T, T
+    P = F @ P0 @ F.T + np.diag([Q_POS, Q_POS, Q_HEADING, Q_WIND, Q_WIND]) * T
+    H = np.array([[1, 0, L * va * s, -L, 0], [0, 1, -L * va * c, 0, -L],
+                  [0, 0, -va * s, 1, 0], [0, 0, va * c, 0, 1], [0, 0, 1, 0, 0]], float)
+    vg = (va * c + we, va * s + wn)
+    z_pred = np.array([x - L * vg[0], y - L * vg[1], vg[0], vg[1], th])
+    resid = np.array([12.1, -3.2, -11.0, 1.5, -3.1]) - z_pred
+    resid[4] = math.remainder(resid[4], 2 * math.pi)
+    K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+    want = m + K @ resid
+    want[2] = math.remainder(want[2], 2 * math.pi)
+    I_KH = np.eye(5) - K @ H
+    assert np.allclose(est.mean, want, rtol=0, atol=1e-9)
+    assert np.allclose(est.kf.P, I_KH @ P @ I_KH.T + K @ R @ K.T, rtol=1e-9, atol=1e-12)
+    assert abs(resid[4]) < 0.1  # the wrap mattered: the raw difference is ≈ -2π
+
+
+def test_noise_draws_stay_python_floats(scenario):
+    """Gust and GPS noise come out of numpy as floats, so numpy scalars (several times slower
+    in scalar arithmetic) never reach the truth state, the fixes or the navigation solution."""
+    world = quiet_world(scenario, gps_noise_m=0.5, heading_noise_rad=0.01,
+                        wind=WindSpec(1.0, 0.5, gust_sigma_m_s=0.8))
+    world.run_for(2.0)
+    v = world.vehicles[0]
+    fix = v.last_fix
+    values = [*v.body.state, *v.body.ground_velocity, fix.x, fix.y, fix.vx, fix.vy, *v.nav()]
+    assert {type(c) for c in values} == {float}
