@@ -8,6 +8,10 @@ truth (building entries).
 
 Time: the simulator runs accelerated in lockstep; the release is a whole sim second (NAV_DELAY
 carries whole UTC seconds on the vehicles' sim clock) and t = 0 of the plan is that instant.
+While the missions are uploaded and started the simulator runs at `PREPARE_SPEEDUP` (the held
+vehicles only wait), so the release can be a few sim seconds ahead whatever the upload takes,
+and the simulator does not spend minutes of held flight; it is accelerated again once every
+vehicle is in AUTO, before its release.
 """
 
 from __future__ import annotations
@@ -139,10 +143,12 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
             recorded = {aid: ch.record_positions() for aid, ch in fleet.channels.items()}
             late = max([0.0, *(float(s) for s in conditions.start_skew_s.values())])
             if config.mode == "mission":
+                world.set_speedup(PREPARE_SPEEDUP)
                 release = _upload_timed(world, fleet, bridge_plan, config, build_missions,
                                         DENSE)
                 end = release + float(plan_doc["arrival_time_s"]) + config.margin_s + late
                 _start(fleet, "AUTO", config.timeout_s)
+                world.set_speedup(config.speedup)
                 _watch(world, end, release, plan_doc, recorded, scenario, progress,
                        config.timeout_s)
             elif config.mode == "stream":
@@ -172,12 +178,12 @@ def _upload_timed(world, fleet, bridge_plan, config: RunConfig, build_missions, 
     with a release as far ahead as that upload took, and more. Returns the release [sim s]."""
     lead_wall = config.lead_wall_s
     for _ in range(4):
-        release = float(math.ceil(world.sim_time + max(3.0, lead_wall * config.speedup)))
+        release = float(math.ceil(world.sim_time + max(3.0, lead_wall * world.speedup)))
         release_utc = dt.datetime.fromtimestamp(world.epoch_utc_s + release, dt.UTC)
         t0 = time.monotonic()
         fleet.upload(build_missions(bridge_plan, release_utc=release_utc, **options))
         took = time.monotonic() - t0
-        if world.sim_time < release - config.lead_wall_s * config.speedup / 2:
+        if world.sim_time < release - config.lead_wall_s * world.speedup / 2:
             return release
         lead_wall = 2.0 * took + config.lead_wall_s
     raise CheckError(f"uploads keep taking longer than the lead ({took:.1f} s wall, the last "
@@ -229,6 +235,8 @@ def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float,
     return thread
 
 
+#: simulator acceleration while missions are uploaded and started (held vehicles)
+PREPARE_SPEEDUP = 0.5
 #: setpoint rate of the stream mode [Hz]
 STREAM_RATE_HZ = 10.0
 #: fastest simulator acceleration for the stream mode: its player runs on the simulator's
