@@ -16,6 +16,7 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from shapely.geometry import Polygon
@@ -47,11 +48,17 @@ class Corridor:
 
         return shapely.union_all(shapely.polygons(self.coords_m))
 
+    @cached_property
+    def portal_points(self) -> tuple[list, list]:
+        """(right, left) portal ends as lists of (x, y) tuples [m], for scalar loops."""
+        return (list(map(tuple, self.portals_m[:, 0].tolist())),
+                list(map(tuple, self.portals_m[:, 1].tolist())))
+
 
 def corridor_from_triangles(mesh: Mesh, aircraft_id: str, triangles) -> Corridor:
     """Build the Corridor record for a chain of adjacent mesh triangles."""
     tris = np.asarray(triangles, dtype=np.int64)
-    _, _, nbrs = mesh.lists
+    _, nbrs = mesh.lists
     chain = tris.tolist()
     opposite = [(nbrs[t0].index(t1), nbrs[t1].index(t0))
                 for t0, t1 in zip(chain[:-1], chain[1:], strict=True)]
@@ -74,12 +81,13 @@ def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: floa
     start_tri = mesh.locate(start_m, start_heading_rad)
     if start_tri < 0 or goal_tri < 0:
         return None
-    table = mesh.portals
+    table = mesh.crossable(min_width_m)
     gx, gy = float(goal_point_m[0]), float(goal_point_m[1])
     px, py = float(start_m[0]), float(start_m[1])
     w2 = width_weight_m ** 2
-    inf = math.inf
-    best_g = [inf] * len(table)
+    best_g = [math.inf] * len(table)
+    for b in barred - {goal_tri}:
+        best_g[b] = -math.inf  # never entered
     best_g[start_tri] = 0.0
     parent = [-1] * len(table)
     point: list = [None] * len(table)
@@ -97,26 +105,24 @@ def find_corridor(mesh: Mesh, aircraft_id: str, start_m, start_heading_rad: floa
             continue
         px, py = point[t]
         rx, ry = gx - px, gy - py
-        for n, ax, ay, dx, dy, width in table[t]:
-            if n < 0 or width < min_width_m or (n in barred and n != goal_tri):
-                continue
+        for n, ax, ay, dx, dy, width, lo, hi in table[t]:
+            if best_g[n] <= g:
+                continue  # a step costs ≥ 0: n cannot improve (its parent; barred)
             # portal point: where p→goal crosses the portal, else the end nearer that line,
-            # kept min(10 % of the width, 0.25 m) off the ends (never on a shared vertex)
+            # kept in [lo, hi] (never on a shared vertex)
+            ex, ey = ax - px, ay - py
             den = rx * dy - ry * dx
-            u = -1.0
-            if abs(den) > 1e-12:
-                s = ((ax - px) * dy - (ay - py) * dx) / den
-                if 0.0 <= s <= 1.0:
-                    u = ((ax - px) * ry - (ay - py) * rx) / den
-            if u == -1.0:
+            s = (ex * dy - ey * dx) / den if den > 1e-12 or den < -1e-12 else -1.0
+            if 0.0 <= s <= 1.0:
+                u = (ex * ry - ey * rx) / den
+                u = lo if u < lo else hi if u > hi else u
+            else:
                 bx, by = ax + dx, ay + dy
-                da = hypot(ax - px, ay - py) + hypot(ax - gx, ay - gy)
+                da = hypot(ex, ey) + hypot(ax - gx, ay - gy)
                 db = hypot(bx - px, by - py) + hypot(bx - gx, by - gy)
-                u = 0.0 if da <= db else 1.0
-            inset = min(0.1, 0.25 / width)
-            u = min(max(u, inset), 1.0 - inset)
+                u = lo if da <= db else hi
             qx, qy = ax + u * dx, ay + u * dy
-            ng = g + hypot(qx - px, qy - py) + (w2 / width if w2 > 0 else 0.0)
+            ng = g + hypot(qx - px, qy - py) + w2 / width
             if ng < best_g[n]:
                 best_g[n] = ng
                 parent[n] = t
@@ -142,14 +148,19 @@ def corridor_along_path(mesh: Mesh, aircraft_id: str, points_m: np.ndarray,
         arc_s_m = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points_m, axis=0),
                                                                   axis=1))])
     chain, entry = [t], [float(arc_s_m[0])]
-    coords = mesh.coords.tolist()
-    _, _, nbrs = mesh.lists
+    coords, nbrs = mesh.lists
+    frames = mesh.frames
     pts, arc = points_m.tolist(), arc_s_m.tolist()
     for i, (p, q) in enumerate(zip(pts[:-1], pts[1:], strict=True)):
         for _ in range(len(coords)):
-            lq = barycentric(coords[t], q)
-            if min(lq) >= -1e-9:
+            # barycentric(coords[t], q) written out: most points stay in the triangle
+            ax, ay, ubx, uby, ucx, ucy, det = frames[t]
+            qx, qy = q[0] - ax, q[1] - ay
+            l1 = (qx * ucy - ucx * qy) / det
+            l2 = (ubx * qy - qx * uby) / det
+            if l1 >= -1e-9 and l2 >= -1e-9 and 1.0 - l1 - l2 >= -1e-9:
                 break
+            lq = (1.0 - l1 - l2, l1, l2)
             lp = barycentric(coords[t], p)
             exits = [(lp[k] / (lp[k] - lq[k]), k) for k in range(3)
                      if lq[k] < -1e-12 and lp[k] >= -1e-12 and nbrs[t][k] >= 0]

@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import shapely
 from shapely.geometry import LineString
 
-from planner.path import Segment, polyline, sample_segments
+from planner.funnel import FunnelWalk
+from planner.mesh import barycentric
+from planner.path import Segment, polyline, poses_along, sample_segments
 
 #: spacing of seed samples [m]; the plan file promises ≤ 1 m.
 SAMPLE_SPACING_M = 0.5
@@ -58,21 +61,15 @@ class Seed:
     def poses_at(self, s) -> np.ndarray:
         """(N, 3) poses at arc lengths s [m] along the seed."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length_m)
-        idx, local = self._locate(s)
-        out = np.empty((len(s), 3))
-        for i in np.unique(idx):
-            m = idx == i
-            out[m] = self.segments[i].poses(local[m])
-        return out
+        return poses_along(self.segments, *self._locate(s))
 
     def curvature_at(self, s) -> np.ndarray:
-        """(N,) signed curvature [1/m] at arc lengths s [m]."""
+        """(N,) signed curvature [1/m] at arc lengths s [m] along the seed."""
         idx, _ = self._locate(np.clip(np.asarray(s, dtype=float), 0.0, self.length_m))
-        return np.array([self.segments[i].curvature_1_m for i in idx])
+        return np.array([seg.curvature_1_m for seg in self.segments])[idx]
 
 
-@dataclass(frozen=True)
-class _Circle:
+class _Circle(NamedTuple):
     cx: float
     cy: float
     direction: int  # +1 ccw, −1 cw
@@ -107,28 +104,49 @@ def _turn(direction: int, h_in: float, h_out: float) -> float:
     return 0.0 if delta > 2 * math.pi - 1e-9 else delta
 
 
-def _chain(start_pose, circles: list[_Circle], final_line: tuple, radius: float,
-           max_apex_turn: float) -> list[Segment] | int | None:
-    """Arcs on each circle joined by tangents, ending with the final straight (pose, L).
+def _turns(start_heading: float, circles: list[_Circle], final_heading: float,
+           final_len: float, radius: float, tangents: dict, *,
+           max_apex_turn: float) -> tuple[float, list[tuple]] | int | None:
+    """Plan of a chain of arcs on each circle joined by tangents, then the final straight of
+    final_len [m]: its length [m] and per circle (turn [rad], outgoing heading [rad], tangent
+    length [m]) — no positions yet, so that chains longer than the best seed cost little.
 
-    Returns the segments; or the index of an apex circle that would need a loop (its corner
-    is not touched by the path: drop it and retry); or None when no tangent exists.
+    Returns the plan; or the index of an apex circle that would need a loop (its corner is
+    not touched by the path: drop it and retry); or None when no tangent exists. `tangents`
+    memoises _tangent per circle pair: the apex circles are shared by the four start/final
+    circle choices and by most approach lengths.
     """
-    (qx, qy, _), final_len = final_line
-    segs: list[Segment] = []
-    x, y, h = (float(v) for v in start_pose)
+    steps = []
+    h, length = start_heading, 0.0
     last = len(circles) - 1
     for i, c in enumerate(circles):
         if i < last:
-            tan = _tangent(c, circles[i + 1], radius)
-            if tan is None:
+            pair = (c, circles[i + 1])
+            if pair not in tangents:
+                tangents[pair] = _tangent(c, circles[i + 1], radius)
+            if tangents[pair] is None:
                 return None
-            h_out, line_len = tan
+            h_out, line_len = tangents[pair]
         else:
-            h_out, line_len = final_line[0][2], 0.0
+            h_out, line_len = final_heading, 0.0
         turn = _turn(c.direction, h, h_out)
         if 0 < i < last and turn > max_apex_turn:
             return i
+        steps.append((turn, h_out, line_len))
+        length += turn * radius  # summed segment by segment, in flight order
+        length += line_len
+        h += c.direction * turn
+    return length + final_len, steps
+
+
+def _chain(start_pose, circles: list[_Circle], steps: list[tuple], final_line: tuple,
+           radius: float) -> list[Segment] | None:
+    """The segments of a chain planned by _turns, ending with the final straight (pose, L);
+    None when the chain misses the final pose."""
+    (qx, qy, _), final_len = final_line
+    segs: list[Segment] = []
+    x, y, h = (float(v) for v in start_pose)
+    for c, (turn, h_out, line_len) in zip(circles, steps, strict=True):
         if turn > 0:
             segs.append(Segment((x, y), h, turn * radius, c.direction / radius))
         h += c.direction * turn
@@ -177,21 +195,22 @@ def build_seed(aircraft_id: str, start_pose, final_pose, corridor, free_space, k
     seed found. The final straight is at least min_approach_m long (default one turn radius):
     the aircraft settles on the arrival heading before it crosses the target edge.
     """
-    from planner.funnel import string_pull
-
     xf, yf, hf = (float(v) for v in final_pose)
     ux, uy = math.cos(hf), math.sin(hf)
     step = approach_step_m or radius_m / 2
     first = radius_m if min_approach_m is None else min_approach_m
-    coords = corridor.coords_m
+    coords = corridor.coords_m.tolist()
+    walk = FunnelWalk(corridor, start_pose[:2])
+    h0 = float(start_pose[2])
+    tangents: dict = {}
     best = None
     for n in range(0, 256):
         L = first + n * step
-        q = np.array([xf - L * ux, yf - L * uy])
+        q = (xf - L * ux, yf - L * uy)
         k = _last_triangle_holding(coords, q)
         if k < 0:
             break
-        funnel = string_pull(_truncate(corridor, k), start_pose[:2], q)
+        funnel = walk.to(q, k)
         if best is not None and L + funnel.length_m >= best[0]:
             break
         apexes = _apex_circles(funnel.points_m, funnel.sides, radius_m, margin_m)
@@ -200,17 +219,19 @@ def build_seed(aircraft_id: str, start_pose, final_pose, corridor, free_space, k
             for df in (1, -1):
                 circles = [_circle_at_pose(*start_pose, ds, radius_m), *apexes,
                            _circle_at_pose(q[0], q[1], hf, df, radius_m)]
-                segs = _chain(start_pose, circles, ((q[0], q[1], hf), L), radius_m,
-                              max_apex_turn=math.pi)
-                while isinstance(segs, int):
-                    del circles[segs]
-                    segs = _chain(start_pose, circles, ((q[0], q[1], hf), L), radius_m,
+                plan = _turns(h0, circles, hf, L, radius_m, tangents, max_apex_turn=math.pi)
+                while isinstance(plan, int):
+                    del circles[plan]
+                    plan = _turns(h0, circles, hf, L, radius_m, tangents,
                                   max_apex_turn=math.pi)
-                if segs:
-                    options.append((sum(g.length_m for g in segs), ds, df, segs))
-        for length, _, _, segs in sorted(options, key=lambda o: o[:3]):
+                if plan is not None:
+                    options.append((plan[0], ds, df, circles, plan[1]))
+        for length, _, _, circles, steps in sorted(options, key=lambda o: o[:3]):
             if best is not None and length >= best[0]:
                 break
+            segs = _chain(start_pose, circles, steps, ((q[0], q[1], hf), L), radius_m)
+            if not segs:
+                continue
             pts, _ = polyline(segs, SAMPLE_SPACING_M)
             pts[-1] = xf, yf  # the arrival point lies on the free-space boundary exactly
             line = LineString(pts)
@@ -225,20 +246,10 @@ def build_seed(aircraft_id: str, start_pose, final_pose, corridor, free_space, k
                 clearance, funnel.points_m[1:-1].copy())
 
 
-def _last_triangle_holding(coords: np.ndarray, q: np.ndarray) -> int:
-    """Largest corridor index whose triangle (K, 3, 2) holds point q; −1 if none."""
-    a, b, c = coords[:, 0], coords[:, 1], coords[:, 2]
-    det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
-    l1 = ((q[0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (q[1] - a[:, 1])) / det
-    l2 = ((b[:, 0] - a[:, 0]) * (q[1] - a[:, 1]) - (q[0] - a[:, 0]) * (b[:, 1] - a[:, 1])) / det
-    inside = np.flatnonzero((l1 >= -1e-9) & (l2 >= -1e-9) & (1 - l1 - l2 >= -1e-9))
-    return int(inside[-1]) if len(inside) else -1
-
-
-def _truncate(corridor, k: int):
-    """The corridor's first k+1 triangles."""
-    from dataclasses import replace
-
-    return replace(corridor, triangles=corridor.triangles[:k + 1],
-                   coords_m=corridor.coords_m[:k + 1], portals_m=corridor.portals_m[:k],
-                   opposite=corridor.opposite[:k])
+def _last_triangle_holding(coords: list, q: tuple[float, float]) -> int:
+    """Largest corridor index whose triangle (coords: (K, 3, 2) lists [m]) holds point q [m];
+    −1 if none."""
+    for k in range(len(coords) - 1, -1, -1):
+        if min(barycentric(coords[k], q)) >= -1e-9:
+            return k
+    return -1

@@ -9,8 +9,10 @@ on one of its edges.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import islice
 
 import numpy as np
 import shapely
@@ -34,6 +36,7 @@ class Mesh:
     neighbors: np.ndarray
     free_space: Polygon | MultiPolygon
     _tree: STRtree = field(repr=False)
+    _crossable: dict = field(default_factory=dict, init=False, repr=False)
 
     @cached_property
     def free_tolerant(self) -> PreparedGeometry:
@@ -41,21 +44,39 @@ class Mesh:
         return prep(self.free_space.buffer(1e-6, quad_segs=1))
 
     @cached_property
-    def lists(self) -> tuple[list, list, list]:
-        """(vertices, triangles, neighbors) as Python lists, for scalar inner loops."""
-        return self.vertices.tolist(), self.triangles.tolist(), self.neighbors.tolist()
+    def lists(self) -> tuple[list, list]:
+        """(coords (T, 3, 2) [m], neighbors (T, 3)) as Python lists, for scalar inner loops."""
+        return self.coords.tolist(), self.neighbors.tolist()
 
     @cached_property
-    def portals(self) -> list[list[tuple]]:
-        """Per triangle, per edge k (opposite vertex k): (neighbour, ax, ay, dx, dy, width) —
-        the edge from a to a + d [m] as Python floats, for the A* inner loop."""
-        v = self.vertices[self.triangles]            # (T, 3, 2)
-        a = v[:, [1, 2, 0]]                          # edge k runs from vertex k+1 ...
-        d = v[:, [2, 0, 1]] - a                      # ... to vertex k+2
-        width = np.hypot(d[..., 0], d[..., 1])
-        table = np.stack([self.neighbors, a[..., 0], a[..., 1], d[..., 0], d[..., 1], width],
-                         axis=-1).tolist()
-        return [[(int(e[0]), *e[1:]) for e in row] for row in table]
+    def frames(self) -> list[tuple]:
+        """Per triangle (ax, ay, bx − ax, by − ay, cx − ax, cy − ay, det) [m, m²]: vertex a,
+        edges to b and c, and the determinant barycentric divides by, for scalar loops."""
+        v = self.coords
+        e = v[:, 1:] - v[:, :1]                      # (T, 2, 2) edges a→b, a→c
+        det = e[:, 0, 0] * e[:, 1, 1] - e[:, 1, 0] * e[:, 0, 1]
+        return list(zip(*v[:, 0].T.tolist(), *e.reshape(-1, 4).T.tolist(), det.tolist(),
+                        strict=True))
+
+    def crossable(self, min_width_m: float) -> list[tuple[tuple, ...]]:
+        """Per triangle, the edges A* may cross: (neighbour, ax, ay, dx, dy, width, lo, hi) per
+        interior edge k (opposite vertex k) at least min_width_m wide — the edge from a to
+        a + d [m] as Python floats; a portal point a + u·d keeps lo ≤ u ≤ hi = 1 − lo,
+        lo = min(0.1, 0.25 m / width) (never on a shared vertex). Cached per width."""
+        if min_width_m not in self._crossable:
+            v = self.coords                              # (T, 3, 2)
+            a = v[:, [1, 2, 0]]                          # edge k runs from vertex k+1 ...
+            d = v[:, [2, 0, 1]] - a                      # ... to vertex k+2
+            width = np.hypot(d[..., 0], d[..., 1])
+            keep = (self.neighbors >= 0) & (width >= min_width_m)
+            w = width[keep]
+            lo = np.minimum(0.1, 0.25 / w)
+            rows = zip(self.neighbors[keep].tolist(), a[keep, 0].tolist(), a[keep, 1].tolist(),
+                       d[keep, 0].tolist(), d[keep, 1].tolist(), w.tolist(), lo.tolist(),
+                       (1.0 - lo).tolist(), strict=True)
+            self._crossable[min_width_m] = [tuple(islice(rows, n))
+                                            for n in keep.sum(axis=1).tolist()]
+        return self._crossable[min_width_m]
 
     @cached_property
     def coords(self) -> np.ndarray:
@@ -67,19 +88,20 @@ class Mesh:
 
         A point on an edge or vertex belongs to the triangle its heading points into.
         """
-        p = np.asarray(point, dtype=float)
+        x, y = float(point[0]), float(point[1])
         if heading_rad is not None:
-            probe = p + 1e-6 * np.array([np.cos(heading_rad), np.sin(heading_rad)])
-            hit = self._locate_strict(probe)
+            hit = self._locate_strict(x + 1e-6 * math.cos(heading_rad),
+                                      y + 1e-6 * math.sin(heading_rad))
             if hit >= 0:
                 return hit
-        return self._locate_strict(p)
+        return self._locate_strict(x, y)
 
-    def _locate_strict(self, p: np.ndarray) -> int:
-        cand = self._tree.query(Point(p), predicate="intersects")
-        best, best_score = -1, -np.inf
-        for t in sorted(int(c) for c in cand):
-            score = min(barycentric(self.coords[t], p))
+    def _locate_strict(self, x: float, y: float) -> int:
+        coords, _ = self.lists
+        best, best_score = -1, -math.inf
+        cand = self._tree.query(shapely.points((x, y)), predicate="intersects")
+        for t in sorted(cand.tolist()):
+            score = min(barycentric(coords[t], (x, y)))
             if score > best_score:
                 best, best_score = t, score
         return best if best_score >= -1e-9 else -1

@@ -26,17 +26,8 @@ class Segment:
 
     def poses(self, s: np.ndarray) -> np.ndarray:
         """(N, 3) poses [x, y, heading] at arc lengths s ∈ [0, length] [m]."""
-        x0, y0 = self.start_m
-        h0, k = self.start_heading_rad, self.curvature_1_m
-        s = np.asarray(s, dtype=float)
-        h = h0 + k * s
-        if k == 0:
-            x = x0 + s * math.cos(h0)
-            y = y0 + s * math.sin(h0)
-        else:
-            x = x0 + (np.sin(h) - math.sin(h0)) / k
-            y = y0 - (np.cos(h) - math.cos(h0)) / k
-        return np.column_stack([x, y, h])
+        s = np.asarray(s, dtype=float).reshape(-1)
+        return poses_along((self,), np.zeros(len(s), dtype=np.int64), s)
 
     @property
     def end_pose(self) -> tuple[float, float, float]:
@@ -44,36 +35,55 @@ class Segment:
         return float(x), float(y), float(h)
 
 
+def poses_along(segments, idx: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(N, 3) poses [x, y, heading] at arc length s[j] [m] into segment segments[idx[j]], in
+    one vectorised pass over any number of segments."""
+    table = np.array([(*g.start_m, g.start_heading_rad, g.curvature_1_m,
+                       math.sin(g.start_heading_rad), math.cos(g.start_heading_rad))
+                      for g in segments])[idx]
+    x0, y0, h0, k, sin0, cos0 = table.T
+    h = h0 + k * s
+    arc = k != 0
+    k_arc = np.where(arc, k, 1.0)  # lines take the other branch
+    x = np.where(arc, x0 + (np.sin(h) - sin0) / k_arc, x0 + s * cos0)
+    y = np.where(arc, y0 - (np.cos(h) - cos0) / k_arc, y0 + s * sin0)
+    return np.column_stack([x, y, h])
+
+
+def _spaced(segments, counts: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Segment index, local arc length [m] and path arc length [m] of counts[i] equal steps
+    (np.linspace(0, length, n + 1)[1:], last point the segment end exactly) along each."""
+    n = np.array(counts)
+    lengths = np.array([g.length_m for g in segments])
+    starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+    idx = np.repeat(np.arange(len(segments)), n)
+    ends = np.cumsum(n) - 1
+    step = np.arange(1, len(idx) + 1) - np.repeat(ends + 1 - n, n)
+    local = step * (lengths / n)[idx]
+    local[ends] = lengths
+    return idx, local, starts[idx] + local
+
+
 def sample_segments(segments, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Dense poses (N, 3) [x, y, heading] no more than spacing_m apart, and their arc length s
     (N,) [m]; segment joints are included once."""
-    poses, arc = [], []
-    s0 = 0.0
-    for i, seg in enumerate(segments):
-        n = max(1, math.ceil(seg.length_m / spacing_m))
-        s = np.linspace(0.0, seg.length_m, n + 1)
-        if i:
-            s = s[1:]
-        poses.append(seg.poses(s))
-        arc.append(s0 + s)
-        s0 += seg.length_m
-    if not poses:
+    if not segments:
         return np.zeros((0, 3)), np.zeros(0)
-    return np.vstack(poses), np.concatenate(arc)
+    counts = [max(1, math.ceil(g.length_m / spacing_m)) for g in segments]
+    idx, local, arc = _spaced(segments, counts)
+    idx, local, arc = np.r_[0, idx], np.r_[0.0, local], np.r_[0.0, arc]
+    return poses_along(segments, idx, local), arc
 
 
 def polyline(segments, arc_spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
     """(N, 2) vertices [m] of a path — lines as their two ends, arcs sampled every
     arc_spacing_m (chords inside an arc by at most spacing²/8R) — and their arc length (N,)."""
-    pts = [np.array(segments[0].start_m, dtype=float)[None, :]]
-    arc, s0 = [np.zeros(1)], 0.0
-    for seg in segments:
-        n = 1 if seg.kind == "line" else max(1, math.ceil(seg.length_m / arc_spacing_m))
-        s = np.linspace(0.0, seg.length_m, n + 1)[1:]
-        pts.append(seg.poses(s)[:, :2])
-        arc.append(s0 + s)
-        s0 += seg.length_m
-    return np.vstack(pts), np.concatenate(arc)
+    counts = [1 if g.kind == "line" else max(1, math.ceil(g.length_m / arc_spacing_m))
+              for g in segments]
+    idx, local, arc = _spaced(segments, counts)
+    pts = poses_along(segments, idx, local)[:, :2]
+    return np.vstack([np.array(segments[0].start_m, dtype=float)[None, :], pts]), \
+        np.r_[0.0, arc]
 
 
 def circle_segment(start_pose, radius_m: float, direction: str, turns: float) -> Segment:

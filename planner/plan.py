@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,18 +66,13 @@ class _Stopwatch:
     def __init__(self):
         self.totals: dict[str, float] = {}
 
+    @contextmanager
     def __call__(self, stage: str):
-        watch = self
-
-        class _Lap:
-            def __enter__(self):
-                self.t0 = time.perf_counter()
-
-            def __exit__(self, *exc):
-                watch.totals[stage] = watch.totals.get(stage, 0.0) + \
-                    time.perf_counter() - self.t0
-
-        return _Lap()
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.totals[stage] = self.totals.get(stage, 0.0) + time.perf_counter() - t0
 
 
 def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:

@@ -67,3 +67,25 @@ def test_straight_corridor_has_no_corners():
     funnel = string_pull(corridor, a.start_m, a.arrival_point_m)
     assert len(funnel.points_m) == 2
     np.testing.assert_allclose(funnel.length_m, math.dist(a.start_m, a.arrival_point_m))
+
+
+def test_prefix_walk_equals_pulling_through_the_truncated_corridor(paper_plan):
+    """FunnelWalk.to(q, k) reuses one walk; it must match string pulling from scratch through
+    the corridor's first k + 1 triangles, point for point."""
+    from planner.corridor import corridor_from_triangles
+    from planner.funnel import FunnelWalk
+
+    for ap in paper_plan.aircraft:
+        corridor, start = ap.corridor, ap.aircraft.start_m
+        walk = FunnelWalk(corridor, start)
+        for k in range(len(corridor.triangles)):
+            q = corridor.coords_m[k].mean(axis=0)
+            got = walk.to(q, k)
+            truncated = corridor_from_triangles(paper_plan.mesh, ap.aircraft.id,
+                                                corridor.triangles[:k + 1])
+            want = string_pull(truncated, start, q)
+            np.testing.assert_array_equal(got.points_m, want.points_m)
+            np.testing.assert_array_equal(got.sides, want.sides)
+        np.testing.assert_array_equal(walk.to(ap.aircraft.arrival_point_m).points_m,
+                                      string_pull(corridor, start,
+                                                  ap.aircraft.arrival_point_m).points_m)

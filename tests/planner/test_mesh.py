@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 import shapely
 
 from planner.mesh import barycentric, triangulate
@@ -60,3 +61,31 @@ def test_only_the_component_holding_the_starts_is_meshed():
     mesh = triangulate(sc)
     assert not mesh.free_space.contains(shapely.Point(175, 175))
     assert mesh.locate((175, 175)) == -1
+
+
+def test_crossable_edges_are_the_wide_interior_portals(paper_plan):
+    mesh = paper_plan.mesh
+    min_width = 3.0
+    table = mesh.crossable(min_width)
+    assert mesh.crossable(min_width) is table  # cached per width
+    count = 0
+    for t, row in enumerate(mesh.neighbors.tolist()):
+        edges = {n: k for k, n in enumerate(row) if n >= 0}
+        for n, ax, ay, dx, dy, width, lo, hi in table[t]:
+            k = edges[n]  # the edge opposite vertex k, from vertex k + 1 to vertex k + 2
+            assert (ax, ay) == tuple(mesh.coords[t][(k + 1) % 3])
+            np.testing.assert_allclose((ax + dx, ay + dy), mesh.coords[t][(k + 2) % 3])
+            assert width == math.hypot(dx, dy) >= min_width
+            assert lo == min(0.1, 0.25 / width) and hi == 1.0 - lo
+        count += len(table[t])
+    v = mesh.coords
+    widths = np.hypot(*(v[:, [2, 0, 1]] - v[:, [1, 2, 0]]).transpose(2, 0, 1))
+    assert count == int(((mesh.neighbors >= 0) & (widths >= min_width)).sum())
+
+
+def test_frames_hold_each_triangle_vertex_edges_and_determinant(paper_plan):
+    mesh = paper_plan.mesh
+    for tri, (ax, ay, bx, by, cx, cy, det) in zip(mesh.coords, mesh.frames, strict=True):
+        np.testing.assert_allclose([[ax, ay], [ax + bx, ay + by], [ax + cx, ay + cy]], tri,
+                                   atol=1e-9)
+        assert det == pytest.approx(2 * shapely.Polygon(tri).area)
