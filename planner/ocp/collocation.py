@@ -201,7 +201,7 @@ def solve_transit(problem: TransitProblem, *, transit_time_s: float | None = Non
 
 def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
                 time_limit_s: float | None = None) -> Collocation:
-    """Solve OCP 1: fixed time, back to the start state, on the circle; min ∫ a² dt plus the
+    """Solve OCP 1: fixed time, back to the start pose, on the circle; min ∫ a² dt plus the
     cruise-speed term of the fixed-time transit (`CRUISE_WEIGHT`, about the orbit's mean speed).
 
     The path constraint (x − xc)² + (y − yc)² = r² holds by construction: the position is the
@@ -218,7 +218,9 @@ def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
     ubx = np.concatenate([np.full(m, np.inf), np.full(m, v_hi), np.full(n, a_hi)])
     lbx[0] = ubx[0] = 0.0
     lbx[m - 1] = ubx[m - 1] = 2 * math.pi * problem.count
-    lbx[m] = ubx[m] = lbx[2 * m - 1] = ubx[2 * m - 1] = s.speed_m_s
+    lbx[m] = ubx[m] = s.speed_m_s
+    lbx[2 * m - 1] = ubx[2 * m - 1] = (s.speed_m_s if problem.exit_speed_m_s is None
+                                       else problem.exit_speed_m_s)
     v_avg = 2 * math.pi * r * problem.count / problem.time_s
     z0 = np.concatenate([np.linspace(0.0, 2 * math.pi * problem.count, m), np.full(m, v_avg),
                          np.zeros(n)])

@@ -35,6 +35,8 @@ from planner.trajectory import Trajectory
 
 #: output sampling of the optimal trajectories [Hz]
 RATE_HZ = 10.0
+#: an orbit's exit speed may differ this much from the one its transit was solved with [m/s]
+EXIT_SPEED_TOL_M_S = 0.3
 #: planned arrivals must agree to this [s]
 ARRIVAL_TOL_S = 1e-3
 
@@ -79,7 +81,8 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
             transits[i] = quickest
         if slot.orbit.count:
             ac = next(ap.aircraft for ap in heuristic.aircraft if ap.aircraft.id == i)
-            orbits[i], slot = _orbit(ac, slot, sc.limits, keepouts, time_limit_s, deadline)
+            orbits[i], slot = _orbit(ac, slot, problem.start.speed_m_s, sc.limits, keepouts,
+                                     time_limit_s, deadline)
             slots[i] = slot
     legs = [*transits.values(), *orbits.values()]
     failures += [leg.message() for leg in legs if not leg.ok]
@@ -122,7 +125,11 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     """
     sc = heuristic.scenario
     by_id = {ap.aircraft.id: ap for ap in heuristic.aircraft}
-    problems, fastest, turning, tried = {}, {}, {}, set()
+    problems, fastest, turning, tried = {}, {}, {}, {}
+    margin = heuristic.schedule.margin
+
+    def exit_of(i, orbit):
+        return exit_speed(by_id[i].aircraft, orbit, margin, sc.limits)
 
     def solve_straight(i):
         problems[i] = transit_problem(by_id[i].aircraft, by_id[i].corridor, by_id[i].seed,
@@ -132,12 +139,13 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     def solve_turning(i, orbit):
         ap = by_id[i]
         sign = 1.0 if orbit.direction == "ccw" else -1.0
+        v = exit_of(i, orbit)
         problem = transit_problem(ap.aircraft, ap.corridor, ap.seed, sc.limits,
-                                  mesh=heuristic.mesh, start_heading_rate_rad_s=sign
-                                  * ap.aircraft.start_speed_m_s / orbit.radius_m)
+                                  mesh=heuristic.mesh, start_heading_rate_rad_s=sign * v
+                                  / orbit.radius_m, start_speed_m_s=v)
         same = i in problems and np.array_equal(problem.triangles_m, problems[i].triangles_m)
         leg = transit_leg(problem, warm=fastest[i].solution if same else None, **opts)
-        tried.add(i)
+        tried[i] = v
         if leg.ok:
             turning[i] = (problem, leg)
         elif i not in fastest:
@@ -145,10 +153,13 @@ def _min_time_legs(heuristic: Plan, opts: dict):
 
     wanted = {s.aircraft_id: s.orbit for s in heuristic.schedule.slots
               if s.orbit.count and s.orbit.direction != "none"}
+    def stale(i):  # not tried yet, or with an exit speed the schedule no longer gives
+        return i not in tried or abs(tried[i] - exit_of(i, wanted[i])) > EXIT_SPEED_TOL_M_S
+
     for _ in range(3):
         for ap in heuristic.aircraft:
             i = ap.aircraft.id
-            if i in wanted and i not in tried:
+            if i in wanted and stale(i):
                 solve_turning(i, wanted[i])
             elif i not in wanted and i not in fastest:
                 solve_straight(i)
@@ -157,9 +168,10 @@ def _min_time_legs(heuristic: Plan, opts: dict):
             return problems, fastest, turning, None, failures
         schedule = _schedule(heuristic, fastest, turning, set(wanted))
         now = {s.aircraft_id: s.orbit for s in schedule.slots if s.orbit.count}
-        if set(now) == set(wanted):
-            break
+        same = set(now) == set(wanted)
         wanted = now
+        if same and not any(stale(i) for i in now):
+            break
     return problems, fastest, turning, schedule, []
 
 
@@ -189,14 +201,30 @@ def table(plan: Plan) -> str:
     return "\n".join(rows)
 
 
-def _orbit(aircraft, slot: Slot, limits, keepouts, time_limit_s, deadline) -> tuple[Leg, Slot]:
-    """OCP 1 for the slot's orbit. The schedule's count ignores the deceleration from and back
-    to the start speed, so k slow circles can be unflyable (k·2πr too short to burn the time at
-    v_min after slowing down); then one more, faster circle, while (k+1)·ct(v_max) fits."""
+def exit_speed(aircraft, orbit, margin: float, limits) -> float:
+    """Speed [m/s] an aircraft leaves its orbit at. Without a timing margin the paper's: the
+    start speed (the orbit returns to the start state). With one (a plan meant to be flown in
+    wind), the orbit's mean speed, at least the middle of the speed range (a slow orbit may
+    get another, faster circle from the optimal stage) and at most the start speed: the start
+    speed v_max on the minimum-radius circle leaves no turn rate in hand, and unwinding that
+    full-rate turn under the γ limit (θ̇max/γmax = 4.5 s with the paper's limits) swings the
+    aircraft wide of its street before it can follow it."""
+    v0 = aircraft.start_speed_m_s
+    if margin <= 0:
+        return v0
+    return min(max(orbit.speed_m_s, 0.5 * (limits.v_min_m_s + limits.v_max_m_s)), v0)
+
+
+def _orbit(aircraft, slot: Slot, exit_speed_m_s: float, limits, keepouts, time_limit_s,
+           deadline) -> tuple[Leg, Slot]:
+    """OCP 1 for the slot's orbit, left at `exit_speed_m_s` [m/s]. The schedule's count
+    ignores the deceleration from the start speed (and back to the exit speed), so k slow
+    circles can be unflyable (k·2πr too short to burn the time at v_min after slowing down);
+    then one more, faster circle, while (k+1)·ct(v_max) fits."""
     orbit = slot.orbit
     while True:
-        leg = orbit_leg(orbit_problem(aircraft, orbit, limits), keepouts=keepouts,
-                        time_limit_s=time_limit_s, deadline=deadline)
+        leg = orbit_leg(orbit_problem(aircraft, orbit, limits, exit_speed_m_s=exit_speed_m_s),
+                        keepouts=keepouts, time_limit_s=time_limit_s, deadline=deadline)
         more = dataclasses.replace(orbit, count=orbit.count + 1,
                                    speed_m_s=(orbit.count + 1) * 2 * math.pi * orbit.radius_m
                                    / orbit.time_s)

@@ -91,7 +91,8 @@ class TransitProblem:
 @dataclass(frozen=True)
 class OrbitProblem:
     """OCP 1: `count` circles of `radius_m` about `center_m` in `time_s`, from and back to
-    `start` (θ̇ = ±v/r on the circle), minimising ∫ a² dt. sign: +1 ccw, −1 cw."""
+    `start`'s pose (θ̇ = ±v/r on the circle), minimising ∫ a² dt; it leaves at `exit_speed_m_s`
+    (None: the start speed). sign: +1 ccw, −1 cw."""
 
     aircraft_id: str
     center_m: tuple[float, float]
@@ -101,6 +102,7 @@ class OrbitProblem:
     time_s: float
     start: State
     limits: Limits
+    exit_speed_m_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -158,15 +160,17 @@ def heights_m(tri_m: np.ndarray) -> np.ndarray:
 
 def transit_problem(aircraft: Aircraft, corridor: Corridor, seed: Seed, limits: Limits, *,
                     mesh: Mesh | None = None, wall_margin_m: float = WALL_MARGIN_M,
-                    start_heading_rate_rad_s: float = 0.0) -> TransitProblem:
+                    start_heading_rate_rad_s: float = 0.0,
+                    start_speed_m_s: float | None = None) -> TransitProblem:
     """The transit OCP of one aircraft. With `mesh`, the seed is first tracked under the real
     limits (planner.ocp.flyable): when that flyable path stays in free space, its triangles
     become the phases and it is the guess; otherwise the heuristic corridor with the seed at
-    v_max. start_heading_rate_rad_s: θ̇ at the start (±v/r when the aircraft leaves an orbit,
-    so that θ̇ is continuous at the hand-over). Raises ValueError when the corridor does not
+    v_max. start_heading_rate_rad_s, start_speed_m_s: θ̇ and v at the start (±v/r and the
+    orbit's exit speed when the aircraft leaves an orbit, so that both are continuous at the
+    hand-over; speed None: the aircraft's start speed). Raises ValueError when the corridor does not
     end on the aircraft's edge."""
     start = State(*aircraft.start_m, aircraft.start_heading_rad, start_heading_rate_rad_s,
-                  aircraft.start_speed_m_s)
+                  aircraft.start_speed_m_s if start_speed_m_s is None else start_speed_m_s)
     path = _seed_path(seed, aircraft, limits)
     if mesh is not None:
         tracked = track(seed, start, limits, mesh, corridor)
@@ -259,11 +263,11 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
         x += v * math.cos(th) * dt_s
         y += v * math.sin(th) * dt_s
         rows.append((step * dt_s, x, y, th, om, v))
-        tri = _walk(mesh, tri, (x, y))
-        if tri < 0:
+        crossed = _walk(mesh, tri, (x, y))
+        if crossed is None:
             return None
-        if tri != chain[-1]:
-            chain.append(tri)
+        chain += crossed
+        tri = chain[-1]
         settled = abs(cross) < 0.3 and abs(err) < 0.05 and abs(om - v * kappa[i]) < 0.02
         if settled and step * dt_s > 1.0 and tri in position:
             rest = s >= s[i]
@@ -278,8 +282,10 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
     return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), chain
 
 
-def _walk(mesh: Mesh, tri: int, p) -> int:
-    """Triangle holding p reached by walking from `tri` across edges (−1: left the mesh)."""
+def _walk(mesh: Mesh, tri: int, p) -> list[int] | None:
+    """The triangles crossed walking from `tri` across edges to the one holding p, in order
+    (each adjacent to the one before; empty when p is in `tri`; None: left the mesh)."""
+    crossed: list[int] = []
     for _ in range(len(mesh.triangles)):
         a, b, c = mesh.coords[tri]
         det = (a[0] - c[0]) * (b[1] - c[1]) - (b[0] - c[0]) * (a[1] - c[1])
@@ -288,15 +294,18 @@ def _walk(mesh: Mesh, tri: int, p) -> int:
         lam = (l0, l1, 1.0 - l0 - l1)
         k = int(np.argmin(lam))
         if lam[k] >= -1e-12:
-            return tri
+            return crossed
         tri = int(mesh.neighbors[tri, k])
         if tri < 0:
-            return -1
-    return -1
+            return None
+        crossed.append(tri)
+    return None
 
 
-def orbit_problem(aircraft: Aircraft, orbit: Orbit, limits: Limits) -> OrbitProblem:
-    """The orbit OCP for a scheduled orbit (count ≥ 1) starting at the aircraft's start pose."""
+def orbit_problem(aircraft: Aircraft, orbit: Orbit, limits: Limits, *,
+                  exit_speed_m_s: float | None = None) -> OrbitProblem:
+    """The orbit OCP for a scheduled orbit (count ≥ 1) starting at the aircraft's start pose,
+    left at `exit_speed_m_s` [m/s] (None: the start speed)."""
     if orbit.count < 1 or orbit.direction not in ("ccw", "cw"):
         raise ValueError(f"{aircraft.id}: no orbit to optimise ({orbit.count} circles, "
                          f"direction {orbit.direction!r})")
@@ -304,7 +313,7 @@ def orbit_problem(aircraft: Aircraft, orbit: Orbit, limits: Limits) -> OrbitProb
     v0 = aircraft.start_speed_m_s
     start = State(*aircraft.start_m, aircraft.start_heading_rad, sign * v0 / orbit.radius_m, v0)
     return OrbitProblem(aircraft.id, tuple(orbit.center_m), orbit.radius_m, sign, orbit.count,
-                        orbit.time_s, start, limits)
+                        orbit.time_s, start, limits, exit_speed_m_s)
 
 
 def _arrival_vertex(tri: np.ndarray, edge_m) -> int:

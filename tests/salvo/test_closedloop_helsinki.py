@@ -1,10 +1,10 @@
-"""Closed loop on helsinki_block (4 aircraft through real streets), calm air, both modes.
-
-In wind it does not yet hold: see the project's notes (A1's slow transit cannot fly slower
-than v_min against a tailwind; tight bends at low speed need more turn rate than a crosswind
-leaves)."""
+"""Closed loop on helsinki_block (4 aircraft through real streets): calm air in both modes,
+wind with GPS noise in mission mode. (Stream mode in wind still cuts a building corner in
+some directions: see the project's notes.)"""
 
 from __future__ import annotations
+
+import math
 
 import pytest
 
@@ -12,7 +12,7 @@ from factories import HELSINKI
 from planner.plan import plan
 from planner.planjson import plan_to_dict
 from salvo.check_cli import DEFAULT_MARGIN
-from salvo.closedloop import RunConfig, fly
+from salvo.closedloop import Conditions, RunConfig, fly
 from salvo.scenario import load_scenario
 
 
@@ -30,3 +30,15 @@ def test_helsinki_calm_arrival(helsinki, mode):
     assert v.arrival_spread_s <= 0.1, v.reason
     assert all(a.arrived and a.position_error_m <= 1.5 and a.heading_error_deg <= 10.0
                and a.building_entries == 0 for a in v.aircraft)
+
+
+@pytest.mark.parametrize("wind_to_deg", [270.0, pytest.param(90.0, marks=pytest.mark.slow)])
+def test_helsinki_mission_mode_in_wind(helsinki, wind_to_deg):
+    """5 ft/s (1.52 m/s) of wind, GPS σ 1 m: every aircraft through its street on time."""
+    sc, doc = helsinki
+    cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(wind_to_deg), gps_noise_m=1.0,
+                      seed=3)
+    v = fly(sc, doc, conditions=cond, config=RunConfig(mode="mission")).verdict
+    assert v.passed, v.reason
+    assert v.arrival_spread_s <= 0.5
+    assert v.building_entries == 0
