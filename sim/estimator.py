@@ -69,6 +69,9 @@ class NavState(NamedTuple):
 
 _Q_DENSITY = np.diag([Q_POS, Q_POS, Q_HEADING, Q_WIND, Q_WIND])
 TWO_PI = 2.0 * math.pi
+#: The error state before each fix.
+_ZERO_5 = np.zeros(5)
+_ZERO_5.flags.writeable = False
 
 
 def _lu_inverse(a: np.ndarray) -> np.ndarray:
@@ -143,7 +146,7 @@ class NavEstimator:
         F = self._F
         F[0, 2], F[0, 3] = -va * s * T, T
         F[1, 2], F[1, 4] = va * c * T, T
-        kf.x = np.zeros(5)
+        kf.x = _ZERO_5  # predict and update replace kf.x, never write into it
         kf.predict(F=F, Q=_Q_DENSITY * T)
         H = self._H
         H[0, 2], H[1, 2] = L * va * s, -L * va * c

@@ -123,19 +123,20 @@ HALF_PI = math.pi / 2
 
 
 class _FastFrames:
-    """Unsigned MAVLink 2 frames of the hot telemetry messages without building a pymavlink
+    """Unsigned MAVLink 2 frames of the telemetry messages without building a pymavlink
     message object: the payload is packed with the pymavlink class's own `unpacker` (fields in
-    its wire order, trailing zeros trimmed), the header is packed in `MAVLink_header`'s
-    MAVLink 2 layout (no flags: unsigned) and the checksum comes from pymavlink's `x25crc` with
-    the class's CRC_EXTRA — byte for byte what `cls(*args).pack(mav)` returns (tests/sim checks
-    that)."""
+    its wire order, array fields spread, trailing zeros trimmed), the header is packed in
+    `MAVLink_header`'s MAVLink 2 layout (no flags: unsigned) and the checksum comes from
+    pymavlink's `x25crc` with the class's CRC_EXTRA — byte for byte what `cls(*args).pack(mav)`
+    returns (tests/sim checks that)."""
 
-    #: Stream messages encoded this way (no array fields).
+    #: Stream messages encoded this way.
     CLASSES = (M.MAVLink_heartbeat_message, M.MAVLink_sys_status_message,
                M.MAVLink_global_position_int_message, M.MAVLink_local_position_ned_message,
                M.MAVLink_attitude_message, M.MAVLink_vfr_hud_message,
-               M.MAVLink_gps_raw_int_message, M.MAVLink_extended_sys_state_message,
-               M.MAVLink_system_time_message, M.MAVLink_mission_current_message)
+               M.MAVLink_gps_raw_int_message, M.MAVLink_home_position_message,
+               M.MAVLink_extended_sys_state_message, M.MAVLink_system_time_message,
+               M.MAVLink_mission_current_message)
     _layouts: dict = {}
 
     def __init__(self, src_system: int, src_component: int):
@@ -143,8 +144,9 @@ class _FastFrames:
 
     @classmethod
     def layout(cls, msg_cls) -> tuple:
-        """(msg id, constructor order → wire order, payload struct packer, CRC_EXTRA byte,
-        extension defaults, parameter count) of a pymavlink message class."""
+        """(msg id, constructor order → wire order, array lengths in wire order (None without
+        arrays), payload struct packer, CRC_EXTRA byte, extension defaults, parameter count)
+        of a pymavlink message class."""
         lay = cls._layouts.get(msg_cls)
         if lay is None:
             params = list(inspect.signature(msg_cls.__init__).parameters.values())[1:]
@@ -152,32 +154,37 @@ class _FastFrames:
             wire = [0] * len(msg_cls.orders)
             for i, w in enumerate(msg_cls.orders):
                 wire[w] = i
-            lay = (msg_cls.id, operator.itemgetter(*wire), msg_cls.unpacker.pack,
-                   bytes([msg_cls.crc_extra]), defaults, len(params))
+            arrays = tuple(msg_cls.array_lengths[i] for i in wire)
+            lay = (msg_cls.id, operator.itemgetter(*wire), arrays if any(arrays) else None,
+                   msg_cls.unpacker.pack, bytes([msg_cls.crc_extra]), defaults, len(params))
             cls._layouts[msg_cls] = lay
         return lay
 
     def frame(self, msg_cls, args: tuple, seq: int) -> bytes:
         """The frame of msg_cls(*args) with sequence number seq."""
-        msgid, order, pack, extra, defaults, nparams = (self._layouts.get(msg_cls)
-                                                        or self.layout(msg_cls))
+        msgid, order, arrays, pack, extra, defaults, nparams = (self._layouts.get(msg_cls)
+                                                                or self.layout(msg_cls))
         if len(args) < nparams:
             args += defaults[len(defaults) - (nparams - len(args)):]
-        payload = pack(*order(args)).rstrip(b"\0") or b"\0"
+        values = order(args)
+        if arrays is not None:
+            values = [x for v, n in zip(values, arrays, strict=True)
+                      for x in (v[:n] if n else (v,))]
+        payload = pack(*values).rstrip(b"\0") or b"\0"
         src_system, src_component = self.src
         body = _HEADER_V2.pack(253, len(payload), 0, 0, seq, src_system, src_component,
                                msgid & 0xFFFF, msgid >> 16) + payload
-        return body + _U16.pack(_crc(body[1:] + extra))
+        return body + _U16.pack(_CRC16(body[1:] + extra, 0xFFFF))
 
 
-def _crc(data: bytes) -> int:
-    """MAVLink's X.25 checksum as pymavlink computes it (its fastcrc function when present)."""
-    if _MCRF4XX is not None:
-        return _MCRF4XX(data, 0xFFFF)
+def _x25crc(data: bytes, _start: int) -> int:
+    """pymavlink's pure-Python X.25 checksum of data (from 0xFFFF, as its fastcrc)."""
     return M.x25crc(data).crc
 
 
-_MCRF4XX = getattr(M, "mcrf4xx", None)
+#: MAVLink's X.25 checksum (data, 0xFFFF) as pymavlink computes it: its fastcrc function
+#: when present.
+_CRC16 = getattr(M, "mcrf4xx", None) or _x25crc
 _U16 = struct.Struct("<H")
 #: MAVLink 2 header as `MAVLink_header.pack` lays it out: magic, length, incompat and compat
 #: flags, seq, system, component, msg id (24 bits).
@@ -559,40 +566,40 @@ class VehicleLink:
                                               errors, 0, 0, 0, 0)
 
     def _snapshot(self):
-        """(nav, lat, lon, alt_rel, yaw, climb) of this tick, shared by the position streams."""
+        """(nav, lat, lon, alt_rel, yaw, climb, boot_ms, heading rate, airspeed) of this tick,
+        read once for all the position and attitude streams due at it."""
         if self._snap_t != self._t:
             v = self.vehicle
             nav = v.nav()
             lat, lon = self._projector.latlon(nav.x, nav.y)
-            yaw = _yaw(nav.heading)
-            self._snap = (nav, lat, lon, v.body.state[5], yaw, v.body.climb_rate)
+            body = v.body
+            _, _, _, rate, speed, alt = body.state
+            self._snap = (nav, lat, lon, alt, _yaw(nav.heading), body.climb_rate,
+                          self._boot_ms(), rate, speed)
             self._snap_t = self._t
         return self._snap
 
     def _global_position(self):
-        nav, lat, lon, alt, yaw, climb = self._snapshot()
+        nav, lat, lon, alt, yaw, climb, boot_ms, _, _ = self._snapshot()
         hdg = int(math.degrees(yaw) * 100) % 36000
         return M.MAVLink_global_position_int_message, (
-            self._boot_ms(), round(lat * 1e7), round(lon * 1e7),
-            round((self.origin.alt_m + alt) * 1000), round(alt * 1000),
-            _cm(nav.vy), _cm(nav.vx), _cm(-climb), hdg)
+            boot_ms, round(lat * 1e7), round(lon * 1e7), round((self.origin.alt_m + alt) * 1000),
+            round(alt * 1000), _cm(nav.vy), _cm(nav.vx), _cm(-climb), hdg)
 
     def _local_position(self):
-        nav, _, _, alt, _, climb = self._snapshot()
-        return M.MAVLink_local_position_ned_message, (self._boot_ms(), nav.y, nav.x, -alt,
-                                                      nav.vy, nav.vx, -climb)
+        nav, _, _, alt, _, climb, boot_ms, _, _ = self._snapshot()
+        return M.MAVLink_local_position_ned_message, (boot_ms, nav.y, nav.x, -alt, nav.vy,
+                                                      nav.vx, -climb)
 
     def _attitude(self):
-        _, _, _, _, yaw, climb = self._snapshot()
-        _, _, _, rate, v, _ = self.vehicle.body.state
+        _, _, _, _, yaw, climb, boot_ms, rate, v = self._snapshot()
         roll = -math.atan(v * rate / G)
         yaw = yaw - TWO_PI if yaw > math.pi else yaw
         pitch = math.atan2(climb, max(v, 0.1))
-        return M.MAVLink_attitude_message, (self._boot_ms(), roll, pitch, yaw, 0.0, 0.0, -rate)
+        return M.MAVLink_attitude_message, (boot_ms, roll, pitch, yaw, 0.0, 0.0, -rate)
 
     def _vfr_hud(self):
-        nav, _, _, alt, yaw, climb = self._snapshot()
-        v = self.vehicle.body.state[4]
+        nav, _, _, alt, yaw, climb, _, _, v = self._snapshot()
         hdg = int(round(math.degrees(yaw))) % 360
         return M.MAVLink_vfr_hud_message, (v, nav.ground_speed, hdg, 50,
                                            self.origin.alt_m + alt, climb)

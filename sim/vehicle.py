@@ -10,7 +10,8 @@ like RK4). Altitude follows a first-order climb model with a rate limit.
 The ground velocity is the air velocity v·(cos θ, sin θ) plus the wind (`Wind`: steady plus
 first-order filtered gusts). `Gps` samples the truth with seeded white noise and a latency;
 `Compass` measures heading with seeded noise. Every random draw comes from a generator the
-caller passes in, so a seed fixes the whole disturbance history.
+caller passes in, so a seed fixes the whole disturbance history; draws are fetched from it in
+blocks (`Normals`), which yields the very same sequence as drawing them one at a time.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,6 +29,39 @@ from salvo.scenario import Limits
 CLIMB_TAU_S = 3.0
 #: Maximum climb or sink rate [m/s].
 CLIMB_RATE_MAX_M_S = 3.0
+#: Standard normal draws fetched from a generator at once.
+NORMAL_BLOCK = 512
+
+
+class Normals:
+    """Standard normal draws of one generator as Python floats, fetched NORMAL_BLOCK at a time
+    (numpy's Generator fills an array draw by draw, so the sequence is the one single draws
+    give; floats, because numpy scalars are several times slower in scalar arithmetic)."""
+
+    __slots__ = ("rng", "_buf", "_i")
+
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+        self._buf: list[float] = []
+        self._i = 0
+
+    def take(self, n: int) -> list[float]:
+        """The next n draws."""
+        i, buf = self._i, self._buf
+        if i + n > len(buf):
+            buf = self._buf = buf[i:] + self.rng.standard_normal(NORMAL_BLOCK).tolist()
+            i = 0
+        self._i = i + n
+        return buf[i:i + n]
+
+    def one(self) -> float:
+        """The next draw."""
+        i = self._i
+        if i >= len(self._buf):
+            self._buf = self.rng.standard_normal(NORMAL_BLOCK).tolist()
+            i = 0
+        self._i = i + 1
+        return self._buf[i]
 
 
 @dataclass(frozen=True)
@@ -117,34 +152,38 @@ class Unicycle:
 class Wind:
     """Wind at the aircraft: steady part plus a first-order Gauss-Markov gust per axis [m/s]."""
 
-    __slots__ = ("spec", "rng", "gust_e", "gust_n")
+    __slots__ = ("spec", "noise", "gust_e", "gust_n", "_dt", "_phi", "_scale")
 
     def __init__(self, spec: WindSpec, rng: np.random.Generator):
         self.spec = spec
-        self.rng = rng
+        self.noise = Normals(rng)
         self.gust_e = 0.0
         self.gust_n = 0.0
+        self._dt = self._phi = self._scale = math.nan
 
     def reset(self, rng: np.random.Generator) -> None:
         """Restart the gust process from zero with a new generator."""
-        self.rng = rng
+        self.noise = Normals(rng)
         self.gust_e = self.gust_n = 0.0
 
     def step(self, dt: float) -> tuple[float, float]:
         """Advance the gusts by dt [s]; return the wind (east, north) [m/s]."""
         s = self.spec
         if s.gust_sigma_m_s > 0.0:
-            phi = math.exp(-dt / s.gust_tau_s)
-            scale = s.gust_sigma_m_s * math.sqrt(1.0 - phi * phi)
-            ne, nn = self.rng.standard_normal(2).tolist()  # floats, not numpy scalars
+            if dt != self._dt:  # the discretisation, kept for the usual constant step
+                phi = math.exp(-dt / s.gust_tau_s)
+                self._dt, self._phi = dt, phi
+                self._scale = s.gust_sigma_m_s * math.sqrt(1.0 - phi * phi)
+            phi, scale = self._phi, self._scale
+            ne, nn = self.noise.take(2)
             self.gust_e = phi * self.gust_e + scale * ne
             self.gust_n = phi * self.gust_n + scale * nn
         return s.east_m_s + self.gust_e, s.north_m_s + self.gust_n
 
 
-@dataclass(frozen=True)
-class GpsFix:
-    """One GPS solution: ENU position [m] and ground velocity [m/s] of time `t_valid_s`."""
+class GpsFix(NamedTuple):
+    """One GPS solution: ENU position [m] and ground velocity [m/s] of time `t_valid_s`
+    (a named tuple: cheap to build at every fix)."""
 
     t_valid_s: float
     x: float
@@ -156,7 +195,7 @@ class GpsFix:
 class Gps:
     """GPS receiver: samples the truth with white noise and reports it `latency_s` late."""
 
-    __slots__ = ("noise_m", "vel_noise_m_s", "latency_s", "rng", "_history")
+    __slots__ = ("noise_m", "vel_noise_m_s", "latency_s", "noise", "_history")
 
     def __init__(self, *, noise_m: float, vel_noise_m_s: float, latency_s: float,
                  rng: np.random.Generator):
@@ -166,12 +205,12 @@ class Gps:
         self.noise_m = noise_m
         self.vel_noise_m_s = vel_noise_m_s
         self.latency_s = latency_s
-        self.rng = rng
+        self.noise = Normals(rng)
         self._history: deque[tuple[float, float, float, float, float]] = deque()
 
     def reset(self, rng: np.random.Generator) -> None:
         """Forget the truth history and draw from a new generator."""
-        self.rng = rng
+        self.noise = Normals(rng)
         self._history.clear()
 
     def record(self, t: float, x: float, y: float, vx: float, vy: float) -> None:
@@ -190,25 +229,29 @@ class Gps:
             if rec[0] <= want + 1e-9:
                 chosen = rec
                 break
-        n = self.rng.standard_normal(4).tolist()  # floats: numpy scalars would spread
+        n0, n1, n2, n3 = self.noise.take(4)
         pn, vn = self.noise_m, self.vel_noise_m_s
-        return GpsFix(t_valid_s=chosen[0], x=chosen[1] + pn * n[0], y=chosen[2] + pn * n[1],
-                      vx=chosen[3] + vn * n[2], vy=chosen[4] + vn * n[3])
+        return GpsFix(chosen[0], chosen[1] + pn * n0, chosen[2] + pn * n1, chosen[3] + vn * n2,
+                      chosen[4] + vn * n3)
 
 
 class Compass:
     """Heading sensor: truth heading plus seeded white noise [rad]."""
 
-    __slots__ = ("noise_rad", "rng")
+    __slots__ = ("noise_rad", "noise")
 
     def __init__(self, *, noise_rad: float, rng: np.random.Generator):
         if noise_rad < 0:
             raise ValueError(f"heading noise {noise_rad} rad must be >= 0")
         self.noise_rad = noise_rad
-        self.rng = rng
+        self.noise = Normals(rng)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw from a new generator."""
+        self.noise = Normals(rng)
 
     def measure(self, heading: float) -> float:
         """Measured heading [rad]."""
         if self.noise_rad == 0.0:
             return heading
-        return heading + self.noise_rad * float(self.rng.standard_normal())
+        return heading + self.noise_rad * self.noise.one()

@@ -50,8 +50,9 @@ from sim.vehicle import Compass, Gps, Unicycle, Wind, WindSpec
 
 __all__ = ["SimError", "SimVehicle", "TruthLog", "WindSpec", "World"]
 
-#: How often the loop polls sockets while stepping flat out [s, wall].
-POLL_INTERVAL_S = 0.001
+#: How often the loop polls sockets while stepping flat out [s, wall] (and sends the frames
+#: queued meanwhile: fewer, fuller datagrams; 2 ms keeps replies prompt).
+POLL_INTERVAL_S = 0.002
 #: Real-time mode drops sim time rather than bursting when it falls this far behind [s].
 MAX_LAG_S = 0.5
 TRUTH_FIELDS = ("t", "x", "y", "heading", "heading_rate", "speed", "ground_speed", "alt")
@@ -126,7 +127,9 @@ class SimVehicle:
         self.last_fix = None
         self._release_seen = False
         self._nav: NavState | None = None
-        self._truth: list[tuple] = []
+        #: Truth rows (TRUTH_FIELDS) one after the other in one flat list: cheaper to grow
+        #: every step than a list of row tuples.
+        self._truth: list[float] = []
         self._log()
 
     def _generators(self, phase: int) -> list[np.random.Generator]:
@@ -155,13 +158,16 @@ class SimVehicle:
     def _segment(self, dt: float) -> None:
         ap, body, est = self.autopilot, self.body, self.estimator
         t = self.t
-        held = ap.held
         x, y, th, om0, v0, _ = body.state
-        gvx, gvy = (0.0, 0.0) if held else body.ground_velocity
-        self.gps.record(t, x, y, gvx, gvy)
+        if ap.held:
+            self.gps.record(t, x, y, 0.0, 0.0)
+        else:
+            gvx, gvy = body.ground_velocity
+            self.gps.record(t, x, y, gvx, gvy)
         if t >= self._next_gps - 1e-9:
             self.last_fix = self.gps.sample(t)
-            est.fuse(self.last_fix, self.compass.measure(th))
+            if not (ap.held and est.converged):  # the release re-initialises the filter
+                est.fuse(self.last_fix, self.compass.measure(th))
             self._next_gps += self.gps_period
         ap.estimator_ok = est.converged
         self._nav = None
@@ -174,8 +180,7 @@ class SimVehicle:
         else:
             body.alt_cmd = ap.alt_cmd
             body.step(dt, gamma, accel, self.wind.step(dt))
-            _, _, _, om1, v1, _ = body.state
-            est.propagate(dt, 0.5 * (om0 + om1), 0.5 * (v0 + v1))
+            est.propagate(dt, 0.5 * (om0 + body.state[3]), 0.5 * (v0 + body.state[4]))
         self.t = t + dt
         self._nav = None
         self._log()
@@ -186,7 +191,7 @@ class SimVehicle:
         rw, rg, rc = self._generators(1)
         self.wind.reset(rw)
         self.gps.reset(rg)
-        self.compass.rng = rc
+        self.compass.reset(rc)
         x, y, th, _, v, _ = self.body.state
         o = self.options
         self.estimator.reset(x=x, y=y, heading=th, pos_sigma_m=max(o.gps_noise_m, 0.05),
@@ -196,17 +201,19 @@ class SimVehicle:
         self._next_gps = t + self.gps_period
 
     def _log(self) -> None:
+        """Append the truth row of now (columns TRUTH_FIELDS) to the flat history."""
         x, y, th, om, v, h = self.body.state
         gvx, gvy = self.body.ground_velocity
-        self._truth.append((self.t, x, y, th, om, v, math.hypot(gvx, gvy), h))
+        self._truth += (self.t, x, y, th, om, v, math.hypot(gvx, gvy), h)
 
     def truth_rows(self) -> list[tuple]:
         """Copy of the truth history rows (columns TRUTH_FIELDS)."""
-        return list(self._truth)
+        return list(zip(*[iter(self._truth[:])] * len(TRUTH_FIELDS), strict=True))
 
     def truth_log(self) -> TruthLog:
-        """Copy of the truth history as arrays."""
-        rows = np.array(self.truth_rows(), dtype=float).reshape(-1, len(TRUTH_FIELDS))
+        """Copy of the truth history as arrays (safe while the world runs: the list grows a
+        whole row at a time, and its copy is taken at once)."""
+        rows = np.array(self._truth[:], dtype=float).reshape(-1, len(TRUTH_FIELDS))
         return TruthLog(*(rows[:, k].copy() for k in range(len(TRUTH_FIELDS))))
 
 
