@@ -497,12 +497,6 @@ def guided_reference(g: GuidedTarget, prev: GuidedReference | None, *,
         vdot=max(-amax, min(amax, vdot)), w_max=w_max)
 
 
-def l1_distance(nav: NavState, *, period: float, damping: float) -> float:
-    """L1 look-ahead distance ζ·T·|v_g|/π [m] (ArduPilot's NAVL1_PERIOD/NAVL1_DAMPING)."""
-    d = damping * period * nav.ground_speed / math.pi
-    return d if d > 2.0 else 2.0
-
-
 def l1_course(nav: NavState, line: Line, l1: float) -> float:
     """Course demand [rad] towards the L1 reference point on a leg (capturing the leg first
     from far behind its start, or flying to its end when far past it)."""
@@ -1505,27 +1499,29 @@ class Autopilot:
         self._rate = rate
         if self._loiter is None:
             self._enter_loiter_here()
-        if self._auto_running():
+        # the mode and mission checks inlined (each step; `_auto_running` spelt out)
+        auto = (self.mode == _AUTO and self.armed and self.mission_state == _ACTIVE
+                and self.mission.runnable)
+        if auto:
             self._run_mission(t, nav)
-        if self.held and self.mode == _GUIDED and self._guided_release_s <= t + 1e-9:
-            self._release()
+            auto = self.mission_state == _ACTIVE
         if self.held:
-            return 0.0, 0.0
-        if self._on_track():
+            if self.mode == _GUIDED and self._guided_release_s <= t + 1e-9:
+                self._release()
+            if self.held:
+                return 0.0, 0.0
+        track = self._track
+        if auto and track is not None and self._track_s < track.length:
             omega, ground = self._track_guidance(nav, airspeed)
             speed = self._airspeed_for(nav, ground)
         else:
-            omega = self._rate_demand(nav)
-            speed = self._speed_demand(nav)
+            mode = self.mode
+            omega = self._rate_demand(nav, mode, auto)
+            speed = self._speed_demand(nav, mode)
         rmax = self.limits.heading_rate_max_rad_s
         omega = -rmax if omega < -rmax else (rmax if omega > rmax else omega)
         gamma = K_RATE * (omega - rate)
         return gamma, K_SPEED * (speed - airspeed)
-
-    def _on_track(self) -> bool:
-        """True while AUTO flies the timed track (released, track not yet complete)."""
-        return (self._track is not None and self.mode == _AUTO and self._auto_running()
-                and self._track_s < self._track.length)
 
     def _track_guidance(self, nav: NavState, airspeed: float) -> tuple[float, float]:
         """(heading-rate demand [rad/s], ground-speed demand [m/s]) on the timed track."""
@@ -1560,18 +1556,21 @@ class Autopilot:
         ground = max(0.5, v_ref + K_SCHEDULE * (s_ref - self._track_s))
         return omega, ground
 
-    def _rate_demand(self, nav: NavState) -> float:
-        mode = self.mode
+    def _rate_demand(self, nav: NavState, mode: Mode, auto: bool) -> float:
+        """Heading-rate demand [rad/s] off the timed track in `mode` (`auto`: AUTO running)."""
         if mode == _MANUAL:
             return 0.0
         if mode == _CIRCLE:
             r, lam = self._loiter_radius(0.0)
             return lam * nav.ground_speed / r
         p = self.params.values
-        l1 = l1_distance(nav, period=p["NAVL1_PERIOD"], damping=p["NAVL1_DAMPING"])
+        # L1 look-ahead distance ζ·T·|v_g|/π [m] (ArduPilot's NAVL1_DAMPING, NAVL1_PERIOD)
+        l1 = p["NAVL1_DAMPING"] * p["NAVL1_PERIOD"] * nav.ground_speed / math.pi
+        if not l1 > 2.0:
+            l1 = 2.0
         gmax = self.limits.gamma_max_rad_s2
         circle = self._loiter
-        if mode == _AUTO and self._auto_running():
+        if auto:
             a = self._active
             if a is not None and a.kind != NAV_DELAY:
                 if a.circle is None:
@@ -1659,16 +1658,15 @@ class Autopilot:
             i -= 1
         return refs[i]
 
-    def _speed_demand(self, nav: NavState) -> float:
-        """Airspeed demand [m/s] within AIRSPEED_MIN..MAX."""
-        p = self.params.values
-        lo, hi = p["AIRSPEED_MIN"], p["AIRSPEED_MAX"]
+    def _speed_demand(self, nav: NavState, mode: Mode) -> float:
+        """Airspeed demand [m/s] within AIRSPEED_MIN..MAX off the timed track in `mode`."""
         ground, target = self.speed_is_ground, self.speed_target
-        if (self.mode == _GUIDED and self._guided is not None
-                and self._guided_ref is not None):
+        if mode == _GUIDED and self._guided is not None and self._guided_ref is not None:
             ground, target = True, self._guided_track(nav)[1]
         if ground:
             return self._airspeed_for(nav, target)
+        p = self.params.values
+        lo, hi = p["AIRSPEED_MIN"], p["AIRSPEED_MAX"]
         return lo if target < lo else (hi if target > hi else target)
 
     def _airspeed_for(self, nav: NavState, ground: float) -> float:

@@ -144,9 +144,9 @@ class _FastFrames:
 
     @classmethod
     def layout(cls, msg_cls) -> tuple:
-        """(msg id, constructor order → wire order, array lengths in wire order (None without
-        arrays), payload struct packer, CRC_EXTRA byte, extension defaults, parameter count)
-        of a pymavlink message class."""
+        """(msg id's low 16 and high 8 bits, constructor order → wire order, array lengths in
+        wire order (None without arrays), payload struct packer, CRC_EXTRA byte, extension
+        defaults, parameter count) of a pymavlink message class."""
         lay = cls._layouts.get(msg_cls)
         if lay is None:
             params = list(inspect.signature(msg_cls.__init__).parameters.values())[1:]
@@ -155,15 +155,16 @@ class _FastFrames:
             for i, w in enumerate(msg_cls.orders):
                 wire[w] = i
             arrays = tuple(msg_cls.array_lengths[i] for i in wire)
-            lay = (msg_cls.id, operator.itemgetter(*wire), arrays if any(arrays) else None,
-                   msg_cls.unpacker.pack, bytes([msg_cls.crc_extra]), defaults, len(params))
+            lay = (msg_cls.id & 0xFFFF, msg_cls.id >> 16, operator.itemgetter(*wire),
+                   arrays if any(arrays) else None, msg_cls.unpacker.pack,
+                   bytes([msg_cls.crc_extra]), defaults, len(params))
             cls._layouts[msg_cls] = lay
         return lay
 
     def frame(self, msg_cls, args: tuple, seq: int) -> bytes:
         """The frame of msg_cls(*args) with sequence number seq."""
-        msgid, order, arrays, pack, extra, defaults, nparams = (self._layouts.get(msg_cls)
-                                                                or self.layout(msg_cls))
+        id_lo, id_hi, order, arrays, pack, extra, defaults, nparams = (
+            self._layouts.get(msg_cls) or self.layout(msg_cls))
         if len(args) < nparams:
             args += defaults[len(defaults) - (nparams - len(args)):]
         values = order(args)
@@ -172,23 +173,28 @@ class _FastFrames:
                       for x in (v[:n] if n else (v,))]
         payload = pack(*values).rstrip(b"\0") or b"\0"
         src_system, src_component = self.src
-        body = _HEADER_V2.pack(253, len(payload), 0, 0, seq, src_system, src_component,
-                               msgid & 0xFFFF, msgid >> 16) + payload
-        return body + _U16.pack(_CRC16(body[1:] + extra, 0xFFFF))
+        # the checksum runs over everything after the magic byte, then CRC_EXTRA
+        rest = _HEADER_V2_TAIL.pack(len(payload), 0, 0, seq, src_system, src_component, id_lo,
+                                    id_hi) + payload
+        return b"\xfd" + rest + _U16.pack(_CRC16(extra, _CRC16(rest, 0xFFFF)))
 
 
-def _x25crc(data: bytes, _start: int) -> int:
-    """pymavlink's pure-Python X.25 checksum of data (from 0xFFFF, as its fastcrc)."""
-    return M.x25crc(data).crc
+def _x25crc(data: bytes, start: int) -> int:
+    """pymavlink's pure-Python X.25 checksum of data continued from `start` (as its
+    fastcrc)."""
+    crc = M.x25crc()
+    crc.crc = start
+    crc.accumulate(data)
+    return crc.crc
 
 
-#: MAVLink's X.25 checksum (data, 0xFFFF) as pymavlink computes it: its fastcrc function
-#: when present.
+#: MAVLink's X.25 checksum (data, running crc) as pymavlink computes it: its fastcrc
+#: function when present.
 _CRC16 = getattr(M, "mcrf4xx", None) or _x25crc
 _U16 = struct.Struct("<H")
-#: MAVLink 2 header as `MAVLink_header.pack` lays it out: magic, length, incompat and compat
-#: flags, seq, system, component, msg id (24 bits).
-_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+#: MAVLink 2 header as `MAVLink_header.pack` lays it out, after the magic byte 0xFD: length,
+#: incompat and compat flags, seq, system, component, msg id (24 bits).
+_HEADER_V2_TAIL = struct.Struct("<BBBBBBHB")
 _FAST_CLASSES = frozenset(_FastFrames.CLASSES)
 
 
@@ -507,14 +513,16 @@ class VehicleLink:
                     self._statustext(ev[1], ev[2])
         if self._upload is not None:
             self._upload_timeout()
-        if t >= self._next_due:
+        if t >= self._next_due:  # one pass over the schedule sends every stream due now
             nxt = math.inf
-            for mid, due in self._due.items():
+            schedule, intervals, builders, emit = self._due, self.intervals, self._builders, \
+                self._emit
+            for mid, due in schedule.items():
                 if t >= due - 1e-9:
-                    self._emit(*self._builders[mid]())
-                    period = self.intervals[mid]
+                    emit(*builders[mid]())
+                    period = intervals[mid]
                     due = due + period if due + period > t else t + period
-                    self._due[mid] = due
+                    schedule[mid] = due
                 if due < nxt:
                     nxt = due
             self._next_due = nxt

@@ -86,11 +86,14 @@ class Unicycle:
     the last ENU ground velocity [m/s] including wind.
     """
 
-    __slots__ = ("limits", "state", "alt_cmd", "ground_velocity", "climb_rate")
+    __slots__ = ("limits", "state", "alt_cmd", "ground_velocity", "climb_rate", "_bounds")
 
     def __init__(self, limits: Limits, *, x: float, y: float, heading: float, speed: float,
                  altitude: float):
         self.limits = limits
+        #: (γmax, amax, θ̇max, v_min, v_max) read at every step: one attribute, not five
+        self._bounds = (limits.gamma_max_rad_s2, limits.accel_max_m_s2,
+                        limits.heading_rate_max_rad_s, limits.v_min_m_s, limits.v_max_m_s)
         self.state = [x, y, heading, 0.0, speed, altitude]
         self.alt_cmd = altitude
         self.ground_velocity = (speed * math.cos(heading), speed * math.sin(heading))
@@ -98,20 +101,16 @@ class Unicycle:
 
     def step(self, dt: float, gamma: float, accel: float, wind: tuple[float, float]) -> None:
         """Advance by dt [s] with θ̈ = gamma [rad/s²], v̇ = accel [m/s²] and wind (e, n) [m/s]."""
-        lim = self.limits
+        gmax, amax, rmax, vmin, vmax = self._bounds
         x, y, th, om, v, h = self.state
-        gmax = lim.gamma_max_rad_s2
         gamma = -gmax if gamma < -gmax else (gmax if gamma > gmax else gamma)
-        amax = lim.accel_max_m_s2
         accel = -amax if accel < -amax else (amax if accel > amax else accel)
         # Clip the end-of-step rate and speed; the effective control keeps them polynomial.
-        rmax = lim.heading_rate_max_rad_s
         om1 = om + gamma * dt
         om1 = -rmax if om1 < -rmax else (rmax if om1 > rmax else om1)
         gamma = (om1 - om) / dt
         v1 = v + accel * dt
-        v1 = lim.v_min_m_s if v1 < lim.v_min_m_s else (lim.v_max_m_s if v1 > lim.v_max_m_s
-                                                       else v1)
+        v1 = vmin if v1 < vmin else (vmax if v1 > vmax else v1)
         accel = (v1 - v) / dt
         half = 0.5 * dt
         th_m = th + om * half + 0.5 * gamma * half * half

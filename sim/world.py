@@ -170,8 +170,13 @@ class SimVehicle:
                 est.fuse(self.last_fix, self.compass.measure(th))
             self._next_gps += self.gps_period
         ap.estimator_ok = est.converged
-        self._nav = None
-        gamma, accel = ap.step(t, dt, self.nav(), v0, om0)
+        # `nav()` spelt out (the pose read above is still the body's)
+        if ap.held:
+            nav = NavState.of(x, y, th, v0 * math.cos(th), v0 * math.sin(th), 0.0, 0.0)
+        else:
+            nav = est.nav()
+        self._nav = nav
+        gamma, accel = ap.step(t, dt, nav, v0, om0)
         if ap.released_at is not None and not self._release_seen:
             self._on_release(t)
         if ap.held:
