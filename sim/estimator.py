@@ -8,8 +8,9 @@ and fuses the fix with a latency-compensated measurement model z = [p - L·v_g, 
 θ_compass], in error-state form: the filter's state is the correction to the mean (zero
 before each fix), its measurement the residual z - h(mean) (heading wrapped) with H = ∂h/∂x,
 and the correction is then added to the mean — the EKF's arithmetic, with the nonlinear parts
-outside the linear filter. F, Q, H and R are filled in place, and filterpy's `inv` option
-inverts the 5 × 5 innovation covariance by LAPACK's LU (a third of numpy's general inverse).
+outside the linear filter. F, H and R are filled in place (F's time entries and Q only when
+the time between fixes changes), and filterpy's `inv` option inverts the 5 × 5 innovation
+covariance by one LAPACK Cholesky solve (a fifth of numpy's general inverse).
 Guidance reads `nav()`: a `NavState` record. `converged` gates arming.
 """
 
@@ -74,11 +75,14 @@ _ZERO_5 = np.zeros(5)
 _ZERO_5.flags.writeable = False
 
 
-def _lu_inverse(a: np.ndarray) -> np.ndarray:
-    """a⁻¹ by LAPACK LU (getrf, getri): the filter's `inv` (S = HPHᵀ + R is never singular,
-    R being positive definite)."""
-    lu, piv, _ = lapack.dgetrf(a)
-    return lapack.dgetri(lu, piv)[0]
+_EYE_5 = np.eye(5)
+_EYE_5.flags.writeable = False
+
+
+def _spd_inverse(a: np.ndarray) -> np.ndarray:
+    """a⁻¹ by one LAPACK Cholesky solve a·X = I (posv): the filter's `inv` (S = HPHᵀ + R is
+    symmetric positive definite, R being so)."""
+    return lapack.dposv(a, _EYE_5)[1]
 
 
 class NavEstimator:
@@ -93,7 +97,7 @@ class NavEstimator:
         self._pos_sigma = sp
         self.kf = kf = KalmanFilter(dim_x=5, dim_z=5)
         kf.R = np.diag([sp * sp, sp * sp, sv * sv, sv * sv, sh * sh])
-        kf.inv = _lu_inverse
+        kf.inv = _spd_inverse
         #: F and H: identity and the constant entries; the rest is filled in at each fix.
         self._F = np.eye(5)
         L = latency_s
@@ -102,9 +106,11 @@ class NavEstimator:
                             [0.0, 0.0, 0.0, 1.0, 0.0],
                             [0.0, 0.0, 0.0, 0.0, 1.0],
                             [0.0, 0.0, 1.0, 0.0, 0.0]])
+        #: Q for the time between fixes `_q_T` [s] (nearly always the GPS period).
+        self._q_T = 0.0
+        self._Q = _Q_DENSITY * 0.0
         self.mean = [0.0, 0.0, 0.0, 0.0, 0.0]
         self.airspeed = 0.0
-        self.rate = 0.0
         self.fixes = 0
         self._since_fix = 0.0
         self.initialised = False
@@ -129,7 +135,6 @@ class NavEstimator:
         m[1] += (airspeed * math.sin(th) + m[4]) * dt
         m[2] = math.remainder(m[2] + rate * dt, TWO_PI)
         self.airspeed = airspeed
-        self.rate = rate
         self._since_fix += dt
 
     def fuse(self, fix: GpsFix, compass_heading: float) -> None:
@@ -144,10 +149,12 @@ class NavEstimator:
         T, va, L = self._since_fix, self.airspeed, self.latency_s
         c, s = math.cos(th), math.sin(th)
         F = self._F
-        F[0, 2], F[0, 3] = -va * s * T, T
-        F[1, 2], F[1, 4] = va * c * T, T
+        if self._q_T != T:
+            self._q_T, self._Q = T, _Q_DENSITY * T
+            F[0, 3] = F[1, 4] = T
+        F[0, 2], F[1, 2] = -va * s * T, va * c * T
         kf.x = _ZERO_5  # predict and update replace kf.x, never write into it
-        kf.predict(F=F, Q=_Q_DENSITY * T)
+        kf.predict(F=F, Q=self._Q)
         H = self._H
         H[0, 2], H[1, 2] = L * va * s, -L * va * c
         H[2, 2], H[3, 2] = -va * s, va * c
