@@ -1,6 +1,5 @@
-"""Closed loop on helsinki_block (4 aircraft through real streets): calm air in both modes,
-wind with GPS noise in mission mode. (Stream mode in wind still cuts a building corner in
-some directions: see the project's notes.)"""
+"""Closed loop on helsinki_block (4 aircraft through real streets): calm air, and wind with GPS
+noise, in both modes."""
 
 from __future__ import annotations
 
@@ -32,13 +31,20 @@ def test_helsinki_calm_arrival(helsinki, mode):
                and a.building_entries == 0 for a in v.aircraft)
 
 
-@pytest.mark.parametrize("wind_to_deg", [270.0, pytest.param(90.0, marks=pytest.mark.slow)])
-def test_helsinki_mission_mode_in_wind(helsinki, wind_to_deg):
-    """5 ft/s (1.52 m/s) of wind, GPS σ 1 m: every aircraft through its street on time."""
+@pytest.mark.parametrize("mode, wind_to_deg", [
+    ("mission", 270.0),
+    pytest.param("mission", 90.0, marks=pytest.mark.slow),
+    pytest.param("stream", 0.0, marks=pytest.mark.slow),
+    pytest.param("stream", 225.0, marks=pytest.mark.slow),
+])
+def test_helsinki_in_wind(helsinki, mode, wind_to_deg):
+    """5 ft/s (1.52 m/s) of wind, GPS σ 1 m: every aircraft through its street on time (the
+    stream cases are the directions that cut a building corner before the start headings
+    of A3 and A4 avoided an S-bend after their orbits)."""
     sc, doc = helsinki
     cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(wind_to_deg), gps_noise_m=1.0,
                       seed=3)
-    v = fly(sc, doc, conditions=cond, config=RunConfig(mode="mission")).verdict
+    v = fly(sc, doc, conditions=cond, config=RunConfig(mode=mode)).verdict
     assert v.passed, v.reason
     assert v.arrival_spread_s <= 0.5
     assert v.building_entries == 0
