@@ -127,21 +127,19 @@ def upload_items(ch: Channel, items: tuple[MissionItem, ...], *, aircraft_id: st
     last, last_seq, highest, requests = count_msg, None, -1, 0
     w = _Waiter(retries)
     w.arm(timeout_s)
+
+    def timed_out() -> MissionUploadError:
+        seq = 0 if last_seq is None else min(highest + 1, n - 1)
+        what = "MISSION_REQUEST" if highest < n - 1 else "MISSION_ACK"
+        return MissionUploadError(aircraft_id, TIMEOUT, seq,
+                                  f"no {what} after {retries} retries "
+                                  f"({highest + 1}/{n} items requested)"
+                                  f"{ch.link.signing_diagnosis()}")
+
     while True:
-        rec = ch.get(w.remaining())
-        if rec is None:
-            if w.remaining() > 0:
-                continue
-            if not w.retry():
-                seq = 0 if last_seq is None else min(highest + 1, n - 1)
-                what = "MISSION_REQUEST" if highest < n - 1 else "MISSION_ACK"
-                raise MissionUploadError(aircraft_id, TIMEOUT, seq,
-                                         f"no {what} after {retries} retries "
-                                         f"({highest + 1}/{n} items requested)"
-                                         f"{ch.link.signing_diagnosis()}")
-            ch.send(last)
-            w.arm(timeout_s if last_seq is None else item_timeout_s)
-        elif isinstance(rec, wire.MissionRequest) and rec.mission_type == mission_type:
+        rec = _next_record(ch, w, last, timeout_s if last_seq is None else item_timeout_s,
+                           timed_out)
+        if isinstance(rec, wire.MissionRequest) and rec.mission_type == mission_type:
             if not 0 <= rec.seq < n:
                 raise MissionUploadError(aircraft_id, "MAV_MISSION_INVALID_SEQUENCE", rec.seq,
                                          f"vehicle requested seq {rec.seq} of a {n}-item "
@@ -216,25 +214,36 @@ def download_items(ch: Channel, *, aircraft_id: str,
 def _exchange(ch, request, w: _Waiter, timeout_s, aircraft_id, seq, expected, wanted,
               mission_type):
     """Send `request` and return the first record `wanted` accepts, resending on timeout."""
+    def timed_out() -> MissionUploadError:
+        return MissionUploadError(aircraft_id, TIMEOUT, seq,
+                                  f"no {expected} after {w.retries} retries (download)"
+                                  f"{ch.link.signing_diagnosis()}")
+
     ch.send(request)
     w.arm(timeout_s)
     while True:
-        rec = ch.get(w.remaining())
-        if rec is None:
-            if w.remaining() > 0:
-                continue
-            if not w.retry():
-                raise MissionUploadError(aircraft_id, TIMEOUT, seq,
-                                         f"no {expected} after {w.retries} retries (download)"
-                                         f"{ch.link.signing_diagnosis()}")
-            ch.send(request)
-            w.arm(timeout_s)
-        elif wanted(rec):
+        rec = _next_record(ch, w, request, timeout_s, timed_out)
+        if wanted(rec):
             return rec
         elif isinstance(rec, wire.MissionAck) and rec.mission_type == mission_type \
                 and rec.result != mavlink.MAV_MISSION_ACCEPTED:
             raise MissionUploadError(aircraft_id, wire.result_name(rec.result), seq,
                                      "vehicle aborted the download")
+
+
+def _next_record(ch, w: _Waiter, resend, rearm_s: float, timed_out):
+    """The vehicle's next record; on each timeout send `resend` again and wait `rearm_s` [s]
+    more, until the retries are spent: then raise `timed_out()`."""
+    while True:
+        rec = ch.get(w.remaining())
+        if rec is not None:
+            return rec
+        if w.remaining() > 0:
+            continue
+        if not w.retry():
+            raise timed_out()
+        ch.send(resend)
+        w.arm(rearm_s)
 
 
 def compare_items(sent: tuple[MissionItem, ...], received: tuple[MissionItem, ...], *,
