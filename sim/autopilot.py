@@ -1412,7 +1412,7 @@ class Autopilot:
         if self.held and self.mode == Mode.GUIDED and self._guided_ref is not None and refs:
             # the setpoint valid at the release, turning at the rate towards the next one
             # (a first setpoint has no rate of its own)
-            i = refs.index(self._guided_at(self._guided_release_s))
+            i = self._guided_index(self._guided_release_s)
             ref = refs[i]
             w = refs[i + 1].w_mid if i + 1 < len(refs) else ref.w
             rmax = self.limits.heading_rate_max_rad_s
@@ -1650,13 +1650,17 @@ class Autopilot:
         return chi_rate * vg * vg / (air * max(proj, 0.5 * vg)), max(0.5, ground)
 
     def _guided_at(self, t: float) -> GuidedReference:
-        """The setpoint reference in force at sim time t: the latest valid by then (setpoints
-        may come ahead of their time of validity), else the earliest."""
+        """The setpoint reference in force at sim time t (see `_guided_index`)."""
+        return self._guided_refs[self._guided_index(t)]
+
+    def _guided_index(self, t: float) -> int:
+        """Index of the setpoint reference in force at sim time t: the latest valid by then
+        (setpoints may come ahead of their time of validity), else the earliest."""
         refs = self._guided_refs
         i = len(refs) - 1
         while i > 0 and refs[i].t0 > t:
             i -= 1
-        return refs[i]
+        return i
 
     def _speed_demand(self, nav: NavState, mode: Mode) -> float:
         """Airspeed demand [m/s] within AIRSPEED_MIN..MAX off the timed track in `mode`."""
