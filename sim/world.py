@@ -55,6 +55,10 @@ __all__ = ["SimError", "SimVehicle", "TruthLog", "WindSpec", "World"]
 POLL_INTERVAL_S = 0.002
 #: Real-time mode drops sim time rather than bursting when it falls this far behind [s].
 MAX_LAG_S = 0.5
+#: The GPS receiver records the truth only from this long before a fix's validity time on
+#: [s]: two physics steps at the slowest rate (50 Hz) and then some, so the sample finds the
+#: same step it would in a full history.
+GPS_RECORD_MARGIN_S = 0.05
 TRUTH_FIELDS = ("t", "x", "y", "heading", "heading_rate", "speed", "ground_speed", "alt")
 
 
@@ -124,6 +128,8 @@ class SimVehicle:
         self.t = 0.0
         self.gps_period = 1.0 / o.gps_rate_hz
         self._next_gps = 0.0
+        #: record the truth for the GPS from this long before the next fix [s]
+        self._gps_lead = o.gps_latency_s + GPS_RECORD_MARGIN_S
         self.last_fix = None
         self._release_seen = False
         self._nav: NavState | None = None
@@ -159,11 +165,12 @@ class SimVehicle:
         ap, body, est = self.autopilot, self.body, self.estimator
         t = self.t
         x, y, th, om0, v0, _ = body.state
-        if ap.held:
-            self.gps.record(t, x, y, 0.0, 0.0)
-        else:
-            gvx, gvy = body.ground_velocity
-            self.gps.record(t, x, y, gvx, gvy)
+        if t >= self._next_gps - self._gps_lead:
+            if ap.held:
+                self.gps.record(t, x, y, 0.0, 0.0)
+            else:
+                gvx, gvy = body.ground_velocity
+                self.gps.record(t, x, y, gvx, gvy)
         if t >= self._next_gps - 1e-9:
             self.last_fix = self.gps.sample(t)
             if not (ap.held and est.converged):  # the release re-initialises the filter
