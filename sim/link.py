@@ -128,7 +128,8 @@ class _FastFrames:
     its wire order, array fields spread, trailing zeros trimmed), the header is packed in
     `MAVLink_header`'s MAVLink 2 layout (no flags: unsigned) and the checksum comes from
     pymavlink's `x25crc` with the class's CRC_EXTRA — byte for byte what `cls(*args).pack(mav)`
-    returns (tests/sim checks that)."""
+    returns (tests/sim checks that). `encoders` holds one such encoder per class,
+    `(args, seq) -> frame`, with the class's layout bound in."""
 
     #: Stream messages encoded this way.
     CLASSES = (M.MAVLink_heartbeat_message, M.MAVLink_sys_status_message,
@@ -137,46 +138,46 @@ class _FastFrames:
                M.MAVLink_gps_raw_int_message, M.MAVLink_home_position_message,
                M.MAVLink_extended_sys_state_message, M.MAVLink_system_time_message,
                M.MAVLink_mission_current_message)
-    _layouts: dict = {}
 
     def __init__(self, src_system: int, src_component: int):
-        self.src = (src_system, src_component)
-
-    @classmethod
-    def layout(cls, msg_cls) -> tuple:
-        """(msg id's low 16 and high 8 bits, constructor order → wire order, array lengths in
-        wire order (None without arrays), payload struct packer, CRC_EXTRA byte, extension
-        defaults, parameter count) of a pymavlink message class."""
-        lay = cls._layouts.get(msg_cls)
-        if lay is None:
-            params = list(inspect.signature(msg_cls.__init__).parameters.values())[1:]
-            defaults = tuple(p.default for p in params if p.default is not inspect.Parameter.empty)
-            wire = [0] * len(msg_cls.orders)
-            for i, w in enumerate(msg_cls.orders):
-                wire[w] = i
-            arrays = tuple(msg_cls.array_lengths[i] for i in wire)
-            lay = (msg_cls.id & 0xFFFF, msg_cls.id >> 16, operator.itemgetter(*wire),
-                   arrays if any(arrays) else None, msg_cls.unpacker.pack,
-                   bytes([msg_cls.crc_extra]), defaults, len(params))
-            cls._layouts[msg_cls] = lay
-        return lay
+        self.encoders = {cls: _frame_encoder(cls, src_system, src_component)
+                         for cls in self.CLASSES}
 
     def frame(self, msg_cls, args: tuple, seq: int) -> bytes:
         """The frame of msg_cls(*args) with sequence number seq."""
-        id_lo, id_hi, order, arrays, pack, extra, defaults, nparams = (
-            self._layouts.get(msg_cls) or self.layout(msg_cls))
+        return self.encoders[msg_cls](args, seq)
+
+
+def _frame_encoder(msg_cls, src_system: int, src_component: int):
+    """`(args, seq) -> frame` of msg_cls(*args) from (src_system, src_component) (see
+    `_FastFrames`)."""
+    params = list(inspect.signature(msg_cls.__init__).parameters.values())[1:]
+    defaults = tuple(p.default for p in params if p.default is not inspect.Parameter.empty)
+    nparams = len(params)
+    wire = [0] * len(msg_cls.orders)
+    for i, w in enumerate(msg_cls.orders):
+        wire[w] = i
+    order = operator.itemgetter(*wire)
+    arrays = tuple(msg_cls.array_lengths[i] for i in wire)
+    spread = any(arrays)
+    pack, header, crc, u16 = msg_cls.unpacker.pack, _HEADER_V2_TAIL.pack, _CRC16, _U16.pack
+    extra = bytes([msg_cls.crc_extra])
+    id_lo, id_hi = msg_cls.id & 0xFFFF, msg_cls.id >> 16
+
+    def encode(args: tuple, seq: int) -> bytes:
         if len(args) < nparams:
             args += defaults[len(defaults) - (nparams - len(args)):]
         values = order(args)
-        if arrays is not None:
+        if spread:
             values = [x for v, n in zip(values, arrays, strict=True)
                       for x in (v[:n] if n else (v,))]
         payload = pack(*values).rstrip(b"\0") or b"\0"
-        src_system, src_component = self.src
         # the checksum runs over everything after the magic byte, then CRC_EXTRA
-        rest = _HEADER_V2_TAIL.pack(len(payload), 0, 0, seq, src_system, src_component, id_lo,
-                                    id_hi) + payload
-        return b"\xfd" + rest + _U16.pack(_CRC16(extra, _CRC16(rest, 0xFFFF)))
+        rest = header(len(payload), 0, 0, seq, src_system, src_component, id_lo,
+                      id_hi) + payload
+        return b"\xfd" + rest + u16(crc(extra, crc(rest, 0xFFFF)))
+
+    return encode
 
 
 def _x25crc(data: bytes, start: int) -> int:
@@ -195,7 +196,6 @@ _U16 = struct.Struct("<H")
 #: MAVLink 2 header as `MAVLink_header.pack` lays it out, after the magic byte 0xFD: length,
 #: incompat and compat flags, seq, system, component, msg id (24 bits).
 _HEADER_V2_TAIL = struct.Struct("<BBBBBBHB")
-_FAST_CLASSES = frozenset(_FastFrames.CLASSES)
 
 
 @dataclass
@@ -296,6 +296,8 @@ class VehicleLink:
         self._sig_stats = SigningStats()
         if signing_key is not None:
             self._setup_signing(signing_key)
+        #: the fast encoders by class while unsigned (signed frames go through pymavlink)
+        self._encoders = self._fast.encoders if self.signing_key is None else {}
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         if listen:
             self.sock.bind(("0.0.0.0", port))
@@ -400,10 +402,9 @@ class VehicleLink:
 
     def _emit(self, msg_cls, args: tuple) -> None:
         """Queue msg_cls(*args): the fast encoder when unsigned, pymavlink's pack when signed."""
-        if self.signing_key is None and msg_cls in _FAST_CLASSES:
-            self._queue(self._fast.frame(msg_cls, args, self.tx.seq))
-        else:
-            self._queue(msg_cls(*args).pack(self.tx))
+        encode = self._encoders.get(msg_cls)
+        self._queue(encode(args, self.tx.seq) if encode is not None
+                    else msg_cls(*args).pack(self.tx))
 
     def _queue(self, buf: bytes) -> None:
         tx = self.tx

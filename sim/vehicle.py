@@ -212,6 +212,11 @@ class Gps:
         self.noise = Normals(rng)
         self._history.clear()
 
+    @property
+    def empty(self) -> bool:
+        """True before the first record (and after `reset`)."""
+        return not self._history
+
     def record(self, t: float, x: float, y: float, vx: float, vy: float) -> None:
         """Remember the truth at sim time t [s] for later, delayed sampling."""
         hist = self._history

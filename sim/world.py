@@ -55,10 +55,10 @@ __all__ = ["SimError", "SimVehicle", "TruthLog", "WindSpec", "World"]
 POLL_INTERVAL_S = 0.002
 #: Real-time mode drops sim time rather than bursting when it falls this far behind [s].
 MAX_LAG_S = 0.5
-#: The GPS receiver records the truth only from this long before a fix's validity time on
-#: [s]: two physics steps at the slowest rate (50 Hz) and then some, so the sample finds the
-#: same step it would in a full history.
-GPS_RECORD_MARGIN_S = 0.05
+#: The GPS receiver records the truth only within this of a coming fix's validity time
+#: (fix time − latency) [s], and when it has no record: a physics step at the slowest rate
+#: (50 Hz) and then some, so each fix finds the very step it would in a full history.
+GPS_RECORD_MARGIN_S = 0.025
 TRUTH_FIELDS = ("t", "x", "y", "heading", "heading_rate", "speed", "ground_speed", "alt")
 
 
@@ -128,7 +128,8 @@ class SimVehicle:
         self.t = 0.0
         self.gps_period = 1.0 / o.gps_rate_hz
         self._next_gps = 0.0
-        #: record the truth for the GPS from this long before the next fix [s]
+        #: the GPS records at t when t + _gps_lead - (next fix time) is >= 0 and, modulo the
+        #: fix period, within twice the margin (see GPS_RECORD_MARGIN_S)
         self._gps_lead = o.gps_latency_s + GPS_RECORD_MARGIN_S
         self.last_fix = None
         self._release_seen = False
@@ -165,12 +166,14 @@ class SimVehicle:
         ap, body, est = self.autopilot, self.body, self.estimator
         t = self.t
         x, y, th, om0, v0, _ = body.state
-        if t >= self._next_gps - self._gps_lead:
+        gps = self.gps
+        past = t + self._gps_lead - self._next_gps
+        if (past >= 0.0 and past % self.gps_period <= 2.0 * GPS_RECORD_MARGIN_S) or gps.empty:
             if ap.held:
-                self.gps.record(t, x, y, 0.0, 0.0)
+                gps.record(t, x, y, 0.0, 0.0)
             else:
                 gvx, gvy = body.ground_velocity
-                self.gps.record(t, x, y, gvx, gvy)
+                gps.record(t, x, y, gvx, gvy)
         if t >= self._next_gps - 1e-9:
             self.last_fix = self.gps.sample(t)
             if not (ap.held and est.converged):  # the release re-initialises the filter
