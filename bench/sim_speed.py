@@ -4,7 +4,9 @@
    10 Hz sim time, others 5 and 1 Hz) going out over UDP to bound sockets, lockstep as fast as
    possible. Reports sim seconds per wall second (target >= 200x), the cost per vehicle and
    physics step [µs] and how much of it is telemetry (the same run without sockets).
-2. Real time: 50 vehicles with telemetry out; reports the as-fast-as-possible factor (>= 1
+2. The same 3 vehicles split over 2 worker processes on one clock (`ProcessWorld`, for a
+   machine with 2 cores; working tree only), with the ratio to the one-process figure.
+3. Real time: 50 vehicles with telemetry out; reports the as-fast-as-possible factor (>= 1
    means one core keeps real time) and the CPU share used when paced at speedup 1.
 
 With `--baseline REV` the simulator package of git revision REV is imported next to the
@@ -33,6 +35,7 @@ from pathlib import Path
 
 from salvo.scenario import load_scenario
 from sim.world import World
+from sim.world_parallel import ProcessWorld
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_strike.toml"
@@ -76,6 +79,24 @@ def accelerated(world_cls: type[World], n: int, base: int, sim_seconds: float, *
         for s in sinks:
             s.close()
     return sim_seconds / wall, msgs
+
+
+def accelerated_split(n: int, base: int, sim_seconds: float, processes: int) -> float:
+    """Sim seconds per wall second of n vehicles in `processes` workers, as fast as possible
+    (the vehicles loiter unarmed: arming changes nothing they fly there)."""
+    sinks = _sinks(base, n)
+    world = ProcessWorld(load_scenario(SCENARIO), processes=processes, seed=1, vehicles=n,
+                         base_port=base, speedup=math.inf, gps_noise_m=0.5,
+                         physics_hz=PHYSICS_HZ)
+    try:
+        world.run_for(3.0)
+        t0 = time.perf_counter()
+        world.run_for(sim_seconds)
+        return sim_seconds / (time.perf_counter() - t0)
+    finally:
+        world.stop()
+        for s in sinks:
+            s.close()
 
 
 def realtime_cpu(world_cls: type[World], n: int, base: int,
@@ -160,6 +181,11 @@ def main() -> None:
     per_quiet = [[1e6 / (x * PHYSICS_HZ * 3) for x in runs] for runs in quiet]
     _report("  per vehicle and physics step, with telemetry", " µs", *per_step, rev)
     _report("  per vehicle and physics step, no sockets", " µs", *per_quiet, rev)
+    split = [accelerated_split(3, port, secs, 2) for _ in range(args.repeats)]
+    ratio = statistics.median(split) / statistics.median(fast[0])
+    print(f"3 vehicles in 2 processes (ProcessWorld), AFAP: median "
+          f"{statistics.median(split):.0f}x real time (runs: "
+          f"{', '.join(f'{x:.0f}' for x in split)}); {ratio:.2f} times one process")
     big = _compare(lambda cls: accelerated(cls, 50, port, 10.0)[0], args.repeats, base_cls)
     _report("50 vehicles, telemetry out, AFAP", "x real time", *big, rev, fmt=".2f")
     for cls, name in [(World, "working tree")] + ([(base_cls, rev)] if base_cls else []):

@@ -3,7 +3,8 @@
 Prints one line per vehicle with the string a ground station connects with, e.g.
 `A1 sysid 1: udpin:0.0.0.0:14550  (MAVSDK udpin://0.0.0.0:14550)`, then the sim clock's UTC
 epoch. Runs until Ctrl-C / SIGTERM (or `--duration` sim seconds), then writes the tlogs and
-the truth CSV and exits 0.
+the truth CSV and exits 0. `--processes P` splits the vehicles over P worker processes on
+one clock (`sim.world_parallel`), for more than one core.
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="stop after this many sim seconds")
     parser.add_argument("--tlog-dir", default=None, help="write one tlog per vehicle here")
     parser.add_argument("--truth-csv", default=None, help="write the truth states here")
+    parser.add_argument("--processes", type=int, default=1,
+                        help="split the vehicles over this many processes on one clock "
+                             "(default 1: all in this one)")
     parser.add_argument("--signing-key", default=None, metavar="FILE",
                         help="MAVLink 2 signing: require signed messages and sign telemetry; "
                              "FILE holds a raw 32-byte key, 64 hex digits or a passphrase "
@@ -74,18 +78,20 @@ def run(args: argparse.Namespace) -> int:
     from salvo.scenario import load_scenario
     from salvo.signing import load_signing_key
     from sim.world import World
+    from sim.world_parallel import ProcessWorld
 
     wind = parse_wind(args.wind)
     key = load_signing_key(args.signing_key) if args.signing_key else None
     scenario = load_scenario(args.scenario)
     speedup = math.inf if args.speedup == 0 else args.speedup
+    options = dict(seed=args.seed, speedup=speedup, hold=args.hold, wind=wind,
+                   gps_noise_m=args.gps_noise, gps_latency_s=args.gps_latency,
+                   heading_noise_rad=args.heading_noise, vehicles=args.vehicles,
+                   base_port=args.base_port, listen=args.listen, physics_hz=args.physics_hz,
+                   tlog_dir=args.tlog_dir, signing_key=key)
     try:
-        world = World.from_scenario(
-            scenario, seed=args.seed, speedup=speedup, hold=args.hold, wind=wind,
-            gps_noise_m=args.gps_noise, gps_latency_s=args.gps_latency,
-            heading_noise_rad=args.heading_noise, vehicles=args.vehicles,
-            base_port=args.base_port, listen=args.listen, physics_hz=args.physics_hz,
-            tlog_dir=args.tlog_dir, signing_key=key)
+        world = (World.from_scenario(scenario, **options) if args.processes == 1
+                 else ProcessWorld(scenario, processes=args.processes, **options))
     except OSError as exc:
         raise SimCliError(f"cannot open UDP port near {args.base_port}: {exc.strerror or exc}") \
             from None
@@ -99,8 +105,10 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        world.stop()
-        if args.truth_csv:
-            world.write_truth_csv(args.truth_csv)
+        try:
+            if args.truth_csv:
+                world.write_truth_csv(args.truth_csv)
+        finally:
+            world.stop()
     print(f"stopped at sim time {world.sim_time:.2f} s", flush=True)
     return 0

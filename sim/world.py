@@ -36,6 +36,7 @@ import math
 import select
 import threading
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -53,6 +54,9 @@ __all__ = ["SimError", "SimVehicle", "TruthLog", "WindSpec", "World"]
 #: How often the loop polls sockets while stepping flat out [s, wall] (and sends the frames
 #: queued meanwhile: fewer, fuller datagrams; 2 ms keeps replies prompt).
 POLL_INTERVAL_S = 0.002
+#: How long a world sharing a clock waits on its sockets when it is as far ahead of the
+#: slowest as it may run [s, wall].
+LOCKSTEP_WAIT_S = 5e-5
 #: Real-time mode drops sim time rather than bursting when it falls this far behind [s].
 MAX_LAG_S = 0.5
 #: The GPS receiver records the truth only within this of a coming fix's validity time
@@ -252,6 +256,9 @@ class World:
         # datagram instead of one datagram per link per tick; paced: sent at once.
         for link in links:
             link.batch = math.isinf(self.speedup)
+        #: (shared sim times of all the worlds on this clock, our slot in it, slack [s]):
+        #: as fast as possible, this world never runs further ahead of the slowest
+        self._lockstep: tuple[Sequence[float], int, float] | None = None
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, *, seed: int = 0, speedup: float = 1.0,
@@ -263,7 +270,8 @@ class World:
                       telemetry: bool = True, tlog_dir: str | Path | None = None,
                       epoch_utc_s: float | None = None,
                       signing_key: bytes | None = None,
-                      clock_offsets_s: dict[str, float] | None = None) -> World:
+                      clock_offsets_s: dict[str, float] | None = None,
+                      only: Sequence[int] | None = None) -> World:
         """Vehicles at the scenario start poses (or `vehicles` copies of them, cycling).
 
         Vehicle i gets sysid i+1 and UDP port base_port+i: it sends there (a ground station
@@ -275,6 +283,8 @@ class World:
         `clock_offsets_s` {aircraft id: s}: that vehicle's UTC clock is behind by s seconds
         (its UTC is epoch + sim time − s), so its NAV_DELAY release and everything timed from
         it are s late; its telemetry time stamps (SYSTEM_TIME) follow its own clock.
+        `only`: simulate just these vehicle indices of the n (each exactly as in the whole
+        world: id, sysid, port and seeds), as one worker of a `ProcessWorld` does.
         """
         if signing_key is not None and (not isinstance(signing_key, bytes | bytearray)
                                         or len(signing_key) != 32):
@@ -301,8 +311,11 @@ class World:
         opts = SimOptions(seed=seed, hold=hold, wind=wind or WindSpec(), gps_noise_m=gps_noise_m,
                           gps_latency_s=gps_latency_s, gps_rate_hz=gps_rate_hz,
                           heading_noise_rad=heading_noise_rad)
+        picked = range(n) if only is None else sorted(set(only))
+        if not picked or not 0 <= picked[0] <= picked[-1] < n:
+            raise SimError(f"vehicle indices {list(picked)} outside 0..{n - 1}")
         sims = []
-        for i in range(n):
+        for i in picked:
             ac = scenario.aircraft[i % len(scenario.aircraft)]
             if i >= len(scenario.aircraft):
                 ac = replace(ac, id=f"{ac.id}-{i + 1}")
@@ -313,9 +326,9 @@ class World:
             tdir = Path(tlog_dir) if tlog_dir is not None else None
             if tdir is not None:
                 tdir.mkdir(parents=True, exist_ok=True)
-            for i, sv in enumerate(sims):
+            for sv in sims:
                 tlog = tdir / f"{sv.ident}.tlog" if tdir is not None else None
-                links.append(VehicleLink(sv, port=base_port + i, listen=listen,
+                links.append(VehicleLink(sv, port=base_port + sv.index, listen=listen,
                                          tlog_path=tlog, epoch_utc_s=sv.epoch_utc_s,
                                          signing_key=signing_key))
         return cls(sims, links, speedup=speedup, physics_hz=physics_hz, epoch_utc_s=epoch)
@@ -353,9 +366,13 @@ class World:
         """Advance sim_seconds of sim time in this thread at the world's speedup."""
         self._run(self.sim_time + sim_seconds)
 
-    def run(self, *, duration_s: float | None = None) -> None:
-        """Run in this thread until `request_stop()` (or for duration_s sim seconds)."""
-        self._run(math.inf if duration_s is None else self.sim_time + duration_s)
+    def run(self, *, duration_s: float | None = None, start_wall: float | None = None) -> None:
+        """Run in this thread until `request_stop()` (or for duration_s sim seconds).
+
+        `start_wall`: the `time.perf_counter()` instant (the system's monotonic clock on
+        Linux) at which the current sim time is due when paced; worlds in several processes
+        given the same instant keep one clock."""
+        self._run(math.inf if duration_s is None else self.sim_time + duration_s, start_wall)
 
     def set_speedup(self, speedup: float) -> None:
         """Change the acceleration K of a running world from the next step on (0 or inf: as
@@ -363,20 +380,37 @@ class World:
         _check("speedup", speedup, 0.0, math.inf)
         self.speedup = math.inf if speedup == 0 else speedup
 
+    def share_clock(self, clock: Sequence[float], slot: int, slack_s: float) -> None:
+        """Run on one clock with other worlds (other processes: `ProcessWorld`): publish our
+        sim time in clock[slot] after every step and, as fast as possible, never step more
+        than slack_s [s] ahead of the slowest entry (waiting on our sockets meanwhile)."""
+        self._lockstep = (clock, slot, slack_s)
+        clock[slot] = self.sim_time
+
     def request_stop(self) -> None:
         """Ask the running loop to return (safe from signal handlers and other threads)."""
         self._stop.set()
 
-    def _run(self, t_end: float) -> None:
-        wall0, sim0 = time.perf_counter(), self.sim_time
+    def _run(self, t_end: float, start_wall: float | None = None) -> None:
+        wall0 = time.perf_counter() if start_wall is None else start_wall
+        sim0 = self.sim_time
         last_poll = wall0
-        speedup = self.speedup
+        speedup, lockstep = self.speedup, self._lockstep
         while not self._stop.is_set() and self.sim_time < t_end - 1e-9:
             now = time.perf_counter()
             if self.speedup != speedup:  # set_speedup: pace anew from here
                 wall0, sim0, speedup = now, self.sim_time, self.speedup
             if math.isinf(self.speedup):
-                self.step()
+                if lockstep is not None:
+                    clock, slot, slack = lockstep
+                    if self.sim_time + 0.5 * self.dt >= min(clock) + slack:
+                        self.poll(LOCKSTEP_WAIT_S)  # the slowest world is that far behind
+                        last_poll = time.perf_counter()
+                        continue
+                    self.step()
+                    clock[slot] = self.sim_time
+                else:
+                    self.step()
                 if now - last_poll >= POLL_INTERVAL_S:
                     self.poll()
                     last_poll = now
@@ -442,13 +476,19 @@ class World:
 
     def write_truth_csv(self, path: str | Path) -> None:
         """All vehicles' truth in one CSV: id, sysid and the TruthLog columns (atomic)."""
-        from salvo.atomic import write_atomic
+        truth_csv(path, [(v.ident, v.sysid, v.truth_rows()) for v in self.vehicles])
 
-        lines = ["id,sysid," + ",".join(TRUTH_FIELDS)]
-        for v in self.vehicles:
-            lines.extend(f"{v.ident},{v.sysid}," + ",".join(f"{c:.6f}" for c in row)
-                         for row in v.truth_rows())
-        write_atomic(Path(path), "\n".join(lines) + "\n")
+
+def truth_csv(path: str | Path, vehicles: list[tuple[str, int, Iterable[Sequence[float]]]]
+              ) -> None:
+    """Write (id, sysid, truth rows) per vehicle as one CSV: id, sysid and the TRUTH_FIELDS
+    columns (atomic)."""
+    from salvo.atomic import write_atomic
+
+    lines = ["id,sysid," + ",".join(TRUTH_FIELDS)]
+    for ident, sysid, rows in vehicles:
+        lines.extend(f"{ident},{sysid}," + ",".join(f"{c:.6f}" for c in row) for row in rows)
+    write_atomic(Path(path), "\n".join(lines) + "\n")
 
 
 def _check(name: str, value: float, lo: float, hi: float) -> None:

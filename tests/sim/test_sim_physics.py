@@ -5,10 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mavlink_bridge.wire import MissionItem, mavlink
+from sim import world as simworld
 from sim.autopilot import Mode
 from sim.estimator import Q_HEADING, Q_POS, Q_WIND, NavEstimator
 from sim.vehicle import GpsFix, Unicycle, WindSpec
@@ -245,3 +247,36 @@ def test_noise_draws_stay_python_floats(scenario):
     fix = v.last_fix
     values = [*v.body.state, *v.body.ground_velocity, fix.x, fix.y, fix.vx, fix.vy, *v.nav()]
     assert {type(c) for c in values} == {float}
+
+
+@pytest.mark.parametrize("latency, rate_hz, physics_hz", [
+    (0.0, 5.0, 50.0), (0.1, 5.0, 50.0), (0.37, 10.0, 120.0), (0.61, 7.0, 50.0),
+    (0.1, 50.0, 50.0)])
+def test_gps_recording_window_gives_the_full_history_fixes(scenario, monkeypatch, latency,
+                                                           rate_hz, physics_hz):
+    """The GPS records only around each coming fix's validity time; every fix must be the
+    one a receiver remembering every step reports, across a release off the step grid."""
+    def fixes(margin_s):
+        monkeypatch.setattr(simworld, "GPS_RECORD_MARGIN_S", margin_s)
+        world = quiet_world(scenario, hold=True, gps_noise_m=0.6, gps_latency_s=latency,
+                            gps_rate_hz=rate_hz, physics_hz=physics_hz,
+                            wind=WindSpec(1.0, 0.5, gust_sigma_m_s=0.5))
+        v = world.vehicles[0]
+        v.autopilot.commit_mission(0, (
+            home_item(), MissionItem(1, 2, mavlink.MAV_CMD_NAV_DELAY, param1=2.013),
+            speed_item(2, 7.0), waypoint(scenario, 3, 200, 60)))
+        world.run_for(1.0)
+        v.autopilot.arm(True, force=False)
+        v.autopilot.set_mode(int(Mode.AUTO))
+        got = []
+        for _ in range(int(8.0 * physics_hz)):
+            world.step()
+            if not got or v.last_fix is not got[-1]:
+                got.append(v.last_fix)
+        return got, world.truth_log(0).x
+
+    windowed, x_windowed = fixes(simworld.GPS_RECORD_MARGIN_S)
+    full, x_full = fixes(1e9)  # records every step
+    assert len(windowed) >= 8 * rate_hz - 1
+    assert windowed == full
+    assert np.array_equal(x_windowed, x_full)
