@@ -25,6 +25,9 @@ every random generator is reseeded from (seed, vehicle index) and the navigation
 re-initialised on the frozen pose, so what a vehicle flies after release depends only on the
 seed, its mission and the release instant: not on wall-clock jitter or how long it was held.
 
+`ProcessWorld` (sim/world_parallel.py) runs the vehicles of one such world in several worker
+processes, each an ordinary `World` over its share, kept on one clock (`share_clock`).
+
 `speedup` K: sim time runs K times wall time; `speedup=math.inf` (or 0) runs as fast as
 possible. Every MAVLink timestamp and the NAV_DELAY UTC clock follow sim time; the mission
 protocol's timeouts and the GUIDED setpoint timeout stay wall clock for outside clients.
