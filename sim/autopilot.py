@@ -182,6 +182,8 @@ class Params:
         self.specs = specs
         self.names = tuple(specs)
         self.values = {name: spec.default for name, spec in specs.items()}
+        #: called with the name after every accepted set (the autopilot applies it at once)
+        self.on_set: Callable[[str], None] | None = None
 
     def __getitem__(self, name: str) -> float:
         return self.values[name]
@@ -195,10 +197,38 @@ class Params:
             return f"{name} is read-only ({self.values[name]:g} {spec.unit})"
         if not math.isfinite(value) or not spec.lo <= value <= spec.hi:
             return f"{name} {value:g} outside [{spec.lo:g}, {spec.hi:g}] {spec.unit}"
-        if name == "WP_LOITER_RAD" and abs(value) < self.min_turn_radius():
-            return (f"WP_LOITER_RAD {value:g} m tighter than the minimum turn radius "
-                    f"{self.min_turn_radius():.2f} m")
+        err = self._inconsistency(name, float(value))
+        if err is not None:
+            return err
         self.values[name] = float(value)
+        if self.on_set is not None:
+            self.on_set(name)
+        return None
+
+    def _inconsistency(self, name: str, value: float) -> str | None:
+        """Why setting `name` to `value` would leave the limits inconsistent, or None:
+        AIRSPEED_MIN above AIRSPEED_MAX, or WP_LOITER_RAD (RTL_RADIUS unless 0) tighter than
+        the minimum turn radius at AIRSPEED_MAX."""
+        v = self.values
+        if name in ("AIRSPEED_MIN", "AIRSPEED_MAX") and "AIRSPEED_MIN" in v \
+                and "AIRSPEED_MAX" in v:
+            lo = value if name == "AIRSPEED_MIN" else v["AIRSPEED_MIN"]
+            hi = value if name == "AIRSPEED_MAX" else v["AIRSPEED_MAX"]
+            if lo > hi:
+                return (f"{name} {value:g} m/s refused: AIRSPEED_MIN {lo:g} above "
+                        f"AIRSPEED_MAX {hi:g} m/s")
+        if name not in ("WP_LOITER_RAD", "RTL_RADIUS", "AIRSPEED_MAX"):
+            return None
+        vmax = value if name == "AIRSPEED_MAX" else v["AIRSPEED_MAX"]
+        r_min = vmax / math.radians(v["SIM_HDG_RATE_MAX"])
+        for radius in (name,) if name != "AIRSPEED_MAX" else ("WP_LOITER_RAD", "RTL_RADIUS"):
+            r = value if name == radius else v.get(radius, 0.0)
+            if (r != 0.0 or radius == "WP_LOITER_RAD") and abs(r) < r_min:
+                if name == radius:
+                    return (f"{radius} {value:g} m tighter than the minimum turn radius "
+                            f"{r_min:.2f} m")
+                return (f"AIRSPEED_MAX {value:g} m/s refused: {radius} {r:g} m tighter than "
+                        f"its minimum turn radius {r_min:.2f} m")
         return None
 
     def min_turn_radius(self) -> float:
@@ -1031,10 +1061,14 @@ class Autopilot:
         self.estimator_ok = False
         self.speed_is_ground = False
         self.speed_target = cruise_m_s
+        #: a DO_CHANGE_SPEED speed is in force (else speed_target follows AIRSPEED_CRUISE)
+        self._speed_override = False
         self._active: _Active | None = None
         self._leg_origin: tuple[float, float] | None = None
         self._jumps: dict[int, int] = {}
         self._loiter: Circle | None = None
+        #: `_loiter` is the RTL circle (RTL_RADIUS, else WP_LOITER_RAD), not a WP_LOITER_RAD one
+        self._loiter_rtl = False
         self._guided: GuidedTarget | None = None
         self._guided_ref: GuidedReference | None = None
         self._guided_refs: list[GuidedReference] = []
@@ -1047,6 +1081,43 @@ class Autopilot:
         self._track_k = 0
         self._track_s = 0.0
         self._retime_at = math.inf
+        self.params.on_set = self._param_set
+
+    # ----------------------------------------------------------------- parameters
+    def _param_set(self, name: str) -> None:
+        """Apply an accepted parameter set at once (called by `Params.set`, the PARAM_SET
+        path): AIRSPEED_CRUISE becomes the speed target unless a DO_CHANGE_SPEED is in force;
+        WP_LOITER_RAD / RTL_RADIUS re-size the circles built from them, about the same centre
+        (ArduPlane reads them live), so the per-step path never rebuilds a circle."""
+        if name == "AIRSPEED_CRUISE":
+            if not self._speed_override:
+                self.speed_is_ground = False
+                self.speed_target = self.params["AIRSPEED_CRUISE"]
+            return
+        if name not in ("WP_LOITER_RAD", "RTL_RADIUS"):
+            return
+        c = self._loiter
+        if c is not None and (self._loiter_rtl or name == "WP_LOITER_RAD"):
+            self._loiter = self._resized(c, rtl=self._loiter_rtl)
+        a = self._active
+        if a is None or a.circle is None:
+            return
+        if a.kind == NAV_RETURN_TO_LAUNCH:
+            a.circle = self._resized(a.circle, rtl=True)
+        elif name == "WP_LOITER_RAD":
+            p3 = self.mission.items[a.seq].param3
+            if not (math.isfinite(p3) and p3 != 0.0):  # the item's radius is WP_LOITER_RAD
+                a.circle = self._resized(a.circle, rtl=False)
+
+    def _rtl_radius(self) -> tuple[float, int]:
+        """Radius [m] and direction (+1 CCW) of the RTL circle (RTL_RADIUS, else
+        WP_LOITER_RAD)."""
+        r = self.params["RTL_RADIUS"] or self.params["WP_LOITER_RAD"]
+        return abs(r), (-1 if r > 0 else 1)
+
+    def _resized(self, c: Circle, *, rtl: bool) -> Circle:
+        r, lam = self._rtl_radius() if rtl else self._loiter_radius(0.0)
+        return Circle(c.cx, c.cy, r, lam)
 
     # ----------------------------------------------------------------- missions (storage)
     @property
@@ -1116,8 +1187,8 @@ class Autopilot:
         if new == Mode.LOITER and nav is not None:
             self._enter_loiter_here()
         elif new == Mode.RTL:
-            r = self.params["RTL_RADIUS"] or self.params["WP_LOITER_RAD"]
-            self._loiter = Circle(self.home[0], self.home[1], abs(r), -1 if r > 0 else 1)
+            self._loiter = Circle(self.home[0], self.home[1], *self._rtl_radius())
+            self._loiter_rtl = True
         elif new == Mode.GUIDED:
             self._guided = None
             self._enter_loiter_here()
@@ -1243,12 +1314,16 @@ class Autopilot:
         self.events.append(("current", self.current))
 
     def _apply_speed(self, kind: int, speed: float) -> None:
+        """DO_CHANGE_SPEED: -1 no change, -2 or 0 back to AIRSPEED_CRUISE (followed again on
+        a PARAM_SET), else this speed overrides AIRSPEED_CRUISE."""
         if speed == -1.0:
             return
         if speed == -2.0 or speed == 0.0:
+            self._speed_override = False
             self.speed_is_ground = False
             self.speed_target = self.params["AIRSPEED_CRUISE"]
             return
+        self._speed_override = True
         self.speed_is_ground = kind == 1
         self.speed_target = speed
 
@@ -1266,6 +1341,7 @@ class Autopilot:
         chi = nav.course if nav.ground_speed > 0.5 else nav.heading
         self._loiter = Circle(nav.x - lam * r * math.sin(chi), nav.y + lam * r * math.cos(chi),
                               r, lam)
+        self._loiter_rtl = False
 
     # ----------------------------------------------------------------- executor
     def next_event_time(self) -> float:
@@ -1332,8 +1408,7 @@ class Autopilot:
             r, lam = self._loiter_radius(item.param3)
             a.circle = Circle(x, y, r, lam)
         elif cmd == NAV_RETURN_TO_LAUNCH:
-            r = self.params["RTL_RADIUS"] or self.params["WP_LOITER_RAD"]
-            a.circle = Circle(self.home[0], self.home[1], abs(r), -1 if r > 0 else 1)
+            a.circle = Circle(self.home[0], self.home[1], *self._rtl_radius())
         elif cmd == NAV_DELAY:
             a.release_s = delay_release_time(item, now_s=t, started_s=t,
                                              epoch_utc_s=self.epoch_utc_s)
@@ -1487,6 +1562,7 @@ class Autopilot:
             if not math.isnan(x):
                 r, lam = self._loiter_radius(0.0)
                 self._loiter = Circle(x, y, r, lam)
+                self._loiter_rtl = False
                 return
         self._enter_loiter_here()
 
@@ -1591,6 +1667,7 @@ class Autopilot:
                 if g.has_position:
                     r, lam = self._loiter_radius(0.0)
                     self._loiter = Circle(g.x, g.y, r, lam)
+                    self._loiter_rtl = False
                 else:
                     self._enter_loiter_here()
                 circle = self._loiter

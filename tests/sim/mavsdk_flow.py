@@ -33,7 +33,10 @@ def main(port: int, lat0: float, lon0: float) -> int:
         time.sleep(0.1)
         p0 = telemetry.position()
     step(f"position {p0.latitude_deg:.6f} {p0.longitude_deg:.6f}")
-    items = []
+    # the Mission plugin uploads item 0 as mission seq 0, which ArduPilot keeps as home and
+    # never flies (MISSION_CURRENT never names it): item 0 is a home placeholder, 1.. are flown
+    items = [MissionItem(latitude_deg=lat0, longitude_deg=lon0, relative_altitude_m=0.0,
+                         is_fly_through=True)]
     for k, (dn, de) in enumerate([(0.0, 0.0012), (0.0010, 0.0012), (0.0010, 0.0)]):
         items.append(MissionItem(latitude_deg=lat0 + dn, longitude_deg=lon0 + de,
                                  relative_altitude_m=30.0, speed_m_s=8.0 + 0.2 * k,
@@ -59,11 +62,20 @@ def main(port: int, lat0: float, lon0: float) -> int:
         prog = mission.mission_progress()
         seen.add(prog.current)
         if mission.is_mission_finished():
+            settle = time.monotonic() + 2.0  # the last MISSION_CURRENT may trail the finish
+            while prog.current != prog.total and time.monotonic() < settle:
+                time.sleep(0.05)
+                prog = mission.mission_progress()
+                seen.add(prog.current)
             p1 = telemetry.position()
             moved = abs(p1.latitude_deg - p0.latitude_deg) + abs(p1.longitude_deg -
                                                                  p0.longitude_deg)
-            step(f"finished progress {sorted(seen)} of {prog.total} moved {moved:.6f}")
-            return 0 if moved > 5e-4 else 1
+            missing = sorted(set(range(1, len(items))) - seen)  # every flown item current once
+            step(f"finished progress {sorted(seen)} at {prog.current} of {prog.total} "
+                 f"moved {moved:.6f}" + (f"; items never current: {missing}" if missing else ""))
+            ok = (moved > 5e-4 and prog.total == len(items) and prog.current == prog.total
+                  and not missing)
+            return 0 if ok else 1
         time.sleep(0.1)
     step(f"not finished; progress seen {sorted(seen)}")
     return 1
