@@ -209,26 +209,22 @@ class Params:
         """Why setting `name` to `value` would leave the limits inconsistent, or None:
         AIRSPEED_MIN above AIRSPEED_MAX, or WP_LOITER_RAD (RTL_RADIUS unless 0) tighter than
         the minimum turn radius at AIRSPEED_MAX."""
-        v = self.values
-        if name in ("AIRSPEED_MIN", "AIRSPEED_MAX") and "AIRSPEED_MIN" in v \
-                and "AIRSPEED_MAX" in v:
-            lo = value if name == "AIRSPEED_MIN" else v["AIRSPEED_MIN"]
-            hi = value if name == "AIRSPEED_MAX" else v["AIRSPEED_MAX"]
-            if lo > hi:
-                return (f"{name} {value:g} m/s refused: AIRSPEED_MIN {lo:g} above "
-                        f"AIRSPEED_MAX {hi:g} m/s")
-        if name not in ("WP_LOITER_RAD", "RTL_RADIUS", "AIRSPEED_MAX"):
-            return None
-        vmax = value if name == "AIRSPEED_MAX" else v["AIRSPEED_MAX"]
-        r_min = vmax / math.radians(v["SIM_HDG_RATE_MAX"])
-        for radius in (name,) if name != "AIRSPEED_MAX" else ("WP_LOITER_RAD", "RTL_RADIUS"):
-            r = value if name == radius else v.get(radius, 0.0)
-            if (r != 0.0 or radius == "WP_LOITER_RAD") and abs(r) < r_min:
-                if name == radius:
-                    return (f"{radius} {value:g} m tighter than the minimum turn radius "
-                            f"{r_min:.2f} m")
-                return (f"AIRSPEED_MAX {value:g} m/s refused: {radius} {r:g} m tighter than "
-                        f"its minimum turn radius {r_min:.2f} m")
+        v = {**self.values, name: value}  # the table as it would be
+        if name in ("AIRSPEED_MIN", "AIRSPEED_MAX") \
+                and v["AIRSPEED_MIN"] > v["AIRSPEED_MAX"]:
+            return (f"{name} {value:g} m/s refused: AIRSPEED_MIN {v['AIRSPEED_MIN']:g} above "
+                    f"AIRSPEED_MAX {v['AIRSPEED_MAX']:g} m/s")
+        r_min = v["AIRSPEED_MAX"] / math.radians(v["SIM_HDG_RATE_MAX"])
+        for radius in ("WP_LOITER_RAD", "RTL_RADIUS"):
+            r = v[radius]
+            if name not in (radius, "AIRSPEED_MAX") or (r == 0.0 and radius == "RTL_RADIUS") \
+                    or abs(r) >= r_min:
+                continue
+            if name == radius:
+                return (f"{radius} {value:g} m tighter than the minimum turn radius "
+                        f"{r_min:.2f} m")
+            return (f"AIRSPEED_MAX {value:g} m/s refused: {radius} {r:g} m tighter than "
+                    f"its minimum turn radius {r_min:.2f} m")
         return None
 
     def min_turn_radius(self) -> float:

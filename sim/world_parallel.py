@@ -89,7 +89,6 @@ class ProcessWorld:
         self.sim_time = 0.0
         ctx = mp.get_context("spawn")  # never fork a parent that may run threads
         self._stop = ctx.Event()
-        self._stop_asked = threading.Event()
         self._procs, self._conns, self._pending = [], [], []
         self._clock = clock = ctx.Array("d", processes, lock=False)  # workers' sim times [s]
         shares = [list(range(k, n, processes)) for k in range(processes)]
@@ -155,12 +154,11 @@ class ProcessWorld:
 
     def request_stop(self) -> None:
         """Ask a running `run` to return (safe from signal handlers)."""
-        self._stop_asked.set()
         self._stop.set()
 
     def run(self, *, duration_s: float | None = None) -> None:
         """Run until `request_stop()` (or for duration_s sim seconds)."""
-        if self._stop_asked.is_set():
+        if self._stop.is_set():
             return
         start = None if math.isinf(self.speedup) else time.perf_counter() + START_DELAY_S
         self._order("run", (start, duration_s))

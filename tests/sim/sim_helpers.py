@@ -6,9 +6,12 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
+
 from mavlink_bridge.wire import MissionItem, mavlink
 from salvo.closedloop import free_udp_ports
 from salvo.geodesy import deg_e7, enu_to_geodetic
+from sim.world import World
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "paper_strike.toml"
@@ -17,6 +20,21 @@ SCENARIO = ROOT / "scenarios" / "paper_strike.toml"
 def free_base_port(n: int) -> int:
     """A base port with n consecutive UDP ports free on loopback (the harness's own probe)."""
     return free_udp_ports(n)
+
+
+def quiet_world(scenario, **kw) -> World:
+    """A world without sockets, as fast as possible, noise-free sensors (kw override)."""
+    opts = dict(seed=3, speedup=math.inf, telemetry=False, gps_noise_m=0.0,
+                gps_latency_s=0.0, heading_noise_rad=0.0)
+    opts.update(kw)
+    return World.from_scenario(scenario, **opts)
+
+
+def fit_circle(x, y) -> tuple[float, float, float]:
+    """Least-squares circle (cx, cy, r) through the points."""
+    a = np.column_stack([2 * x, 2 * y, np.ones_like(x)])
+    cx, cy, c = np.linalg.lstsq(a, x * x + y * y, rcond=None)[0]
+    return float(cx), float(cy), math.sqrt(c + cx * cx + cy * cy)
 
 
 def waypoint(sc, seq: int, east: float, north: float, *, radius: float = 2.0,

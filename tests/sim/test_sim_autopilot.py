@@ -17,7 +17,7 @@ from mavlink_bridge.wire import MissionItem, mavlink
 from sim.autopilot import MissionState, Mode, delay_release_time
 from sim.vehicle import CLIMB_RATE_MAX_M_S, CLIMB_TAU_S, Gps
 from sim.world import World
-from sim_helpers import home_item, speed_item, waypoint
+from sim_helpers import fit_circle, home_item, quiet_world, speed_item, waypoint
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DT = 0.02
@@ -29,10 +29,7 @@ LOITER_TIME = mavlink.MAV_CMD_NAV_LOITER_TIME
 
 def calm_world(scenario, **kw) -> World:
     """One vehicle, no sockets, as fast as possible, noise-free sensors, calm air."""
-    opts = dict(seed=11, speedup=math.inf, telemetry=False, vehicles=1, gps_noise_m=0.0,
-                gps_latency_s=0.0, heading_noise_rad=0.0)
-    opts.update(kw)
-    return World.from_scenario(scenario, **opts)
+    return quiet_world(scenario, **{"seed": 11, "vehicles": 1, **kw})
 
 
 class Recorder:
@@ -79,13 +76,6 @@ def fly(scenario, items, seconds, *, params=None, **kw):
     rec = Recorder(ap)
     world.run_for(seconds)
     return world, ap, rec
-
-
-def fit_circle(x, y):
-    """Least-squares circle (cx, cy, r)."""
-    a = np.column_stack([2 * x, 2 * y, np.ones_like(x)])
-    cx, cy, c = np.linalg.lstsq(a, x * x + y * y, rcond=None)[0]
-    return cx, cy, math.sqrt(c + cx * cx + cy * cy)
 
 
 def swept_angle(x, y, cx, cy) -> float:

@@ -18,7 +18,7 @@ from salvo.geodesy import deg_e7, enu_to_geodetic
 from sim import autopilot as simap
 from sim import link as simlink
 from sim.world import WindSpec, World
-from sim_helpers import Gcs, free_base_port, home_item, wait_for, waypoint
+from sim_helpers import Gcs, fit_circle, free_base_port, home_item, wait_for, waypoint
 
 A = M.MAV_RESULT_ACCEPTED
 CUSTOM = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -77,14 +77,6 @@ def collect(gcs, kinds, sim_s: float, clock: str = "GLOBAL_POSITION_INT"):
 
 def in_window(msgs, t0: float, width: float) -> int:
     return sum(1 for t, _ in msgs if t is not None and t0 <= t < t0 + width - 1e-6)
-
-
-def fit_circle(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
-    """Least-squares circle (cx, cy, r) through the points."""
-    a = np.column_stack([x, y, np.ones_like(x)])
-    sol, *_ = np.linalg.lstsq(a, x * x + y * y, rcond=None)
-    cx, cy = sol[0] / 2, sol[1] / 2
-    return float(cx), float(cy), float(math.sqrt(sol[2] + cx * cx + cy * cy))
 
 
 def orbit(world, t_from: float, t_to: float) -> tuple[float, float, float]:

@@ -6,27 +6,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 
 from mavlink_bridge.wire import mavlink as M
 from sim.autopilot import Mode
-from sim.world import World
-from sim_helpers import Gcs, free_base_port
-
-
-def quiet_world(scenario, **kw) -> World:
-    opts = dict(seed=4, speedup=math.inf, telemetry=False, gps_noise_m=0.0,
-                gps_latency_s=0.0, heading_noise_rad=0.0)
-    opts.update(kw)
-    return World.from_scenario(scenario, **opts)
-
-
-def fit_circle(x, y):
-    """Least-squares circle (cx, cy, r)."""
-    a = np.column_stack([2 * x, 2 * y, np.ones_like(x)])
-    b = x * x + y * y
-    cx, cy, c = np.linalg.lstsq(a, b, rcond=None)[0]
-    return cx, cy, math.sqrt(c + cx * cx + cy * cy)
+from sim_helpers import fit_circle, quiet_world
 
 
 def window(log, seconds: float):
@@ -35,7 +18,7 @@ def window(log, seconds: float):
 
 
 def test_cruise_speed_param_flown_in_loiter(scenario):
-    world = quiet_world(scenario)
+    world = quiet_world(scenario, seed=4)
     ap = world.vehicles[0].autopilot
     world.run_for(20.0)
     before = world.truth_log(0)
@@ -50,7 +33,7 @@ def test_cruise_speed_param_flown_in_loiter(scenario):
 
 
 def test_change_speed_overrides_cruise_param_until_reset(scenario):
-    world = quiet_world(scenario)
+    world = quiet_world(scenario, seed=4)
     ap = world.vehicles[0].autopilot
     lo, hi = ap.params["AIRSPEED_MIN"], ap.params["AIRSPEED_MAX"]
     override, cruise = lo + 1.0, 0.5 * (lo + hi)
@@ -71,7 +54,7 @@ def test_change_speed_overrides_cruise_param_until_reset(scenario):
 
 
 def test_loiter_radius_param_resizes_current_loiter(scenario):
-    world = quiet_world(scenario)
+    world = quiet_world(scenario, seed=4)
     ap = world.vehicles[0].autopilot
     world.run_for(40.0)
     log = world.truth_log(0)
@@ -89,7 +72,7 @@ def test_loiter_radius_param_resizes_current_loiter(scenario):
 
 
 def test_rtl_radius_param_resizes_rtl_circle(scenario):
-    world = quiet_world(scenario)
+    world = quiet_world(scenario, seed=4)
     ap = world.vehicles[0].autopilot
     assert ap.set_mode(int(Mode.RTL))[0] == M.MAV_RESULT_ACCEPTED
     world.run_for(60.0)
@@ -105,7 +88,7 @@ def test_rtl_radius_param_resizes_rtl_circle(scenario):
 
 
 def test_inconsistent_airspeed_limits_refused(scenario):
-    world = quiet_world(scenario)
+    world = quiet_world(scenario, seed=4)
     p = world.vehicles[0].autopilot.params
     lo, hi = p["AIRSPEED_MIN"], p["AIRSPEED_MAX"]
     mid = 0.5 * (lo + hi)
@@ -119,19 +102,6 @@ def test_inconsistent_airspeed_limits_refused(scenario):
     assert err is not None and "AIRSPEED_MAX" in err
     assert p["AIRSPEED_MAX"] == mid + 0.5 and p["AIRSPEED_MIN"] == mid
     assert p.set("AIRSPEED_MAX", mid) is None  # equal limits are consistent
-
-
-@pytest.fixture
-def rig(scenario, tmp_path):
-    base = free_base_port(3)
-    world = World.from_scenario(scenario, seed=2, speedup=5.0, base_port=base,
-                                tlog_dir=tmp_path)
-    gcs = Gcs(base, sysid=1)
-    world.start()
-    gcs.heartbeat()
-    yield world, gcs
-    world.stop()
-    gcs.close()
 
 
 def test_param_set_over_udp_echoes_and_refuses(rig):

@@ -14,26 +14,10 @@ from sim import world as simworld
 from sim.autopilot import Mode
 from sim.estimator import Q_HEADING, Q_POS, Q_WIND, NavEstimator
 from sim.vehicle import GpsFix, Unicycle, WindSpec
-from sim.world import World
-from sim_helpers import home_item, speed_item, waypoint
+from sim_helpers import fit_circle, home_item, quiet_world, speed_item, waypoint
 
 DT = 0.02
 Y0 = 60 * 0.3048  # start north [m]
-
-
-def quiet_world(scenario, **kw) -> World:
-    opts = dict(seed=3, speedup=math.inf, telemetry=False, gps_noise_m=0.0,
-                gps_latency_s=0.0, heading_noise_rad=0.0)
-    opts.update(kw)
-    return World.from_scenario(scenario, **opts)
-
-
-def fit_circle(x, y):
-    """Least-squares circle (cx, cy, r)."""
-    a = np.column_stack([2 * x, 2 * y, np.ones_like(x)])
-    b = x * x + y * y
-    cx, cy, c = np.linalg.lstsq(a, b, rcond=None)[0]
-    return cx, cy, math.sqrt(c + cx * cx + cy * cy)
 
 
 def test_turn_radius_is_v_over_max_rate(scenario):

@@ -8,8 +8,6 @@ import subprocess
 import sys
 from dataclasses import replace
 
-import pytest
-
 from mavlink_bridge.wire import MissionItem
 from mavlink_bridge.wire import mavlink as M
 from sim import link as simlink
@@ -17,19 +15,6 @@ from sim.world import World
 from sim_helpers import Gcs, free_base_port, home_item, speed_item, wait_for, waypoint
 
 A = M.MAV_RESULT_ACCEPTED
-
-
-@pytest.fixture
-def rig(scenario, tmp_path):
-    base = free_base_port(3)
-    world = World.from_scenario(scenario, seed=2, speedup=5.0, base_port=base,
-                                tlog_dir=tmp_path)
-    gcs = Gcs(base, sysid=1)
-    world.start()
-    gcs.heartbeat()
-    yield world, gcs
-    world.stop()
-    gcs.close()
 
 
 def mission(sc):
