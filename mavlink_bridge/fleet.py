@@ -146,13 +146,14 @@ class Fleet:
         return results
 
     def upload(self, missions: Mapping[str, Mission], **options) -> dict[str, UploadResult]:
-        """Verified uploads to all vehicles concurrently (options as `upload_verified`)."""
+        """Verified uploads to all vehicles concurrently (options as `upload_verified`); each
+        read-back is checked against what its mission's dialect's autopilot stores."""
         missing = [aid for aid in self.channels if aid not in missions]
         if missing:
             raise SalvoError(f"no mission for {', '.join(missing)}")
         return self._each(lambda aid, ch: upload_verified(
             ch, missions[aid].items, aircraft_id=aid, has_home=missions[aid].has_home,
-            **options))
+            dialect=missions[aid].dialect, **options))
 
     def set_mode(self, mode: str) -> None:
         """DO_SET_MODE on every vehicle concurrently."""

@@ -212,6 +212,7 @@ def _upload(aid: str, system, mission: Mission) -> UploadResult:
                                  f"MissionRaw transfer failed (MAVSDK {exc.result.name})"
                                  ) from None
     t2 = time.monotonic()
-    compare_items(mission.items, received, aircraft_id=aid, has_home=mission.has_home)
+    compare_items(mission.items, received, aircraft_id=aid, has_home=mission.has_home,
+                  dialect=mission.dialect)
     return UploadResult(aid, len(mission.items), 2, TransferStats(t1 - t0, 0, len(received)),
                         TransferStats(t2 - t1, 0, len(received) + 1))

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 from mavlink_bridge import wire
 from mavlink_bridge.link import Channel
 from mavlink_bridge.wire import MissionItem, mavlink
+from salvo.ardupilot_mission import STORAGE_MODELS, UnstorableItem, identity
 from salvo.errors import SalvoError
 
 TIMEOUT_S = 1.5
@@ -247,13 +248,20 @@ def _next_record(ch, w: _Waiter, resend, rearm_s: float, timed_out):
 
 
 def compare_items(sent: tuple[MissionItem, ...], received: tuple[MissionItem, ...], *,
-                  aircraft_id: str, has_home: bool, note: str = "") -> None:
-    """Raise MissionUploadError('mismatch') unless `received` equals `sent` item by item.
+                  aircraft_id: str, has_home: bool, dialect: str = "generic",
+                  note: str = "") -> None:
+    """Raise MissionUploadError('mismatch') unless `received` is what the vehicle keeps of
+    `sent`, item by item.
 
-    `current` is not compared: on download it is the vehicle's active item, not content. With
-    `has_home`, seq 0 (the ArduPilot home, which the vehicle replaces by its own) is only
-    required to be a NAV_WAYPOINT."""
+    Every field must equal either the value sent (a vehicle that stores items verbatim) or
+    the value the dialect's autopilot stores (`salvo.ardupilot_mission.STORAGE_MODELS`: for
+    ArduPilot its frames, the fields it does not keep, its quantisation; for other dialects
+    the value sent). `current` is not compared: on download it is the vehicle's active item,
+    not content. With `has_home`, seq 0 (the ArduPilot home, which the vehicle replaces by its
+    own) is only required to be a NAV_WAYPOINT. The error names aircraft, seq and the first
+    field that differs with the value sent, the value expected stored and the one received."""
     suffix = f" (upload ACK was {note})" if note else ""
+    model = STORAGE_MODELS.get(dialect, identity)
     if len(received) != len(sent):
         raise MissionUploadError(aircraft_id, "mismatch", None,
                                  f"vehicle holds {len(received)} items, {len(sent)} were sent"
@@ -264,20 +272,29 @@ def compare_items(sent: tuple[MissionItem, ...], received: tuple[MissionItem, ..
                 raise MissionUploadError(aircraft_id, "mismatch", 0,
                                          f"home item is {wire.command_name(b.command)}{suffix}")
             continue
-        diff = a.differences(b, ignore=("current",))
-        if diff:
-            raise MissionUploadError(aircraft_id, "mismatch", a.seq,
-                                     f"read back differs: {'; '.join(diff)}{suffix}")
+        try:
+            stored = model(a)
+        except UnstorableItem:
+            stored = a
+        for name in a.differences(b, ignore=("current",), names_only=True):
+            expected, got = getattr(stored, name), getattr(b, name)
+            if wire.same_value(expected, got):
+                continue
+            raise MissionUploadError(
+                aircraft_id, "mismatch", a.seq,
+                f"read back differs: {name}: sent {getattr(a, name)!r}, {dialect} stores "
+                f"{expected!r}, received {got!r}{suffix}")
 
 
 def upload_verified(ch: Channel, items: tuple[MissionItem, ...], *, aircraft_id: str,
-                    has_home: bool, attempts: int = 3,
+                    has_home: bool, dialect: str = "generic", attempts: int = 3,
                     mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION,
                     timeout_s: float = TIMEOUT_S, item_timeout_s: float = ITEM_TIMEOUT_S,
                     retries: int = RETRIES) -> UploadResult:
     """Upload, read back and compare. An upload that timed out is started over, up to
     `attempts` times; a download until `attempts` restarts in a row read no new item.
-    Durations in the result span all attempts (resends: the last attempt's). Raises
+    Durations in the result span all attempts (resends: the last attempt's). The read-back
+    is compared against what `dialect`'s autopilot stores (`compare_items`). Raises
     MissionUploadError naming aircraft, item and result."""
     opts = {"aircraft_id": aircraft_id, "mission_type": mission_type, "timeout_s": timeout_s,
             "item_timeout_s": item_timeout_s, "retries": retries}
@@ -312,7 +329,7 @@ def upload_verified(ch: Channel, items: tuple[MissionItem, ...], *, aircraft_id:
                 raise
     down = replace(down, duration_s=time.monotonic() - t1)
     compare_items(items, received, aircraft_id=aircraft_id, has_home=has_home,
-                  note=up.ack_uncertain or "")
+                  dialect=dialect, note=up.ack_uncertain or "")
     return UploadResult(aircraft_id, len(items), tries[0], up, down)
 
 

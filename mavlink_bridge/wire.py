@@ -62,16 +62,20 @@ class MissionItem:
             if coerced != value or type(coerced) is not type(value):
                 object.__setattr__(self, f.name, coerced)
 
-    def differences(self, other: MissionItem, *, ignore: tuple[str, ...] = ()) -> list[str]:
-        """Names and values of the fields (except `ignore`) where `other` differs; a NaN
-        param (MAVLink's 'unset') equals NaN."""
-        def same(a, b):
-            return a == b or (a != a and b != b)  # noqa: PLR0124 (NaN test)
-
-        return [f"{f.name} {getattr(self, f.name)!r} != {getattr(other, f.name)!r}"
+    def differences(self, other: MissionItem, *, ignore: tuple[str, ...] = (),
+                    names_only: bool = False) -> list[str]:
+        """Names and values of the fields (except `ignore`) where `other` differs (only the
+        names with `names_only`); a NaN param (MAVLink's 'unset') equals NaN."""
+        return [f.name if names_only else
+                f"{f.name} {getattr(self, f.name)!r} != {getattr(other, f.name)!r}"
                 for f in fields(self)
-                if f.name not in ignore and not same(getattr(self, f.name),
-                                                     getattr(other, f.name))]
+                if f.name not in ignore and not same_value(getattr(self, f.name),
+                                                           getattr(other, f.name))]
+
+
+def same_value(a, b) -> bool:
+    """Field equality where NaN (MAVLink's 'unset') equals NaN."""
+    return a == b or (a != a and b != b)  # noqa: PLR0124 (NaN test)
 
 
 def result_name(result: int) -> str:

@@ -10,13 +10,19 @@ holds the demanded ground speed (DO_CHANGE_SPEED type 1, wind from the estimator
 
 Missions follow ArduPilot conventions: item 0 is home and never flown; execution starts at
 seq 1; DO items between two NAV items run when the first NAV item completes (so
-DO_CHANGE_SPEED after waypoint k sets the speed of the leg k → k+1). NAV_WAYPOINT is
-reached inside its acceptance radius (param2, else WP_RADIUS) or past the line through it
-normal to the leg (always pass-through). NAV_LOITER_TURNS (whole turns of param1, radius
-|param3|, clockwise when param3 > 0) and NAV_LOITER_TIME count from reaching the circle.
-NAV_DELAY waits param1 seconds, or with param1 = -1 until UTC hour:min:sec (param2..4, -1 to
-ignore hour or minute) of the sim clock. After the last item the vehicle loiters at the last
-position. MISSION_ITEM_REACHED is emitted for every item, including DO items and the last.
+DO_CHANGE_SPEED after waypoint k sets the speed of the leg k → k+1). A committed mission is
+kept as ArduPlane keeps it (`salvo.ardupilot_mission`) and flown from that, so only what
+ArduPlane stores can steer the vehicle (no waypoint yaw, whole-metre radii). NAV_WAYPOINT is
+reached inside its acceptance radius (param2, whole metres; 0: WP_RADIUS) or past the line
+through it normal to the leg (always pass-through). NAV_LOITER_TURNS (whole turns of param1,
+radius |param3|, clockwise when param3 > 0) and NAV_LOITER_TIME (param1 seconds on
+WP_LOITER_RAD, direction the sign of param3) count from reaching the circle, then wait until
+the course points at the next waypoint (within 10°), as ArduPlane's verify_loiter_heading.
+NAV_DELAY waits param1 seconds, or with param1 = -1 until UTC hour:min:sec (param2..4) of
+the sim clock (-1 would ignore the hour or minute, but ArduPlane stores them as uint8, so a
+mission's -1 arrives as 255 and means hour 255, about ten days ahead, as on ArduPlane).
+After the last item the vehicle loiters at the last position. MISSION_ITEM_REACHED is
+emitted for every item, including DO items and the last.
 
 Replay hold: while `held`, the world freezes the vehicle at its start pose; the executor still
 runs DO items and NAV_DELAY timers, and the vehicle is released when a NAV_DELAY expires, on
@@ -72,7 +78,8 @@ from enum import IntEnum
 import numpy as np
 
 from mavlink_bridge.wire import MissionItem, mavlink
-from salvo.geodesy import geodetic_to_enu
+from salvo.ardupilot_mission import stored_mission
+from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
 from salvo.scenario import Limits, Origin
 from sim.estimator import NavState
 
@@ -1101,9 +1108,12 @@ class Autopilot:
         if a.kind == NAV_RETURN_TO_LAUNCH:
             a.circle = self._resized(a.circle, rtl=True)
         elif name == "WP_LOITER_RAD":
-            p3 = self.mission.items[a.seq].param3
-            if not (math.isfinite(p3) and p3 != 0.0):  # the item's radius is WP_LOITER_RAD
-                a.circle = self._resized(a.circle, rtl=False)
+            item = self.mission.items[a.seq]
+            p3 = self._item_radius(item)
+            if item.command == NAV_LOITER_TIME or not (math.isfinite(p3) and p3 != 0.0):
+                # the item's radius is WP_LOITER_RAD
+                r = self._loiter_radius(p3)
+                a.circle = Circle(a.circle.cx, a.circle.cy, *r)
 
     def _rtl_radius(self) -> tuple[float, int]:
         """Radius [m] and direction (+1 CCW) of the RTL circle (RTL_RADIUS, else
@@ -1121,15 +1131,26 @@ class Autopilot:
         """The active flight mission (mission_type 0)."""
         return self.missions.get(CMD.MAV_MISSION_TYPE_MISSION, EMPTY_MISSION)
 
+    def _home_geo(self) -> tuple[int, int, float]:
+        """Home as (lat degE7, lon degE7, altitude AMSL [m]): home is on the origin's level."""
+        lat, lon, _ = enu_to_geodetic(self.origin, self.home[0], self.home[1], 0.0)
+        return deg_e7(lat), deg_e7(lon), self.origin.alt_m
+
     def stored(self, mission_type: int) -> tuple[MissionItem, ...]:
         """Items stored for a mission type (mission, fence or rally)."""
         m = self.missions.get(mission_type)
         return m.items if m is not None else ()
 
     def commit_mission(self, mission_type: int, items: tuple[MissionItem, ...]) -> None:
-        """Replace a whole mission at once (after a complete, validated upload or a clear)."""
+        """Replace a whole mission at once (after a complete, validated upload or a clear).
+
+        A flight mission is kept as ArduPlane keeps it (`salvo.ardupilot_mission`: its frames,
+        whole-metre radii, no waypoint yaw or hold time, seq 0 replaced by this vehicle's
+        home), and flown from what was kept; fence and rally items are kept as sent."""
         items = tuple(replace(it, seq=k, mission_type=mission_type)
                       for k, it in enumerate(items))
+        if mission_type == CMD.MAV_MISSION_TYPE_MISSION:
+            items = stored_mission(items, home=self._home_geo())
         self.missions[mission_type] = localise(items, self.origin)
         if mission_type != CMD.MAV_MISSION_TYPE_MISSION:
             return
@@ -1323,6 +1344,13 @@ class Autopilot:
         self.speed_is_ground = kind == 1
         self.speed_target = speed
 
+    def _item_radius(self, item: MissionItem) -> float:
+        """A loiter item's signed radius [m] (> 0 clockwise; 0 = WP_LOITER_RAD): LOITER_TIME
+        keeps only its direction (ArduPlane flies it on |WP_LOITER_RAD|)."""
+        if item.command == NAV_LOITER_TIME:
+            return math.copysign(abs(self.params["WP_LOITER_RAD"]), item.param3)
+        return item.param3
+
     def _loiter_radius(self, p3: float) -> tuple[float, int]:
         """Radius [m] and direction (+1 CCW) for a loiter item's param3 (0 = WP_LOITER_RAD)."""
         r = p3 if math.isfinite(p3) and p3 != 0.0 else self.params["WP_LOITER_RAD"]
@@ -1401,7 +1429,7 @@ class Autopilot:
             p2 = item.param2
             a.radius = p2 if math.isfinite(p2) and p2 > 0 else self.params["WP_RADIUS"]
         elif cmd in (NAV_LOITER_TURNS, NAV_LOITER_TIME, NAV_LOITER_UNLIM):
-            r, lam = self._loiter_radius(item.param3)
+            r, lam = self._loiter_radius(self._item_radius(item))
             a.circle = Circle(x, y, r, lam)
         elif cmd == NAV_RETURN_TO_LAUNCH:
             a.circle = Circle(self.home[0], self.home[1], *self._rtl_radius())
@@ -1508,7 +1536,7 @@ class Autopilot:
         else:
             turns = math.floor(item.param1) if math.isfinite(item.param1) else 0
             done = a.swept >= turns * TWO_PI - 1e-9
-        if done and math.isfinite(item.param2) and item.param2 >= 1.0:
+        if done:  # ArduPlane always leaves on heading to the next waypoint (it keeps no flag)
             nxt = self._next_position(a.seq)
             if nxt is not None:
                 bearing = math.atan2(nxt[1] - nav.y, nxt[0] - nav.x)

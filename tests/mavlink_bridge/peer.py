@@ -42,6 +42,7 @@ class Faults:
     mute: bool = False             # send nothing at all
     store_only: int | None = None  # accept the whole upload but keep only the first n items
     corrupt_seq: int | None = None  # store this item with param2 changed
+    store_as: object = None  # callable(tuple of item values) -> what the vehicle keeps
     rerequest_s: float = 0.1
     seed: int = 1
 
@@ -243,6 +244,8 @@ class ScriptedVehicle:
         if expected == count:
             keep = self.faults.store_only
             self.mission = items if keep is None else items[:keep]
+            if self.faults.store_as is not None:
+                self.mission = [self.faults.store_as(v) for v in self.mission]
             self._receiving = None
             self.log.completed_uploads += 1
             self._ack(mavlink.MAV_MISSION_ACCEPTED)

@@ -14,6 +14,7 @@ from mavlink_bridge.mission import build_missions
 from mavlink_bridge.planfile import parse_plan
 from planner.plan import plan_heuristic
 from planner.planjson import plan_to_dict
+from salvo.ardupilot_mission import stored_mission
 from salvo.closedloop import free_udp_ports
 from salvo.scenario import load_scenario
 from sim.world import World
@@ -60,8 +61,10 @@ def test_upload_start_and_fly_against_the_simulator(backend):
             ap = world.vehicles[i].autopilot
             uploaded = missions[a.id].items
             flown = ap.mission.items
-            assert [(m.command, m.x, m.y) for m in flown] == \
-                [(m.command, m.x, m.y) for m in uploaded]
+            # the vehicle keeps ArduPlane's stored form and its own home as seq 0
+            assert flown == stored_mission(uploaded, home=ap._home_geo())
+            assert [(m.command, m.x, m.y) for m in flown[1:]] == \
+                [(m.command, m.x, m.y) for m in uploaded[1:]]
             assert ap.released_at == pytest.approx(release, abs=0.05)
             log = world.truth_log(i)
             moved = math.hypot(log.x[-1] - a.start_m[0], log.y[-1] - a.start_m[1])

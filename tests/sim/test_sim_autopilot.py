@@ -131,16 +131,25 @@ def test_waypoint_passed_abeam_is_reached_on_crossing_its_normal_line(scenario):
 
 
 # ----------------------------------------------------------------- loiters
+def _exit_course_error(rows, k, target) -> float:
+    """|course − bearing to `target`| [rad] at row k (course from the step before)."""
+    course = math.atan2(rows[k, 2] - rows[k - 1, 2], rows[k, 1] - rows[k - 1, 1])
+    bearing = math.atan2(target[1] - rows[k, 2], target[0] - rows[k, 1])
+    return abs(math.remainder(bearing - course, 2 * math.pi))
+
+
 @pytest.mark.parametrize("p1, p3", [(2.0, 30.0), (2.7, -30.0)])
 def test_loiter_turns_whole_turns_radius_and_direction(scenario, p1, p3):
     """LOITER_TURNS flies floor(param1) whole turns from reaching the circle (2 for 2 and 2.7,
-    as ArduPlane), on radius |param3|, clockwise when param3 > 0."""
+    as ArduPlane), on radius |param3|, clockwise when param3 > 0, then goes on circling until
+    the course points at the next waypoint (ArduPlane's verify_loiter_heading: it keeps no
+    flag to skip that, so param2 is not sent)."""
     cx, cy = 120.0, 60.0
     r = abs(p3)
-    # radius=0.0: param2 = 0, no "heading required" wait on leaving the circle
+    nxt = (300.0, 60.0)
     items = [home_item(), waypoint(scenario, 1, cx, cy, command=TURNS, p1=p1, p3=p3,
                                    radius=0.0),
-             waypoint(scenario, 2, 300.0, 60.0)]
+             waypoint(scenario, 2, *nxt)]
     world, ap, rec = fly(scenario, items, 75.0)
     rows = rec.array()
     t1, k = rec.first(1)
@@ -149,7 +158,9 @@ def test_loiter_turns_whole_turns_radius_and_direction(scenario, p1, p3):
     assert 0 < arrive < k
     sweep = swept_angle(rows[arrive:k + 1, 1], rows[arrive:k + 1, 2], cx, cy)
     direction = -1.0 if p3 > 0 else 1.0
-    assert direction * sweep == pytest.approx(2 * 2 * math.pi, abs=0.05)
+    assert 2 * 2 * math.pi - 0.05 <= direction * sweep < 3 * 2 * math.pi
+    assert _exit_course_error(rows, k, nxt) < math.radians(10.5)
+    assert _exit_course_error(rows, k - 5, nxt) > _exit_course_error(rows, k, nxt)
     log = world.truth_log(0)
     on = (log.t > rows[arrive, 0] + 10.0) & (log.t < t1)
     fx, fy, fr = fit_circle(log.x[on], log.y[on])
@@ -159,20 +170,30 @@ def test_loiter_turns_whole_turns_radius_and_direction(scenario, p1, p3):
 
 
 def test_loiter_time_counts_from_reaching_the_circle(scenario):
+    """LOITER_TIME holds param1 seconds from reaching its circle, which is WP_LOITER_RAD
+    (ArduPlane keeps no radius for it: a param3 of 60 m is only a direction), then leaves
+    on heading to the next waypoint."""
     cx, cy, r, hold_s = 120.0, 60.0, 25.0, 15.0
+    nxt = (300.0, 60.0)
     items = [home_item(), waypoint(scenario, 1, cx, cy, command=LOITER_TIME, p1=hold_s,
-                                   p3=-r, radius=0.0),  # param2 0: no heading wait
-             waypoint(scenario, 2, 300.0, 60.0)]
-    world, ap, rec = fly(scenario, items, 45.0)
+                                   p3=-60.0, radius=0.0),
+             waypoint(scenario, 2, *nxt)]
+    world, ap, rec = fly(scenario, items, 90.0, params={"WP_LOITER_RAD": r})
+    assert ap.mission.items[1].param3 == -1.0  # stored: the direction only
     rows = rec.array()
-    t1, _ = rec.first(1)
+    t1, k = rec.first(1)
     d = np.hypot(rows[:, 1] - cx, rows[:, 2] - cy)
     t_arrive = rows[np.argmax(d <= r + max(2.0, 0.05 * r)), 0]
     assert t_arrive > rows[0, 0] + 3.0  # it had to fly there first
-    assert t1 - t_arrive == pytest.approx(hold_s, abs=0.05)
+    a = int(np.argmax(rows[:, 0] >= t_arrive))
+    v = np.hypot(np.diff(rows[a:k + 1, 1]), np.diff(rows[a:k + 1, 2])).sum() / (t1 - t_arrive)
+    period = 2 * math.pi * r / v  # one more circle at most to line up
+    assert hold_s - 0.05 <= t1 - t_arrive < hold_s + period
+    assert _exit_course_error(rows, k, nxt) < math.radians(10.5)
     log = world.truth_log(0)
-    on = (log.t > t_arrive + 5.0) & (log.t < t1)
+    on = (log.t > t_arrive + 5.0) & (log.t < t_arrive + hold_s)
     assert fit_circle(log.x[on], log.y[on])[2] == pytest.approx(r, abs=0.5)
+    assert np.all(np.sign(log.heading_rate[on]) == 1.0)  # param3 < 0: counter-clockwise
 
 
 # ----------------------------------------------------------------- NAV_DELAY
@@ -205,7 +226,8 @@ def test_delay_absolute_hour_releases_at_that_utc_time(scenario):
     world = calm_world(scenario, hold=True, epoch_utc_s=epoch)
     assert world.epoch_utc_s == epoch
     ap = world.vehicles[0].autopilot
-    item = delay_item(1, -1.0, p2=14.0, p3=-1.0, p4=0.25)  # 14:00:00.25 UTC
+    # 14:00:00.25 UTC as sent; ArduPlane keeps hour, minute and second as whole uint8
+    item = delay_item(1, -1.0, p2=14.0, p3=0.0, p4=0.25)
     ap.commit_mission(0, (home_item(), item, speed_item(2, 8.0),
                           waypoint(scenario, 3, 200.0, 60.0)))
     world.run_for(2.0)
@@ -215,8 +237,9 @@ def test_delay_absolute_hour_releases_at_that_utc_time(scenario):
     world.run_for(2.5)
     assert ap.held
     world.run_for(2.0)
-    assert ap.released_at == pytest.approx(5.25, abs=1e-9)
-    assert epoch + ap.released_at == pytest.approx(day + 14 * 3600 + 0.25, abs=1e-6)
+    assert ap.mission.items[1].param4 == 0.0
+    assert ap.released_at == pytest.approx(5.0, abs=1e-9)
+    assert epoch + ap.released_at == pytest.approx(day + 14 * 3600, abs=1e-6)
     # the hour matters (not just the minute and second): 16:00:00.25 is 2 h ahead, and a
     # time of day already past waits for the next day
     later = delay_item(1, -1.0, p2=16.0, p3=0.0, p4=0.25)

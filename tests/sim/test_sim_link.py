@@ -14,6 +14,7 @@ import pytest
 
 from mavlink_bridge.wire import MissionItem, mission_item_message
 from mavlink_bridge.wire import mavlink as M
+from salvo.ardupilot_mission import stored_mission
 from salvo.geodesy import deg_e7, enu_to_geodetic
 from sim import autopilot as simap
 from sim import link as simlink
@@ -227,7 +228,7 @@ def test_single_item_upload_clears_mission_and_leaves_auto(rig, scenario):
     gcs.recv("HEARTBEAT", cond=lambda m: m.custom_mode == 12)
     cur = gcs.recv("MISSION_CURRENT")
     assert cur.mission_state == M.MISSION_STATE_NO_MISSION and cur.total == 1
-    assert no_current(gcs.download()) == [dummy]  # the home slot is all that is kept
+    kept = no_current(gcs.download())  # the home slot is all that is kept: the vehicle's home
     assert gcs.command(M.MAV_CMD_DO_SET_MODE, CUSTOM, 10) == M.MAV_RESULT_FAILED
     # LOITER here: the circle tangent to the pose at the clear (its capture can take a
     # minute of sim time, so the circle itself is checked), and the vehicle stays by it
@@ -240,6 +241,9 @@ def test_single_item_upload_clears_mission_and_leaves_auto(rig, scenario):
     log = world.truth_log(0)
     after = log.t >= t_clear
     assert np.hypot(log.x[after] - c.cx, log.y[after] - c.cy).max() < 2 * r_loiter + 20.0
+    home = gcs.recv("HOME_POSITION")
+    assert [(i.command, i.frame, i.x, i.y) for i in kept] == \
+        [(dummy.command, M.MAV_FRAME_GLOBAL, home.latitude, home.longitude)]
 
 
 def test_fence_upload_leaves_flight_mission(rig, scenario):
@@ -253,7 +257,7 @@ def test_fence_upload_leaves_flight_mission(rig, scenario):
                          x=geo(scenario, e, n)[0], y=geo(scenario, e, n)[1], mission_type=1)
              for k, (e, n) in enumerate(corners)]
     assert gcs.upload(fence, mission_type=1) == M.MAV_MISSION_ACCEPTED
-    assert no_current(gcs.download()) == no_current(items)
+    assert no_current(gcs.download())[1:] == list(stored_mission(items)[1:])  # as ArduPlane
     assert gcs.download(mission_type=1) == fence
     assert gcs.recv("MISSION_CURRENT").total == len(items)
 
@@ -281,7 +285,7 @@ def test_mission_timeouts_are_wall_clock_at_full_speed(rig, scenario):
     assert m.type == M.MAV_MISSION_ACCEPTED
     assert requested == [0, 1, 2]  # never re-requested
     world.set_speedup(10.0)
-    assert [i.x for i in gcs.download()] == [i.x for i in items]
+    assert [i.x for i in gcs.download()[1:]] == [i.x for i in items[1:]]  # seq 0: home
 
 
 # ----------------------------------------------------------------- framing

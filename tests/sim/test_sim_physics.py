@@ -154,17 +154,18 @@ def test_loiter_turns_count_radius_and_direction(scenario):
 
 def test_hold_release_exact_and_deterministic(scenario):
     def run(seed, armed_after_s):
+        # sim time 0 is 13:00:00.987 UTC, so the whole UTC second 13:00:08 (ArduPlane
+        # keeps whole seconds) is sim time 7.013, not on the 20 ms grid
+        epoch = 19675 * 86400.0 + 13 * 3600 + 0.987
         world = quiet_world(scenario, seed=seed, hold=True, gps_noise_m=0.7,
                             heading_noise_rad=0.02, gps_latency_s=0.1,
-                            wind=WindSpec(1.0, 0.5, gust_sigma_m_s=0.8))
+                            wind=WindSpec(1.0, 0.5, gust_sigma_m_s=0.8), epoch_utc_s=epoch)
         v = world.vehicles[0]
         ap = v.autopilot
-        release = 7.013  # not on the 20 ms grid
-        hh, rem = divmod(world.epoch_utc_s + release, 3600.0)
-        mm, ss = divmod(rem, 60.0)
+        release = 7.013
         items = [home_item(),
-                 MissionItem(1, 2, mavlink.MAV_CMD_NAV_DELAY, param1=-1, param2=-1,
-                             param3=float(mm), param4=float(ss)),
+                 MissionItem(1, 2, mavlink.MAV_CMD_NAV_DELAY, param1=-1, param2=13,
+                             param3=0, param4=8),
                  speed_item(2, 8.0), waypoint(scenario, 3, 200, 60)]
         ap.commit_mission(0, tuple(items))
         world.run_for(armed_after_s)  # how long it was held must not matter

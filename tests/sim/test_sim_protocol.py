@@ -8,8 +8,11 @@ import subprocess
 import sys
 from dataclasses import replace
 
+import pytest
+
 from mavlink_bridge.wire import MissionItem
 from mavlink_bridge.wire import mavlink as M
+from salvo.ardupilot_mission import stored_mission
 from sim import link as simlink
 from sim.world import World
 from sim_helpers import Gcs, free_base_port, home_item, speed_item, wait_for, waypoint
@@ -45,20 +48,32 @@ def test_identity_streams_and_mavlink2(rig):
         < 0.01
 
 
-def test_mission_round_trip_is_exact(rig, scenario):
+def test_mission_read_back_is_what_arduplane_stores(rig, scenario):
+    """Over the socket the vehicle sends back the model's stored form of every item (frames
+    0/3, whole-metre radii, no yaw, altitude in whole cm, float32 bit for bit) and its own
+    home (HOME_POSITION) as seq 0 — not the items as sent."""
     _, gcs = rig
     items = mission(scenario)
     items[2] = replace(items[2], param3=math.nan, param4=math.nan)  # MAVSDK-style NaNs
+    items[3] = replace(items[3], param4=271.5, z=30.48)  # yaw: not kept; 30.48 m: 3048 cm
+    items[4] = replace(items[4], param1=2.7, param2=1.0, param3=-105.4)
     assert gcs.upload(items) == M.MAV_MISSION_ACCEPTED
     got = gcs.download()
+    home = gcs.recv("HOME_POSITION")
+    want = stored_mission(items, home=(home.latitude, home.longitude, home.altitude / 1e3))
     assert len(got) == len(items)
-    for a, b in zip(items, got, strict=True):
+    assert (got[0].x, got[0].y, got[0].frame) == (home.latitude, home.longitude, 0)
+    assert got[0].z == pytest.approx(home.altitude / 1e3, abs=0.01)
+    assert [g.frame for g in got[1:]] == [0, 3, 3, 3, 0]  # sent 2, 6, 6, 6, 2
+    assert (got[3].param4, got[4].param1, got[4].param2, got[4].param3) == (0.0, 2.0, 0.0,
+                                                                            -105.0)
+    assert got[2].param2 == 4.0 and got[3].param2 == 3.0  # acceptance 4.0 / 3.5 → whole m
+    for a, b in zip(want, got, strict=True):
         for f in ("seq", "frame", "command", "autocontinue", "x", "y", "mission_type"):
-            assert getattr(a, f) == getattr(b, f)
+            assert getattr(a, f) == getattr(b, f), (a.seq, f)
         for f in ("param1", "param2", "param3", "param4", "z"):
-            va, vb = getattr(a, f), getattr(b, f)
-            assert (math.isnan(va) and math.isnan(vb)) or struct.pack("<f", va) == \
-                struct.pack("<f", vb)
+            assert struct.pack("<f", getattr(a, f)) == struct.pack("<f", getattr(b, f)), \
+                (a.seq, f)
     # fence type kept apart
     assert gcs.download(mission_type=1) == []
 
@@ -106,7 +121,7 @@ def test_interrupted_upload_keeps_old_mission(rig, scenario, monkeypatch):
     # the ground station goes silent: re-requests, then the vehicle cancels
     ack = gcs.recv("MISSION_ACK", timeout=5.0)
     assert ack.type == M.MAV_MISSION_OPERATION_CANCELLED
-    assert [i.x for i in gcs.download()] == [i.x for i in items]
+    assert [i.x for i in gcs.download()[1:]] == [i.x for i in items[1:]]
 
 
 def test_every_command_acked(rig, scenario):
