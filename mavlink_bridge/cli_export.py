@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 
+from salvo import cli_options as opt
 from salvo.errors import SalvoError
 
 FORMATS = {"waypoints": ".waypoints", "plan": ".plan", "stream": ".stream.csv"}
@@ -44,7 +45,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_mission_options(parser, release_default=None)
     parser.add_argument("--format", choices=tuple(FORMATS), required=True)
     parser.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory")
-    parser.add_argument("--rate", type=float, default=10.0, help="stream rate [Hz]")
+    parser.add_argument("--rate", type=opt.positive, default=10.0, metavar="HZ",
+                        help="stream rate [Hz] (default 10)")
     parser.add_argument("--stream", choices=("position", "velocity"), default="position",
                         help="setpoint kind of --format stream")
 

@@ -6,12 +6,14 @@ from __future__ import annotations
 import argparse
 
 from mavlink_bridge import cli_upload
+from salvo import cli_options as opt
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     cli_upload.configure(parser)
-    parser.add_argument("--timeout", type=float, default=None, metavar="S",
-                        help="stop watching this long after the planned arrival (default 30)")
+    parser.add_argument("--timeout", type=opt.nonnegative, default=None, metavar="S",
+                        help="stop watching this long after the planned arrival [s] (default "
+                             "30)")
 
 
 def run(args) -> int:

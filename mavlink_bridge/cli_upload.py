@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 
 from mavlink_bridge.cli_export import add_mission_options, build
+from salvo import cli_options as opt
 
 BACKENDS = ("pymavlink", "mavsdk")
 
@@ -18,7 +19,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="aircraft id = connection (URL#SYSID when vehicles share a port); "
                              "repeat per aircraft")
     parser.add_argument("--backend", choices=BACKENDS, default="pymavlink")
-    parser.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S")
+    parser.add_argument("--heartbeat-timeout", type=opt.positive, default=10.0, metavar="S",
+                        help="wait this long for each vehicle's heartbeat [s] (default 10)")
     parser.add_argument("--signing-key", default=None, metavar="FILE",
                         help="MAVLink 2 signing: FILE holds the 32-byte secret (raw or 64 hex "
                              "digits) or a passphrase (hashed as MAVProxy's 'signing setup'); "

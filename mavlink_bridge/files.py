@@ -313,28 +313,71 @@ def _stream_cell(name: str, value) -> str:
     return str(value) if digits is None else f"{value:.{digits}f}"
 
 
+#: Stream cells that must fit the MAVLink fields they are sent in: lat/lon int32 degE7 within
+#: ±90° / ±180°, the rest float32.
+_STREAM_INT_LIMITS = {"lat_e7": 900_000_000, "lon_e7": 1_800_000_000}
+_FLOAT32_MAX = 3.4028234663852886e38
+
+
 def parse_stream(text: str, *, source: str = "<stream>") -> SetpointStream:
-    """Stream CSV → SetpointStream."""
+    """Stream CSV → SetpointStream. Every cell must be a finite number that fits its MAVLink
+    field, times non-negative and non-decreasing, the rate positive; anything else is a
+    MissionFileError naming the line."""
     lines = text.splitlines()
-    meta = dict(kv.split("=", 1) for kv in lines[0].split()[3:]) if lines else {}
-    if not lines or not lines[0].startswith("# salvo stream") or \
-            set(meta) != {"aircraft", "kind", "rate_hz"} or meta["kind"] not in KINDS:
+    tokens = lines[0].split()[3:] if lines else []
+    meta = dict(kv.split("=", 1) for kv in tokens if "=" in kv)
+    if not lines or not lines[0].startswith("# salvo stream") or len(meta) != len(tokens) \
+            or set(meta) != {"aircraft", "kind", "rate_hz"} or meta["kind"] not in KINDS \
+            or not meta["aircraft"]:
         raise MissionFileError(source, "line 1", "expected '# salvo stream aircraft=.. kind=.. "
                                                  "rate_hz=..'")
-    rows = list(csv.reader(lines[1:]))
+    try:
+        rate_hz = float(meta["rate_hz"])
+    except ValueError:
+        rate_hz = math.nan
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise MissionFileError(source, "line 1", f"rate_hz must be a positive number, got "
+                                                 f"{_short(meta['rate_hz'])}")
+    try:
+        rows = list(csv.reader(lines[1:]))
+    except csv.Error as exc:
+        raise MissionFileError(source, "file", f"not CSV: {exc}") from None
     if not rows or tuple(rows[0]) != STREAM_COLUMNS:
         raise MissionFileError(source, "line 2", f"expected header {','.join(STREAM_COLUMNS)}")
     types = {f.name: f.type for f in fields(Setpoint)}
     setpoints = []
+    last_t = 0.0
     for n, row in enumerate(rows[1:], start=3):
-        try:
-            values = {name: int(cell) if types[name] == "int" else float(cell)
-                      for name, cell in zip(STREAM_COLUMNS, row, strict=True)}
-        except ValueError as exc:
-            raise MissionFileError(source, f"line {n}", f"bad row: {exc}") from None
+        if len(row) != len(STREAM_COLUMNS):
+            raise MissionFileError(source, f"line {n}", f"expected {len(STREAM_COLUMNS)} "
+                                                        f"cells, got {len(row)}")
+        values = {}
+        for name, cell in zip(STREAM_COLUMNS, row, strict=True):
+            values[name] = _stream_value(source, n, name, cell, types[name] == "int")
+        if values["t_s"] < last_t:
+            raise MissionFileError(source, f"line {n}", f"t_s {row[0]} is before the previous "
+                                                        f"setpoint's {last_t:g}")
+        last_t = values["t_s"]
         setpoints.append(Setpoint(**values))
     return SetpointStream(aircraft_id=meta["aircraft"], kind=meta["kind"],
-                          rate_hz=float(meta["rate_hz"]), setpoints=tuple(setpoints))
+                          rate_hz=rate_hz, setpoints=tuple(setpoints))
+
+
+def _stream_value(source: str, line: int, name: str, cell: str, integer: bool):
+    """One stream cell, checked against its MAVLink field."""
+    try:
+        value = int(cell) if integer else float(cell)
+    except ValueError:
+        value = None
+    if integer:
+        limit = _STREAM_INT_LIMITS[name]
+        ok = value is not None and -limit <= value <= limit
+    else:
+        ok = value is not None and math.isfinite(value) and abs(value) <= _FLOAT32_MAX \
+            and (name != "t_s" or value >= 0)
+    if not ok:
+        raise MissionFileError(source, f"line {line}", f"{name}: bad value {_short(cell)}")
+    return value
 
 
 def write_stream(path: str | Path, stream: SetpointStream) -> Path:

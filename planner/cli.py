@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from salvo import cli_options as opt
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", type=Path, help="scenario file (scenarios/*.toml)")
@@ -14,9 +16,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="keep the heuristic (Dubins seed) plan; skip optimal control")
     parser.add_argument("--fallback", choices=("none", "seed"), default="none",
                         help="if optimal control fails: 'seed' writes the heuristic plan")
-    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
+    parser.add_argument("--time-limit", type=opt.positive, default=None, metavar="S",
                         help="wall-time bound on the optimal-control solve [s]")
-    parser.add_argument("--margin", type=float, default=0.0, metavar="F",
+    parser.add_argument("--margin", type=opt.fraction, default=0.0, metavar="F",
                         help="timing margin: arrival later by this fraction of the longest "
                              "transit, so every aircraft has speed in hand (default 0)")
     parser.add_argument("--no-figure", action="store_true", help="skip plan.png")
@@ -48,10 +50,6 @@ def run(args: argparse.Namespace) -> int:
     from planner.planjson import dumps_plan
     from salvo.atomic import write_atomic
 
-    if not 0.0 <= args.margin <= 1.0:
-        from salvo.errors import SalvoError
-
-        raise SalvoError(f"--margin: expected a fraction in [0, 1], got {args.margin:g}")
     result = plan(scenario, optimal=not args.seed_only, time_limit_s=args.time_limit,
                   fallback=args.fallback, margin=args.margin)
     out = Path(args.out)

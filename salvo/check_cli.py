@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 from pathlib import Path
 
+from salvo import cli_options as opt
 from salvo.errors import SalvoError
 
 #: timing margin a closed-loop check plans with (fraction of the longest transit)
@@ -31,47 +31,31 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--start-skew", action="append", default=[], metavar="ID=S",
                         help="aircraft ID's clock (so its release) is S seconds late; "
                              "repeatable")
-    parser.add_argument("--wind", default=None, metavar="SPEED@DIR",
-                        help="steady wind: SPEED in the scenario's units per second, blowing "
-                             "FROM DIR degrees clockwise from north (e.g. 5@270)")
-    parser.add_argument("--gusts", type=float, default=0.0, metavar="SIGMA",
-                        help="gust σ in the scenario's units per second")
-    parser.add_argument("--gps-noise", type=float, default=0.0, metavar="M",
-                        help="GPS position noise σ [m]")
-    parser.add_argument("--seed", type=int, default=0, help="disturbance seed")
+    opt.add_disturbance_options(parser, random_direction=False)
+    parser.add_argument("--seed", type=opt.nonnegative_int, default=0,
+                        help="disturbance seed (integer >= 0, default 0)")
 
 
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     """Options shared by `check` and `montecarlo`."""
     parser.add_argument("--mode", choices=("mission", "stream"), default="mission",
                         help="timed waypoint missions (default) or guided setpoint streams")
-    parser.add_argument("--tolerance", type=float, default=0.5, metavar="S",
+    parser.add_argument("--tolerance", type=opt.positive, default=0.5, metavar="S",
                         help="largest allowed arrival spread [s] (default 0.5)")
-    parser.add_argument("--speedup", type=float, default=40.0, metavar="K",
-                        help="simulator acceleration (default 40x real time)")
+    parser.add_argument("--speedup", type=opt.positive, default=40.0, metavar="K",
+                        help="simulator acceleration, sim seconds per wall second (default "
+                             "40)")
     parser.add_argument("--seed-only", action="store_true",
                         help="fly the heuristic (Dubins seed) plan instead of the optimal one")
-    parser.add_argument("--margin", type=float, default=DEFAULT_MARGIN, metavar="F",
+    parser.add_argument("--margin", type=opt.fraction, default=DEFAULT_MARGIN, metavar="F",
                         help="timing margin of the plan: arrival later by this fraction of "
                              "the longest transit, so even the lead has speed in hand against "
                              f"wind (default {DEFAULT_MARGIN:g})")
     parser.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
                         help="MAVLink 2 signing key (32 bytes, 64 hex chars or a passphrase)")
-    parser.add_argument("--link-loss", type=float, default=0.0, metavar="P",
+    parser.add_argument("--link-loss", type=opt.probability, default=0.0, metavar="P",
                         help="drop this fraction of datagrams on every link, each way "
                              "(seeded relay, salvo linkem)")
-
-
-def parse_wind(text: str | None, scale: float) -> tuple[float, float]:
-    """'SPEED@DIR' (speed in file units, DIR the bearing it blows from) → (m/s, math angle of
-    the direction it blows towards [rad])."""
-    if text is None:
-        return 0.0, 0.0
-    m = re.fullmatch(r"\s*([0-9.]+)\s*@\s*(-?[0-9.]+)\s*", text)
-    if not m:
-        raise CheckOptionError(f"--wind: expected SPEED@DIR (e.g. 5@270), got {text!r}")
-    speed, from_deg = float(m.group(1)), float(m.group(2))
-    return speed * scale, math.radians(90.0 - (from_deg + 180.0))
 
 
 def parse_skews(items: list[str], ids: list[str]) -> dict[str, float]:
@@ -96,11 +80,6 @@ def run_config(args: argparse.Namespace, signing_key: bytes | None):
     from salvo.closedloop import RunConfig
     from salvo.verdict import Limits
 
-    if args.tolerance <= 0:
-        raise CheckOptionError(f"--tolerance: must be positive, got {args.tolerance:g}")
-    if not 0.0 <= args.link_loss < 1.0:
-        raise CheckOptionError(f"--link-loss: expected a probability in [0, 1), got "
-                               f"{args.link_loss:g}")
     return RunConfig(mode=args.mode, speedup=args.speedup,
                      limits=Limits(spread_s=args.tolerance), signing_key=signing_key,
                      link_loss=args.link_loss)
@@ -129,7 +108,6 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     scale = UNIT_TO_M[scenario.units]
-    wind_m_s, wind_to = parse_wind(args.wind, scale)
     skews = parse_skews(args.start_skew, [a.id for a in scenario.aircraft])
     signing = None
     if args.signing_key is not None:
@@ -142,9 +120,11 @@ def run(args: argparse.Namespace) -> int:
     write_atomic(out / "plan.json", dumps_plan(plan))
     if plan.status != "ok":
         console.print(f"[yellow]warning:[/] {plan.status}")
-    conditions = Conditions(wind_m_s=wind_m_s, wind_to_rad=wind_to,
-                            gust_sigma_m_s=args.gusts * scale, gps_noise_m=args.gps_noise,
-                            start_skew_s=skews, seed=args.seed)
+    conditions = Conditions(wind_m_s=args.wind.speed_m_s(scale),
+                            wind_to_rad=args.wind.towards_rad,
+                            gust_sigma_m_s=args.gusts.si(scale),
+                            gps_noise_m=args.gps_noise.si(scale), start_skew_s=skews,
+                            seed=args.seed)
     config = run_config(args, signing)
     with _Progress(console, doc) as progress:
         flown = fly(scenario, doc, conditions=conditions, config=config, progress=progress)

@@ -33,19 +33,32 @@ def _available():
         yield name, mod, help_text
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line (`salvo CMD: error: ...`) and exit 2,
+    as every other salvo error; subcommand parsers are of the same class."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="salvo", description=__doc__.split(":")[0])
+    parser = OneLineParser(prog="salvo", description=__doc__.split(":")[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, mod, help_text in _available():
         p = sub.add_parser(name, help=help_text, description=help_text)
         mod.configure(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run=mod.run, _parser=p)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # named by the subcommand, not by `salvo`
+            args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    except SystemExit as exc:  # --help (0) or a malformed option (2, one line printed)
+        return int(exc.code or 0)
     try:
         code = args._run(args)
     except SalvoError as exc:

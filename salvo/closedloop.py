@@ -168,7 +168,8 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
         for relay in relays:
             relay.stop()
     verdict = judge(plan_doc, tracks, list(scenario.footprints), limits=config.limits,
-                    extra={"mode": config.mode, "conditions": _conditions_dict(conditions)})
+                    extra={"mode": config.mode,
+                           "conditions": conditions_dict(conditions, scenario.units)})
     return FlownRun(verdict, tracks, release, time.monotonic() - wall0)
 
 
@@ -247,9 +248,17 @@ STREAM_MAX_SPEEDUP = 10.0
 STREAM_PREVIEW_S = 0.4
 
 
-def _conditions_dict(c: Conditions) -> dict:
-    return {"wind_m_s": c.wind_m_s, "wind_to_deg": math.degrees(c.wind_to_rad),
-            "gust_sigma_m_s": c.gust_sigma_m_s, "gps_noise_m": c.gps_noise_m,
+def conditions_dict(c: Conditions, units: str) -> dict:
+    """The conditions as report.json writes them: speeds and lengths in the scenario's
+    `units` and in SI, the wind's direction as the compass bearing it blows from [deg]."""
+    from salvo.cli_options import from_deg
+    from salvo.scenario import UNIT_TO_M
+
+    scale = UNIT_TO_M[units]
+    return {"units": units, "wind_speed": c.wind_m_s / scale, "wind_m_s": c.wind_m_s,
+            "wind_from_deg": from_deg(c.wind_to_rad),
+            "gust_sigma": c.gust_sigma_m_s / scale, "gust_sigma_m_s": c.gust_sigma_m_s,
+            "gps_noise": c.gps_noise_m / scale, "gps_noise_m": c.gps_noise_m,
             "start_skew_s": dict(c.start_skew_s), "seed": c.seed}
 
 

@@ -189,7 +189,7 @@ class Relay:
 def parse_address(text: str, option: str) -> tuple[str, int]:
     """HOST:PORT → (host, port)."""
     host, sep, port = text.rpartition(":")
-    if not sep or not port.isdigit() or not 0 <= int(port) < 65536:
+    if not sep or not (port.isascii() and port.isdigit()) or not 0 <= int(port) < 65536:
         raise LinkemError(f"{option}: expected HOST:PORT, got {text!r}")
     return host or "127.0.0.1", int(port)
 
@@ -202,7 +202,10 @@ def parse_delay(text: str) -> tuple[float, float]:
         raise LinkemError(f"--delay: expected e.g. 50ms±20ms, got {text!r}")
 
     def sec(value, unit):
-        return float(value) / (1000.0 if unit == "ms" else 1.0)
+        try:
+            return float(value) / (1000.0 if unit == "ms" else 1.0)
+        except ValueError:  # e.g. '1.2.3'
+            raise LinkemError(f"--delay: expected e.g. 50ms±20ms, got {text!r}") from None
 
     mean = sec(m.group(1), m.group(2))
     jitter = sec(m.group(3), m.group(4) or m.group(2)) if m.group(3) else 0.0
@@ -212,12 +215,20 @@ def parse_delay(text: str) -> tuple[float, float]:
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--listen", required=True, help="HOST:PORT the relay listens on")
     parser.add_argument("--forward", required=True, help="HOST:PORT it forwards to")
-    parser.add_argument("--loss", type=float, default=0.0, help="drop probability per datagram")
-    parser.add_argument("--dup", type=float, default=0.0, help="duplicate probability")
-    parser.add_argument("--reorder", type=float, default=0.0, help="reorder probability")
-    parser.add_argument("--delay", default="0", help="delay mean±jitter, e.g. 50ms±20ms")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    from salvo import cli_options as opt
+
+    parser.add_argument("--loss", type=opt.fraction, default=0.0, metavar="P",
+                        help="drop probability per datagram, in [0, 1] (default 0)")
+    parser.add_argument("--dup", type=opt.fraction, default=0.0, metavar="P",
+                        help="duplicate probability, in [0, 1] (default 0)")
+    parser.add_argument("--reorder", type=opt.fraction, default=0.0, metavar="P",
+                        help="reorder probability, in [0, 1] (default 0)")
+    parser.add_argument("--delay", default="0", metavar="MEAN±JITTER",
+                        help="one-way delay, e.g. 50ms±20ms (s or ms; default 0)")
+    parser.add_argument("--seed", type=opt.nonnegative_int, default=0,
+                        help="impairment seed (integer >= 0, default 0)")
+    parser.add_argument("--duration", type=opt.positive, default=None, metavar="S",
+                        help="stop after S seconds [s]")
 
 
 def run(args: argparse.Namespace) -> int:

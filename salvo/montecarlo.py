@@ -16,16 +16,18 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from salvo.atomic import save_figure
-from salvo.closedloop import Conditions, RunConfig
+from salvo.cli_options import towards_rad
+from salvo.closedloop import Conditions, RunConfig, conditions_dict
 
 
 @dataclass(frozen=True)
 class Ranges:
-    """What a campaign randomises: wind of fixed speed [m/s] from a uniform direction, gusts σ
-    uniform in [0, gust_max] [m/s], GPS noise σ [m], per-aircraft start skew uniform in
-    [0, skew_max] [s]."""
+    """What a campaign randomises: wind of fixed speed [m/s] from a uniform direction (or
+    from `wind_from_deg`, compass, when given), gusts σ uniform in [0, gust_max] [m/s], GPS
+    noise σ [m], per-aircraft start skew uniform in [0, skew_max] [s]."""
 
     wind_m_s: float = 0.0
+    wind_from_deg: float | None = None
     gust_max_m_s: float = 0.0
     gps_noise_m: float = 0.0
     skew_max_s: float = 0.0
@@ -52,7 +54,9 @@ def conditions_for(index: int, campaign_seed: int, ranges: Ranges,
     """The disturbances of run `index` of a campaign (a pure function of its seed)."""
     seq = np.random.SeedSequence([campaign_seed, index])
     rng = np.random.default_rng(seq)
-    direction = float(rng.uniform(-math.pi, math.pi))
+    direction = float(rng.uniform(-math.pi, math.pi))  # drawn always: same stream either way
+    if ranges.wind_from_deg is not None:
+        direction = towards_rad(ranges.wind_from_deg)
     gust = float(rng.uniform(0.0, ranges.gust_max_m_s))
     skews = {aid: float(rng.uniform(0.0, ranges.skew_max_s)) for aid in aircraft}
     run_seed = int(seq.generate_state(1)[0])
@@ -70,9 +74,8 @@ def run_one(job: tuple) -> RunResult:
     index, campaign_seed, scenario_path, plan_doc, ranges, config = job
     scenario = load_scenario(scenario_path)
     cond = conditions_for(index, campaign_seed, ranges, [a.id for a in scenario.aircraft])
-    cdict = {"wind_m_s": cond.wind_m_s, "wind_to_deg": math.degrees(cond.wind_to_rad),
-             "gust_sigma_m_s": cond.gust_sigma_m_s, "gps_noise_m": cond.gps_noise_m,
-             "start_skew_s": cond.start_skew_s}
+    cdict = conditions_dict(cond, scenario.units)
+    del cdict["seed"]
     error = None
     for _attempt in range(3):  # a port another process grabbed first: try new ports
         try:

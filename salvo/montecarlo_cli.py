@@ -10,25 +10,25 @@ import argparse
 import json
 from pathlib import Path
 
-from salvo.check_cli import CheckOptionError, add_run_options, make_plan, run_config
+from salvo import cli_options as opt
+from salvo.check_cli import add_run_options, make_plan, run_config
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", type=Path, help="scenario file (scenarios/*.toml)")
-    parser.add_argument("--runs", type=int, required=True, help="number of runs")
+    parser.add_argument("--runs", type=opt.positive_int, required=True, metavar="N",
+                        help="number of runs")
     add_run_options(parser)
     parser.add_argument("-o", "--out", type=Path, default=Path("out"),
                         help="output folder for montecarlo.json and montecarlo.png")
-    parser.add_argument("--seed", type=int, default=0, help="campaign seed")
-    parser.add_argument("--wind", type=float, default=0.0, metavar="SPEED",
-                        help="wind speed in the scenario's units per second, random direction")
-    parser.add_argument("--gusts", type=float, default=0.0, metavar="SIGMA_MAX",
-                        help="gust σ drawn uniformly up to this, scenario units per second")
-    parser.add_argument("--gps-noise", type=float, default=0.0, metavar="M",
-                        help="GPS position noise σ [m]")
-    parser.add_argument("--start-skew", type=float, default=0.0, metavar="S",
+    parser.add_argument("--seed", type=opt.nonnegative_int, default=0,
+                        help="campaign seed (integer >= 0, default 0)")
+    opt.add_disturbance_options(parser, random_direction=True,
+                                gusts_help="gust σ drawn uniformly up to this")
+    parser.add_argument("--start-skew", type=opt.nonnegative, default=0.0, metavar="S",
                         help="per-aircraft clock skew drawn uniformly in [0, S] seconds")
-    parser.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    parser.add_argument("--workers", type=opt.positive_int, default=2, metavar="N",
+                        help="local processes (default 2)")
     parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                         help="run on this Dask distributed scheduler instead")
 
@@ -41,14 +41,11 @@ def run(args: argparse.Namespace) -> int:
     from salvo.montecarlo import Ranges, run_campaign, write_histogram
     from salvo.scenario import UNIT_TO_M, load_scenario
 
-    if args.runs < 1:
-        raise CheckOptionError(f"--runs: must be at least 1, got {args.runs}")
-    if args.workers < 1:
-        raise CheckOptionError(f"--workers: must be at least 1, got {args.workers}")
     scenario = load_scenario(args.scenario)
     scale = UNIT_TO_M[scenario.units]
-    ranges = Ranges(wind_m_s=args.wind * scale, gust_max_m_s=args.gusts * scale,
-                    gps_noise_m=args.gps_noise, skew_max_s=args.start_skew)
+    ranges = Ranges(wind_m_s=args.wind.speed_m_s(scale), wind_from_deg=args.wind.from_deg,
+                    gust_max_m_s=args.gusts.si(scale), gps_noise_m=args.gps_noise.si(scale),
+                    skew_max_s=args.start_skew)
     signing = None
     if args.signing_key is not None:
         from salvo.signing import load_signing_key

@@ -75,10 +75,13 @@ def _check(tmp_path, *extra):
 
 
 def test_cli_check_passes_then_fails_a_tight_tolerance(tmp_path):
-    proc, junit = _check(tmp_path)
+    proc, junit = _check(tmp_path, "--wind", "5@270", "--gps-noise", "1m")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert report["passed"] is True
+    c = report["conditions"]  # 5 ft/s from the west, as given (not "wind_to_deg": -360)
+    assert (c["units"], c["wind_speed"], c["wind_from_deg"]) == ("ft", 5.0, 270.0)
+    assert c["wind_m_s"] == pytest.approx(1.524) and c["gps_noise_m"] == 1.0
     assert report["arrival_spread_s"] <= 0.5
     assert {a["id"] for a in report["aircraft"]} == {"A1", "A2", "A3"}
     assert report["mode"] == "mission"

@@ -22,7 +22,7 @@ SALVO = [sys.executable, "-c", "import sys; from salvo.cli import main; sys.exit
 def test_connection_strings_work_and_ctrl_c_stops_cleanly(tmp_path, processes):
     base = free_base_port(3)
     truth = tmp_path / "truth.csv"
-    proc = subprocess.Popen([*SALVO, "sim", "--scenario", str(SCENARIO), "--base-port",
+    proc = subprocess.Popen([*SALVO, "sim", str(SCENARIO), "--base-port",
                              str(base), "--speedup", "20", "--processes", str(processes),
                              "--truth-csv", str(truth)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -54,12 +54,40 @@ def test_connection_strings_work_and_ctrl_c_stops_cleanly(tmp_path, processes):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--processes", "0"], "processes 0 outside [1, 3] (one per vehicle at most)"),
-    (["--wind", "1"], "--wind '1': expected 2 to 4 finite numbers"),
+    (["--processes", "5"], "processes 5 outside [1, 3] (one per vehicle at most)"),
+    (["--processes", "0"], "argument --processes: must be an integer >= 1, got '0'"),
+    (["--wind", "1,0"], "argument --wind: expected SPEED@DIR (SPEED in the scenario's units "
+                        "or with m / ft, blowing from DIR degrees clockwise from north, e.g. "
+                        "5@270), got '1,0'"),
+    (["--scenario", "other.toml"], f"SCENARIO {str(SCENARIO)!r} and --scenario 'other.toml' "
+                                   "differ; give SCENARIO only"),
 ])
 def test_option_errors_are_one_line(args, message):
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        code = main(["sim", "--scenario", str(SCENARIO), "--duration", "1", *args])
+        code = main(["sim", str(SCENARIO), "--duration", "1", *args])
     assert code == 2
     assert err.getvalue() == f"salvo sim: error: {message}\n"
+
+
+def test_wind_and_noise_options_in_scenario_units():
+    """paper_strike is in feet: 5 ft/s from the west blows east at 1.524 m/s; a unit given
+    explicitly wins; the deprecated --scenario still names the scenario."""
+    import argparse
+
+    from sim.cli import HEADING_NOISE_DEG, configure, scenario_path, wind_spec
+
+    parser = argparse.ArgumentParser()
+    configure(parser)
+    args = parser.parse_args(["--scenario", "x.toml", "--wind", "5@270", "--gusts", "1",
+                              "--gust-tau", "3"])
+    assert scenario_path(args) == "x.toml"
+    w = wind_spec(args, 0.3048)
+    assert w.east_m_s == pytest.approx(1.524) and abs(w.north_m_s) < 1e-12
+    assert (w.gust_sigma_m_s, w.gust_tau_s) == (pytest.approx(0.3048), 3.0)
+    w = wind_spec(parser.parse_args(["x.toml", "--wind", "2m@180", "--gusts", "0.5m"]), 0.3048)
+    assert abs(w.east_m_s) < 1e-12 and w.north_m_s == pytest.approx(2.0)  # from the south
+    assert w.gust_sigma_m_s == 0.5
+    calm = parser.parse_args(["x.toml"])
+    assert wind_spec(calm, 0.3048).calm and calm.gps_noise.si(0.3048) == 0.0
+    assert calm.heading_noise == HEADING_NOISE_DEG and calm.gust_tau == 2.0

@@ -79,8 +79,9 @@ def test_cli_options_reach_the_vehicles(tmp_path):
     truth = tmp_path / "truth.csv"
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        code = main(["sim", "--scenario", str(SCENARIO), "--vehicles", "4", "--seed", "3",
-                     "--hold", "--listen", "--wind", "2,1,0.5,3", "--speedup", "0",
+        code = main(["sim", str(SCENARIO), "--vehicles", "4", "--seed", "3",
+                     "--hold", "--listen", "--wind", "5@270", "--gusts", "0.5m",
+                     "--gust-tau", "3", "--gps-noise", "1m", "--speedup", "0",
                      "--duration", "5", "--base-port", str(base), "--truth-csv", str(truth)])
     assert code == 0
     lines = out.getvalue().splitlines()
