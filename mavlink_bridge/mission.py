@@ -9,9 +9,10 @@ for commands without a position):
   clock); NAV_WAYPOINT at the start pose (the hold point, reached at once from the start
   pose); DO_CHANGE_SPEED + NAV_LOITER_TURNS about the orbit centre moved so that the circle
   of the whole-metre radius still passes through the start pose, tangent to the start heading
-  (`loiter_centre`) (whole turns <= 255 per item, radius in whole metres as ArduPilot stores
-  it, param3 > 0 clockwise, param2 = 1 exit on heading to the next waypoint, param4 = 1
-  track from the exit);
+  (`loiter_centre`) (whole turns <= 255 per item, radius as ArduPilot stores it: whole metres
+  up to 255 m, tens of metres above; param3 > 0 clockwise, param2 = 1 exit on heading to the
+  next waypoint — ArduPlane does not keep it and always does —, param4 = 1 track from the
+  exit);
   then the transit as DO_CHANGE_SPEED + NAV_WAYPOINT items sampled from the trajectory.
 * ``px4`` (PX4 fixed-wing has neither LOITER_TURNS nor an absolute NAV_DELAY, and no home
   item): NAV_WAYPOINT at the start pose, then orbit and transit both as sampled waypoints.
@@ -58,6 +59,7 @@ import numpy as np
 
 from mavlink_bridge.planfile import Plan, PlanAircraft
 from mavlink_bridge.wire import MissionItem, mavlink
+from salvo.ardupilot_mission import loiter_turns_radius_m
 from salvo.errors import SalvoError
 from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu, heading_to_yaw_rad
 
@@ -231,10 +233,13 @@ def _speed_runs(speed, t, idx, step) -> list[tuple[int, int]]:
 
 
 def _whole_metre_orbit(plan: Plan, a: PlanAircraft) -> tuple[float, float]:
-    """Loiter radius in whole metres (nearest first) and the orbit speed that keeps the
-    planned orbit time with it [m, m/s]."""
+    """Loiter radius ArduPilot keeps exactly (whole metres up to 255 m, tens of metres above:
+    `salvo.ardupilot_mission.loiter_turns_radius_m`), nearest first, and the orbit speed that
+    keeps the planned orbit time with it [m, m/s]."""
     r = a.orbit.radius_m
-    for radius in sorted({math.floor(r), math.ceil(r)}, key=lambda c: abs(c - r)):
+    near = {math.floor(r), math.ceil(r), 10 * math.floor(r / 10), 10 * math.ceil(r / 10)}
+    kept = sorted((c for c in near if loiter_turns_radius_m(c) == c), key=lambda c: abs(c - r))
+    for radius in kept:
         speed = a.orbit.count * 2 * math.pi * radius / a.orbit.time_s
         v_hi = plan.limits.v_max_m_s * (1 + SPEED_TOLERANCE)
         if radius >= 1 and plan.limits.v_min_m_s <= speed <= v_hi:

@@ -117,6 +117,15 @@ def stored_altitude_m(z_m: float) -> float:
     return _f32(np.float32(cm) * np.float32(0.01))
 
 
+def loiter_turns_radius_m(radius_m: float) -> float:
+    """The |radius| [m] NAV_LOITER_TURNS keeps of `radius_m`: whole metres up to 255 m, tens
+    of metres above (truncated), at most 2550 m."""
+    r = abs(radius_m) if math.isfinite(radius_m) else 0.0
+    if r <= 255:
+        return float(_c_int(r, 8))
+    return 10.0 * _c_int(min(255.0, r * 0.1), 8)
+
+
 def stored_item(item: T) -> T:
     """The item ArduPlane sends back after storing `item` (see the module docstring).
     Raises UnstorableItem for a location item in a frame ArduPilot refuses."""
@@ -140,15 +149,9 @@ def stored_item(item: T) -> T:
         if 0 < turns < 1:
             turns, fraction = _f32(turns * 256.0), True
         low = _c_int(min(255.0, turns), 16)
-        radius = abs(p3) if math.isfinite(p3) else 0.0
-        tens = radius > 255
-        r_byte = _c_int(min(255.0, radius * 0.1), 8) if tens else _c_int(radius, 8)
-        packed = low | (r_byte << 8)
-        out_turns, out_r = float(packed & 0xFF), float(packed >> 8)
+        out_turns, out_r = float(low & 0xFF), loiter_turns_radius_m(p3)
         if p3 < 0:
             out_r = -out_r
-        if tens:
-            out_r *= 10
         if fraction:
             out_turns = _f32(out_turns / 256.0)
         p.update(param1=out_turns, param3=out_r, param4=float(p4 > 0))

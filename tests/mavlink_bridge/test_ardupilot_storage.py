@@ -235,3 +235,23 @@ def test_unmodelled_commands_compare_exactly():
                                                            "stores 1500.0, received 1501.0")):
         compare_items((item,), (replace(item, param2=1501),), aircraft_id="A1",
                       has_home=False, dialect="ardupilot")
+
+
+@pytest.mark.parametrize("planned, chosen", [(11.6, 12.0), (105.4, 105.0), (254.7, 255.0),
+                                             (256.0, 260.0), (304.0, 300.0), (1054.0, 1050.0)])
+def test_loiter_radius_is_one_arduplane_keeps(planned, chosen):
+    """The mission builder picks the nearest radius ArduPlane stores exactly (above 255 m a
+    whole-metre radius would be cut to tens: 304 m flown as 300 m, off the planned timing)."""
+    from types import SimpleNamespace
+
+    from mavlink_bridge.mission import _whole_metre_orbit
+
+    turns, v = 2, 20.0
+    a = SimpleNamespace(id="A1", orbit=SimpleNamespace(radius_m=planned, count=turns,
+                                                       time_s=turns * 2 * np.pi * planned / v))
+    plan = SimpleNamespace(limits=SimpleNamespace(v_min_m_s=5.0, v_max_m_s=40.0))
+    radius, speed = _whole_metre_orbit(plan, a)
+    assert radius == chosen
+    item = _loiter(radius)
+    assert stored_item(item).param3 == radius
+    assert turns * 2 * np.pi * radius / speed == pytest.approx(a.orbit.time_s)
