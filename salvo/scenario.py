@@ -8,6 +8,7 @@ geodetic `origin`, and scenario (0, 0) stays (0, 0).
 
 from __future__ import annotations
 
+import importlib.resources
 import json
 import math
 import tomllib
@@ -181,14 +182,35 @@ def _fmt(v: float) -> str:
     return f"{v:g}"
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file; raise `ScenarioError` naming file, field and value."""
+def bundled_scenarios() -> dict[str, Path]:
+    """The example scenarios installed with salvo (the `scenarios` package): name → file."""
+    folder = Path(importlib.resources.files("scenarios"))
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+
+
+def resolve_scenario(path: str | Path) -> Path:
+    """`path` itself when it exists or names a folder; else the bundled example of that name
+    (`paper_strike` or `paper_strike.toml`), so `salvo check paper_strike` works after a plain
+    `pip install`; else `path` (for the caller's 'cannot read' error)."""
     path = Path(path)
+    if path.exists() or len(path.parts) != 1:
+        return path
+    name = path.stem if path.suffix == ".toml" else path.name
+    return bundled_scenarios().get(name, path)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (or a bundled example by name, `resolve_scenario`);
+    raise `ScenarioError` naming file, field and value."""
     shown = str(path)
+    path = resolve_scenario(path)
     try:
         raw = path.read_bytes()
     except OSError as exc:
-        raise ScenarioError(shown, "file", f"cannot read: {exc.strerror or exc}") from None
+        hint = f" (bundled examples: {', '.join(bundled_scenarios())})" if len(
+            path.parts) == 1 else ""
+        raise ScenarioError(shown, "file",
+                            f"cannot read: {exc.strerror or exc}{hint}") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:

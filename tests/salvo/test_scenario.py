@@ -3,6 +3,7 @@
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -127,3 +128,22 @@ def test_cli_reports_bad_input_in_one_line_with_exit_code_2(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr
     assert lines[0] == f"salvo plan: error: {bad}: origin: missing required field"
+
+
+def test_bundled_examples_by_name(tmp_path, monkeypatch):
+    """`paper_strike` (or `paper_strike.toml`) names the shipped example wherever one runs; a
+    file of that name in the working folder wins; an unknown name lists the examples."""
+    monkeypatch.chdir(tmp_path)
+    by_name = load_scenario("paper_strike")
+    assert by_name.path == "paper_strike" and len(by_name.aircraft) == 3
+    assert load_scenario("helsinki_block.toml").units == "m"
+    text = (Path(__file__).parents[2] / "scenarios" / "paper_strike.toml").read_text()
+    (tmp_path / "paper_strike.toml").write_text(text.replace('name = "paper_strike"',
+                                                             'name = "local_copy"'))
+    assert load_scenario("paper_strike.toml").name == "local_copy"
+    with pytest.raises(ScenarioError, match=r"^nowhere: file: cannot read: .*bundled examples: "
+                                            r"helsinki_block, paper_strike\)$"):
+        load_scenario("nowhere")
+    with pytest.raises(ScenarioError, match=r"cannot read: No such file") as err:
+        load_scenario("sub/nowhere.toml")
+    assert "bundled" not in str(err.value)
