@@ -52,7 +52,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def build(args):
     """Plan and missions from the shared options; prints each aircraft's timing error."""
     from mavlink_bridge.mission import build_missions, mission_timing
-    from mavlink_bridge.planfile import load_plan
+    from salvo.planfile import load_plan
 
     plan = load_plan(args.plan)
     if args.release is None:
@@ -75,8 +75,8 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.format == "stream":
-        from mavlink_bridge.planfile import load_plan
         from mavlink_bridge.stream import build_streams
+        from salvo.planfile import load_plan
 
         for aid, s in build_streams(load_plan(args.plan), rate_hz=args.rate,
                                     kind=args.stream).items():

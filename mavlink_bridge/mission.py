@@ -56,10 +56,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mavlink_bridge.planfile import Plan, PlanAircraft
 from mavlink_bridge.wire import MissionItem, mavlink
 from salvo.errors import SalvoError
 from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu, heading_to_yaw_rad
+from salvo.planfile import Plan, PlanAircraft
 
 DIALECTS = ("ardupilot", "px4", "generic")
 #: ArduPilot stores at most this many whole loiter turns per item.

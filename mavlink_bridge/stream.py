@@ -22,10 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mavlink_bridge.planfile import Plan
 from mavlink_bridge.wire import TYPE_MASK_POSITION, TYPE_MASK_VELOCITY
 from salvo.errors import SalvoError
 from salvo.geodesy import enu_to_geodetic, heading_to_yaw_rad
+from salvo.planfile import Plan
 
 KINDS = {"position": TYPE_MASK_POSITION, "velocity": TYPE_MASK_VELOCITY}
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,48 +15,15 @@ from planner.corridor import Corridor, corridor_along_path, find_corridor
 from planner.dubins import Seed, build_seed
 from planner.funnel import string_pull
 from planner.mesh import Mesh, triangulate
-from planner.schedule import Schedule, Slot, first_turn_of, make_schedule
-from planner.trajectory import Trajectory, seed_trajectory
+from planner.planrecord import AircraftPlan, Plan
+from planner.schedule import first_turn_of, make_schedule
+from planner.trajectory import seed_trajectory
 from salvo.errors import ScenarioError
 from salvo.scenario import Aircraft, Scenario
 
-SCHEMA = "salvo.plan"
-VERSION = 1
 #: A* portal-width penalties in turn radii (0 = the paper's plain length metric), in tiers: a
 #: tier is searched only when the ones before it gave no flyable seed.
 WIDTH_WEIGHTS = ((0.0, 1.0), (2.0,))
-
-
-@dataclass(frozen=True, eq=False)
-class AircraftPlan:
-    """Everything planned for one aircraft (SI units, scenario x/y frame in metres)."""
-
-    aircraft: Aircraft
-    corridor: Corridor
-    seed: Seed
-    slot: Slot
-    trajectory: Trajectory
-
-
-@dataclass(frozen=True, eq=False)
-class Plan:
-    """A plan for all aircraft; stage "seed" (heuristic) or "optimal" (after planner.ocp).
-
-    status: "ok", or why the optimal stage fell back/failed (see planner.ocp).
-    timings_s: wall time per pipeline stage [s].
-    """
-
-    scenario: Scenario
-    mesh: Mesh
-    stage: str
-    schedule: Schedule
-    aircraft: tuple[AircraftPlan, ...]
-    status: str = "ok"
-    timings_s: dict = field(default_factory=dict)
-
-    @property
-    def arrival_time_s(self) -> float:
-        return self.schedule.arrival_time_s
 
 
 class _Stopwatch:

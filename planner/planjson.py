@@ -1,23 +1,19 @@
-"""plan.json writer: the versioned, SI-unit, byte-deterministic plan file (docs/plan_schema.md)."""
+"""plan.json writer: the planner's records as the versioned, SI-unit document of
+salvo/planfile.py (docs/plan_schema.md), rounded and serialised by its rules."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
-from planner.plan import SCHEMA, VERSION, AircraftPlan, Plan
+from planner.planrecord import AircraftPlan, Plan
 from planner.trajectory import ARRAYS, Trajectory
+from salvo.planfile import LENGTH_DECIMALS as _M
+from salvo.planfile import SCHEMA, VERSION, dumps_plan_doc
+from salvo.planfile import VALUE_DECIMALS as _X
+from salvo.planfile import rounded as _r
 
 #: solver statistics measured in wall time, left out of the (byte-deterministic) file
 WALL_CLOCK_STATS = frozenset({"solve_time_s"})
-#: decimals kept for lengths [m] (1 µm) and other values (times, angles, speeds)
-_M, _X = 6, 9
-
-
-def _r(x, nd=_X):
-    """Round for stable output; -0.0 is written as 0.0."""
-    return np.round(np.asarray(x, dtype=float), nd) + 0.0
 
 
 def _list(x, nd=_X):
@@ -122,5 +118,4 @@ def _trajectory(tr: Trajectory) -> dict:
 
 def dumps_plan(plan: Plan) -> str:
     """plan.json text: sorted keys, fixed rounding, so equal plans are equal bytes."""
-    return json.dumps(plan_to_dict(plan), sort_keys=True, separators=(",", ":"),
-                      allow_nan=False) + "\n"
+    return dumps_plan_doc(plan_to_dict(plan))

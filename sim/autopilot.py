@@ -71,8 +71,8 @@ from enum import IntEnum
 
 import numpy as np
 
-from mavlink_bridge.wire import MissionItem, mavlink
 from salvo.geodesy import geodetic_to_enu
+from salvo.missionitem import MissionItem, mavlink
 from salvo.scenario import Limits, Origin
 from sim.estimator import NavState
 

@@ -36,8 +36,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mavlink_bridge.wire import MissionItem, mavlink, mission_item_from_message
 from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
+from salvo.missionitem import MissionItem, mavlink, mission_item_from_message
 from salvo.signing import KEY_BYTES, SigningStats, install_checker, signing_timestamp
 from sim.autopilot import (
     MAX_MISSION_ITEMS,
@@ -49,7 +49,7 @@ from sim.autopilot import (
 )
 
 if TYPE_CHECKING:
-    from sim.world import SimVehicle
+    from sim.simvehicle import SimVehicle
 
 M = mavlink
 G = 9.80665

@@ -29,7 +29,7 @@ import numpy as np
 
 from planner.ocp.problem import orbit_problem, transit_problem
 from planner.ocp.transit import Leg, orbit_leg, transit_leg
-from planner.plan import Plan
+from planner.planrecord import Plan
 from planner.schedule import Slot, first_turn_of, make_schedule
 from planner.trajectory import Trajectory
 

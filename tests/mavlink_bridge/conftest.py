@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from mavlink_bridge.link import Link
-from mavlink_bridge.planfile import parse_plan
 from planmaker import synthetic_plan
+from salvo.planfile import parse_plan
 
 
 @pytest.fixture(scope="session")

@@ -9,12 +9,12 @@ import time
 import pytest
 
 from factories import PAPER
+from harness.closedloop import free_udp_ports
 from mavlink_bridge.fleet import Fleet, FleetError, parse_connect
 from mavlink_bridge.mission import build_missions
-from mavlink_bridge.planfile import parse_plan
 from planner.plan import plan_heuristic
 from planner.planjson import plan_to_dict
-from salvo.closedloop import free_udp_ports
+from salvo.planfile import parse_plan
 from salvo.scenario import load_scenario
 from sim.world import World
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 
 from bridge_helpers import free_port
+from harness.cli import main
 from mavlink_bridge import files
 from peer import Faults
-from salvo.cli import main
 
 
 def test_export_writes_identical_files_per_aircraft(plan_doc, tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""Uploads through seeded link emulators (`salvo.linkem.Relay`, real UDP on 127.0.0.1): three
+"""Uploads through seeded link emulators (`harness.linkem.Relay`, real UDP on 127.0.0.1): three
 vehicles under 30 % loss each way with duplicates and reordering, an upload cut mid-way (the
 vehicle keeps its old mission), and the 152-item upload under loss."""
 
@@ -12,13 +12,13 @@ from concurrent.futures import ThreadPoolExecutor
 import pytest
 
 from bridge_helpers import RELEASE, free_port
+from harness.linkem import Impairment, Relay
 from mavlink_bridge.fleet import Fleet, FleetError, parse_connect
 from mavlink_bridge.link import Link
 from mavlink_bridge.mission import build_missions
 from mavlink_bridge.protocol import MissionUploadError, download_items, upload_verified
 from mavlink_bridge.wire import MissionItem
 from peer import ITEM_FIELDS
-from salvo.linkem import Impairment, Relay
 
 LOSSY = Impairment(loss=0.3, dup=0.1, reorder=0.2)
 

@@ -10,9 +10,9 @@ import pytest
 
 from bridge_helpers import RELEASE
 from mavlink_bridge.mission import MissionError, build_mission, build_missions, mission_timing
-from mavlink_bridge.planfile import PlanFileError, parse_plan
 from mavlink_bridge.wire import mavlink
 from salvo.geodesy import geodetic_to_enu
+from salvo.planfile import PlanFileError, parse_plan
 
 FRACTIONAL = RELEASE + dt.timedelta(seconds=0.4)
 

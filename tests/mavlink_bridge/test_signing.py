@@ -11,13 +11,13 @@ import time
 import pytest
 
 from bridge_helpers import free_port
+from harness.cli import main
 from mavlink_bridge.fleet import Fleet, parse_connect
 from mavlink_bridge.link import Link, LinkError
 from mavlink_bridge.protocol import MissionUploadError, upload_verified
 from mavlink_bridge.wire import MissionItem, mavlink
 from peer import ITEM_FIELDS
 from salvo import signing
-from salvo.cli import main
 
 KEY = hashlib.sha256(b"salvo test key").digest()
 OTHER = hashlib.sha256(b"some other key").digest()
@@ -186,7 +186,7 @@ def test_cli_signing_key(plan_doc, tmp_path, peers, capsys):
 
 def test_signed_upload_through_a_lossy_relay(peers):
     """Signing drops duplicated and overtaken frames as replays; the retries cover them."""
-    from salvo.linkem import Impairment, Relay
+    from harness.linkem import Impairment, Relay
 
     link = Link("udpin:127.0.0.1:0", signing_key=KEY)
     try:

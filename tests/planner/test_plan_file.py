@@ -16,7 +16,7 @@ def _runs(tmp_path_factory, *extra):
     outs = []
     for name in ("a", "b"):
         out = tmp_path_factory.mktemp(name)
-        proc = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", str(PAPER), "-o",
+        proc = subprocess.run([sys.executable, "-m", "harness.cli", "plan", str(PAPER), "-o",
                                str(out), *extra], capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, proc.stderr
         outs.append((out, proc.stdout))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from salvo.cli import main
+from harness.cli import main
 
 CORPUS = Path(__file__).resolve().parents[1] / "data" / "bad_scenarios"
 EXPECTED = dict(line.split("\t", 1) for line in

@@ -122,7 +122,7 @@ def test_file_level_errors(tmp_path):
 def test_cli_reports_bad_input_in_one_line_with_exit_code_2(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("units = 'm'\n")
-    proc = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", str(bad), "-o",
+    proc = subprocess.run([sys.executable, "-m", "harness.cli", "plan", str(bad), "-o",
                            str(tmp_path / "out")], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()

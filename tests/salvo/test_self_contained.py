@@ -34,7 +34,7 @@ def _tracked() -> list[str]:
 def _plan(code_dir: Path, cwd: Path, scenario: str, out: Path) -> bytes:
     """`salvo plan --seed-only` with the code of `code_dir` first on the path; plan.json bytes."""
     env = {**os.environ, "PYTHONPATH": str(code_dir)}
-    run = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", scenario, "--seed-only",
+    run = subprocess.run([sys.executable, "-m", "harness.cli", "plan", scenario, "--seed-only",
                           "-o", str(out)], cwd=cwd, env=env, capture_output=True, text=True,
                          timeout=120)
     assert run.returncode == 0, f"{scenario}: exit {run.returncode}: {run.stderr.strip()}"
@@ -52,13 +52,20 @@ def test_no_tracked_file_reads_outside_the_repository():
     assert not offenders, "\n".join(offenders)
 
 
-def test_copy_with_nothing_beside_it_plans_both_scenarios(tmp_path):
-    copy = tmp_path / "alone" / "salvo"
+@pytest.fixture(scope="module")
+def alone(tmp_path_factory) -> Path:
+    """The tracked files of this checkout copied into a folder with nothing beside it."""
+    copy = tmp_path_factory.mktemp("alone") / "salvo"
     for rel in _tracked():
         dst = copy / rel
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(ROOT / rel, dst)
-    assert sorted(p.name for p in (tmp_path / "alone").iterdir()) == ["salvo"]
+    assert [p.name for p in copy.parent.iterdir()] == ["salvo"]
+    return copy
+
+
+def test_copy_with_nothing_beside_it_plans_both_scenarios(alone, tmp_path):
+    copy = alone
     for name in SCENARIOS:
         in_copy = _plan(copy, copy, f"scenarios/{name}.toml", tmp_path / f"copy-{name}")
         here = _plan(ROOT, ROOT, f"scenarios/{name}.toml", tmp_path / f"here-{name}")
@@ -69,10 +76,10 @@ def test_copy_with_nothing_beside_it_plans_both_scenarios(tmp_path):
     assert len(features) == 486
 
 
-def test_wheel_carries_the_examples_and_resolves_them_by_name(tmp_path):
+def test_wheel_carries_the_examples_and_resolves_them_by_name(alone, tmp_path):
     wheels = tmp_path / "wheels"
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps",
-                            "--no-build-isolation", "-w", str(wheels), str(ROOT)],
+                            "--no-build-isolation", "-w", str(wheels), str(alone)],
                            capture_output=True, text=True, timeout=300)
     assert build.returncode == 0, build.stderr[-2000:]
     (wheel,) = wheels.glob("salvo-*.whl")

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.wire import MissionItem, mavlink
-from salvo.closedloop import free_udp_ports
+from harness.closedloop import free_udp_ports
 from salvo.geodesy import deg_e7, enu_to_geodetic
+from salvo.missionitem import MissionItem, mavlink
 from sim.world import World
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -107,7 +107,7 @@ class Gcs:
 
     def upload(self, items, mission_type: int = 0, timeout: float = 5.0) -> int:
         """Full mission upload; return the MISSION_ACK type."""
-        from mavlink_bridge.wire import mission_item_message
+        from salvo.missionitem import mission_item_message
 
         self.mav.mission_count_send(self.sysid, 1, len(items), mission_type)
         end = time.monotonic() + timeout
@@ -120,7 +120,7 @@ class Gcs:
 
     def download(self, mission_type: int = 0, timeout: float = 5.0):
         """Full mission download as MissionItem records (no final ACK, like MAVProxy)."""
-        from mavlink_bridge.wire import mission_item_from_message
+        from salvo.missionitem import mission_item_from_message
 
         self.mav.mission_request_list_send(self.sysid, 1, mission_type)
         count = self.recv("MISSION_COUNT", timeout).count

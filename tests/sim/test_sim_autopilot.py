@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from mavlink_bridge.wire import MissionItem, mavlink
+from salvo.missionitem import MissionItem, mavlink
 from sim.autopilot import MissionState, Mode, delay_release_time
 from sim.vehicle import CLIMB_RATE_MAX_M_S, CLIMB_TAU_S, Gps
 from sim.world import World

@@ -12,10 +12,10 @@ import sys
 
 import pytest
 
-from salvo.cli import main
+from harness.cli import main
 from sim_helpers import SCENARIO, Gcs, free_base_port
 
-SALVO = [sys.executable, "-c", "import sys; from salvo.cli import main; sys.exit(main())"]
+SALVO = [sys.executable, "-c", "import sys; from harness.cli import main; sys.exit(main())"]
 
 
 @pytest.mark.parametrize("processes", [1, 2])

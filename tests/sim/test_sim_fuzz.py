@@ -12,8 +12,8 @@ import socket
 
 import pytest
 
-from mavlink_bridge.wire import mavlink as M
-from mavlink_bridge.wire import mission_item_message
+from salvo.missionitem import mavlink as M
+from salvo.missionitem import mission_item_message
 from sim.world import World
 from sim_helpers import free_base_port, home_item, speed_item, waypoint
 

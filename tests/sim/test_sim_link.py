@@ -12,9 +12,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mavlink_bridge.wire import MissionItem, mission_item_message
-from mavlink_bridge.wire import mavlink as M
 from salvo.geodesy import deg_e7, enu_to_geodetic
+from salvo.missionitem import MissionItem, mission_item_message
+from salvo.missionitem import mavlink as M
 from sim import autopilot as simap
 from sim import link as simlink
 from sim.world import WindSpec, World

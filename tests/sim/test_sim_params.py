@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from mavlink_bridge.wire import mavlink as M
+from salvo.missionitem import mavlink as M
 from sim.autopilot import Mode
 from sim_helpers import fit_circle, quiet_world
 

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mavlink_bridge.wire import MissionItem, mavlink
-from sim import world as simworld
+from salvo.missionitem import MissionItem, mavlink
+from sim import simvehicle
 from sim.autopilot import Mode
 from sim.estimator import Q_HEADING, Q_POS, Q_WIND, NavEstimator
 from sim.vehicle import GpsFix, Unicycle, WindSpec
@@ -241,7 +241,7 @@ def test_gps_recording_window_gives_the_full_history_fixes(scenario, monkeypatch
     """The GPS records only around each coming fix's validity time; every fix must be the
     one a receiver remembering every step reports, across a release off the step grid."""
     def fixes(margin_s):
-        monkeypatch.setattr(simworld, "GPS_RECORD_MARGIN_S", margin_s)
+        monkeypatch.setattr(simvehicle, "GPS_RECORD_MARGIN_S", margin_s)
         world = quiet_world(scenario, hold=True, gps_noise_m=0.6, gps_latency_s=latency,
                             gps_rate_hz=rate_hz, physics_hz=physics_hz,
                             wind=WindSpec(1.0, 0.5, gust_sigma_m_s=0.5))
@@ -259,7 +259,7 @@ def test_gps_recording_window_gives_the_full_history_fixes(scenario, monkeypatch
                 got.append(v.last_fix)
         return got, world.truth_log(0).x
 
-    windowed, x_windowed = fixes(simworld.GPS_RECORD_MARGIN_S)
+    windowed, x_windowed = fixes(simvehicle.GPS_RECORD_MARGIN_S)
     full, x_full = fixes(1e9)  # records every step
     assert len(windowed) >= 8 * rate_hz - 1
     assert windowed == full

@@ -8,8 +8,8 @@ import subprocess
 import sys
 from dataclasses import replace
 
-from mavlink_bridge.wire import MissionItem
-from mavlink_bridge.wire import mavlink as M
+from salvo.missionitem import MissionItem
+from salvo.missionitem import mavlink as M
 from sim import link as simlink
 from sim.world import World
 from sim_helpers import Gcs, free_base_port, home_item, speed_item, wait_for, waypoint
@@ -71,7 +71,7 @@ def test_partial_write_clear_and_rejections(rig, scenario):
     gcs.mav.mission_write_partial_list_send(1, 1, 3, 3, 0)
     req = gcs.recv("MISSION_REQUEST_INT")
     assert req.seq == 3
-    from mavlink_bridge.wire import mission_item_message
+    from salvo.missionitem import mission_item_message
     gcs.mav.send(mission_item_message(new3, 1, 1))
     assert gcs.recv("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
     got = gcs.download()
@@ -99,7 +99,7 @@ def test_interrupted_upload_keeps_old_mission(rig, scenario, monkeypatch):
     items = mission(scenario)
     assert gcs.upload(items) == M.MAV_MISSION_ACCEPTED
     gcs.mav.mission_count_send(1, 1, 4, 0)
-    from mavlink_bridge.wire import mission_item_message
+    from salvo.missionitem import mission_item_message
     gcs.recv("MISSION_REQUEST_INT", cond=lambda m: m.seq == 0)
     gcs.mav.send(mission_item_message(home_item(), 1, 1))
     gcs.recv("MISSION_REQUEST_INT", cond=lambda m: m.seq == 1)

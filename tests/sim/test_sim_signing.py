@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from mavlink_bridge.wire import mavlink as M
+from salvo.missionitem import mavlink as M
 from salvo.signing import SigningKeyError, load_signing_key
 from sim import cli as simcli
 from sim.link import _FastFrames

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from mavlink_bridge.wire import MissionItem, mavlink
-from salvo.cli import main
+from harness.cli import main
+from salvo.missionitem import MissionItem, mavlink
 from sim.autopilot import Mode
 from sim.world import SimError, WindSpec, World
 from sim_helpers import SCENARIO, free_base_port, home_item, speed_item, waypoint

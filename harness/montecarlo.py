@@ -15,8 +15,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from harness.closedloop import Conditions, RunConfig
 from salvo.atomic import save_figure
-from salvo.closedloop import Conditions, RunConfig
+from salvo.planfile import Plan
 
 
 @dataclass(frozen=True)
@@ -62,12 +63,13 @@ def conditions_for(index: int, campaign_seed: int, ranges: Ranges,
 
 
 def run_one(job: tuple) -> RunResult:
-    """One run in a worker: (index, campaign seed, scenario path, plan doc, ranges, config)."""
-    from salvo.closedloop import fly
+    """One run in a worker: (index, campaign seed, scenario path, plan record, ranges,
+    config)."""
+    from harness.closedloop import fly
     from salvo.errors import SalvoError
     from salvo.scenario import load_scenario
 
-    index, campaign_seed, scenario_path, plan_doc, ranges, config = job
+    index, campaign_seed, scenario_path, plan, ranges, config = job
     scenario = load_scenario(scenario_path)
     cond = conditions_for(index, campaign_seed, ranges, [a.id for a in scenario.aircraft])
     cdict = {"wind_m_s": cond.wind_m_s, "wind_to_deg": math.degrees(cond.wind_to_rad),
@@ -76,7 +78,7 @@ def run_one(job: tuple) -> RunResult:
     error = None
     for _attempt in range(3):  # a port another process grabbed first: try new ports
         try:
-            v = fly(scenario, plan_doc, conditions=cond, config=config).verdict
+            v = fly(scenario, plan, conditions=cond, config=config).verdict
             break
         except SalvoError as exc:
             error = str(exc)
@@ -129,13 +131,13 @@ class Campaign:
         return {"summary": self.summary(), "runs": [asdict(r) for r in self.runs]}
 
 
-def run_campaign(scenario_path: str, plan_doc: dict, *, runs: int, seed: int, ranges: Ranges,
+def run_campaign(scenario_path: str, plan: Plan, *, runs: int, seed: int, ranges: Ranges,
                  config: RunConfig, workers: int = 2, scheduler: str | None = None,
                  cluster=None, on_result: Callable[[RunResult], None] | None = None
                  ) -> Campaign:
     """Fly `runs` seeded runs; on local processes, or on a Dask cluster given by scheduler
     address (tcp://HOST:8786) or by a `distributed` cluster object."""
-    jobs = [(i, seed, str(scenario_path), plan_doc, ranges, config) for i in range(runs)]
+    jobs = [(i, seed, str(scenario_path), plan, ranges, config) for i in range(runs)]
     results: list[RunResult] = []
     if scheduler is not None or cluster is not None:
         from distributed import Client, as_completed

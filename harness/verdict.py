@@ -17,6 +17,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from salvo.atomic import write_atomic
+from salvo.planfile import Plan
 
 
 @dataclass(frozen=True)
@@ -122,18 +123,18 @@ def edge_crossing(track: Track, a_m, b_m) -> tuple[float, np.ndarray, float] | N
     return None
 
 
-def judge(plan: dict, tracks: dict[str, Track], footprints: list[Polygon], *,
+def judge(plan: Plan, tracks: dict[str, Track], footprints: list[Polygon], *,
           limits: Limits = Limits(), extra: dict | None = None) -> Verdict:
-    """Judge the tracks of every planned aircraft against plan.json (a dict)."""
+    """Judge the tracks of every planned aircraft against the plan."""
     arrivals, checks = [], []
     raw = shapely.union_all(footprints) if footprints else Polygon()
-    offset = float(plan["scenario"].get("building_offset_m", 0.0))
-    for ac in plan["aircraft"]:
-        ident = ac["id"]
-        planned = float(ac["arrival_time_s"])
+    offset = plan.building_offset_m
+    for ac in plan.aircraft:
+        ident = ac.id
+        planned = ac.arrival_time_s
         track = tracks.get(ident)
-        hit = None if track is None else edge_crossing(track, ac["target_edge"]["a_m"],
-                                                       ac["target_edge"]["b_m"])
+        hit = None if track is None else edge_crossing(track, ac.target_edge.a_m,
+                                                       ac.target_edge.b_m)
         entries, clearance = _building_use(track, raw, None if hit is None else hit[0])
         if hit is None:
             arrivals.append(Arrival(ident, False, None, planned, None, None, None, entries,
@@ -142,8 +143,8 @@ def judge(plan: dict, tracks: dict[str, Track], footprints: list[Polygon], *,
                                 f"{ident} never crossed its target edge"))
             continue
         t, point, heading = hit
-        pos_err = float(np.linalg.norm(point - np.asarray(ac["arrival_point_m"])))
-        head_err = abs(math.degrees(math.remainder(heading - ac["arrival_heading_rad"],
+        pos_err = float(np.linalg.norm(point - np.asarray(ac.arrival_point_m)))
+        head_err = abs(math.degrees(math.remainder(heading - ac.arrival_heading_rad,
                                                    2 * math.pi)))
         arrivals.append(Arrival(ident, True, t, planned, t - planned, pos_err, head_err,
                                 entries, clearance, _margin(clearance, offset)))

@@ -3,9 +3,9 @@
 import pytest
 
 from factories import PAPER
-from planner.planjson import plan_to_dict
-from salvo.closedloop import RunConfig
-from salvo.montecarlo import Ranges, conditions_for, run_campaign
+from harness.closedloop import RunConfig
+from harness.montecarlo import Ranges, conditions_for, run_campaign
+from truth_check import plan_record
 
 RANGES = Ranges(wind_m_s=1.524, gust_max_m_s=0.3, gps_noise_m=1.0, skew_max_s=0.05)
 
@@ -19,19 +19,19 @@ def test_conditions_are_a_function_of_the_seed():
 
 
 @pytest.fixture(scope="module")
-def plan_doc(paper_plan):
-    return plan_to_dict(paper_plan)
+def record(paper_plan):
+    return plan_record(paper_plan)
 
 
-def test_local_cluster_matches_local_processes(plan_doc):
+def test_local_cluster_matches_local_processes(record):
     from distributed import LocalCluster
 
     config = RunConfig(speedup=40.0)
-    local = run_campaign(PAPER, plan_doc, runs=2, seed=5, ranges=RANGES, config=config,
+    local = run_campaign(PAPER, record, runs=2, seed=5, ranges=RANGES, config=config,
                          workers=2)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster:
-        dask = run_campaign(PAPER, plan_doc, runs=2, seed=5, ranges=RANGES, config=config,
+        dask = run_campaign(PAPER, record, runs=2, seed=5, ranges=RANGES, config=config,
                             cluster=cluster)
     assert [r.index for r in dask.runs] == [0, 1]
     assert local.to_dict() == dask.to_dict()

@@ -7,8 +7,8 @@ import math
 import pytest
 
 from factories import PAPER
-from salvo.check_cli import parse_wind
-from salvo.cli import main
+from harness.check_cli import parse_wind
+from harness.cli import main
 
 
 @pytest.mark.parametrize("args, message", [

@@ -8,27 +8,25 @@ import math
 import pytest
 
 from factories import HELSINKI
+from harness.check_cli import DEFAULT_MARGIN
+from harness.closedloop import Conditions, RunConfig, fly
 from planner.plan import plan
-from planner.planjson import plan_to_dict
-from salvo.check_cli import DEFAULT_MARGIN
-from salvo.closedloop import Conditions, RunConfig, fly
 from salvo.scenario import load_scenario
+from truth_check import assert_flown_together, plan_record
 
 
 @pytest.fixture(scope="module")
 def helsinki():
     sc = load_scenario(HELSINKI)
-    return sc, plan_to_dict(plan(sc, margin=DEFAULT_MARGIN))
+    return sc, plan_record(plan(sc, margin=DEFAULT_MARGIN))
 
 
 @pytest.mark.parametrize("mode", ["mission", pytest.param("stream", marks=pytest.mark.slow)])
 def test_helsinki_calm_arrival(helsinki, mode):
-    sc, doc = helsinki
-    v = fly(sc, doc, config=RunConfig(mode=mode)).verdict
-    assert v.passed, v.reason
-    assert v.arrival_spread_s <= 0.1, v.reason
-    assert all(a.arrived and a.position_error_m <= 1.5 and a.heading_error_deg <= 10.0
-               and a.building_entries == 0 for a in v.aircraft)
+    sc, record = helsinki
+    run = fly(sc, record, config=RunConfig(mode=mode))
+    assert run.verdict.passed, run.verdict.reason
+    assert_flown_together(run, record, sc, spread_s=0.1, position_m=1.5)
 
 
 @pytest.mark.parametrize("mode, wind_to_deg", [
@@ -41,10 +39,9 @@ def test_helsinki_in_wind(helsinki, mode, wind_to_deg):
     """5 ft/s (1.52 m/s) of wind, GPS σ 1 m: every aircraft through its street on time (the
     stream cases are the directions that cut a building corner before the start headings
     of A3 and A4 avoided an S-bend after their orbits)."""
-    sc, doc = helsinki
+    sc, record = helsinki
     cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(wind_to_deg), gps_noise_m=1.0,
                       seed=3)
-    v = fly(sc, doc, conditions=cond, config=RunConfig(mode=mode)).verdict
-    assert v.passed, v.reason
-    assert v.arrival_spread_s <= 0.5
-    assert v.building_entries == 0
+    run = fly(sc, record, conditions=cond, config=RunConfig(mode=mode))
+    assert run.verdict.passed, run.verdict.reason
+    assert_flown_together(run, record, sc, spread_s=0.5)

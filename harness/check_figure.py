@@ -10,14 +10,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from harness.verdict import Track, Verdict  # noqa: E402
 from planner.figures import aircraft_color, draw_map  # noqa: E402
 from salvo.atomic import save_figure  # noqa: E402
-from salvo.verdict import Track, Verdict  # noqa: E402
+from salvo.planfile import Plan as PlanRecord  # noqa: E402
 
 
-def write_check_figure(plan, plan_doc: dict, tracks: dict[str, Track], verdict: Verdict,
+def write_check_figure(plan, record: PlanRecord, tracks: dict[str, Track], verdict: Verdict,
                        path: Path) -> Path:
-    """Map with planned (dashed) and flown (solid, truth) paths; arrival times per aircraft."""
+    """Map with planned (dashed) and flown (solid, truth) paths; arrival times per aircraft.
+    plan: the planner's plan (for its map); record: its plan-file record."""
     fig = plt.figure(figsize=(15, 7.5))
     grid = fig.add_gridspec(2, 2, width_ratios=[1.3, 1], height_ratios=[1.4, 1])
     ax = fig.add_subplot(grid[:, 0])
@@ -25,16 +27,15 @@ def write_check_figure(plan, plan_doc: dict, tracks: dict[str, Track], verdict: 
     timeline = fig.add_subplot(grid[1, 1])
     for axis in (ax, zoom):
         draw_map(axis, plan, mesh=False)
-        for i, ac in enumerate(plan_doc["aircraft"]):
+        for i, ac in enumerate(record.aircraft):
             c = aircraft_color(i)
-            tr = ac["trajectory"]
-            axis.plot(tr["x_m"], tr["y_m"], ls="--", color=c, lw=1.2, alpha=0.8)
-            flown = tracks.get(ac["id"])
+            axis.plot(ac.trajectory.x_m, ac.trajectory.y_m, ls="--", color=c, lw=1.2, alpha=0.8)
+            flown = tracks.get(ac.id)
             if flown is not None and flown.truth_xy_m is not None:
                 keep = flown.truth_t_s >= 0
                 axis.plot(flown.truth_xy_m[keep, 0], flown.truth_xy_m[keep, 1], color=c, lw=1.6,
-                          label=f"{ac['id']} flown")
-            (ax0, ay0), (bx0, by0) = ac["target_edge"]["a_m"], ac["target_edge"]["b_m"]
+                          label=f"{ac.id} flown")
+            (ax0, ay0), (bx0, by0) = ac.target_edge.a_m, ac.target_edge.b_m
             axis.plot([ax0, bx0], [ay0, by0], color=c, lw=3.5, solid_capstyle="butt")
         axis.set_aspect("equal")
         axis.set_xlabel("east [m]")
@@ -50,15 +51,15 @@ def write_check_figure(plan, plan_doc: dict, tracks: dict[str, Track], verdict: 
     zoom.set_xlim(cx - half, cx + half)
     zoom.set_ylim(cy - half, cy + half)
     zoom.set_title("arrival at the target")
-    _timeline(timeline, plan_doc, verdict)
+    _timeline(timeline, record, verdict)
     fig.tight_layout()
     out = save_figure(fig, path, dpi=100, metadata={"Software": None})
     plt.close(fig)
     return out
 
 
-def _timeline(ax, plan_doc: dict, verdict: Verdict) -> None:
-    planned = float(plan_doc["arrival_time_s"])
+def _timeline(ax, record: PlanRecord, verdict: Verdict) -> None:
+    planned = record.arrival_time_s
     tol = verdict.limits.spread_s
     arrived = [a for a in verdict.aircraft if a.arrived]
     centre = np.median([a.arrival_time_s for a in arrived]) if arrived else planned

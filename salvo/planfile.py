@@ -1,5 +1,9 @@
-"""Plan-file stage: read and validate `plan.json` (schema `salvo.plan` v1, docs/plan_schema.md)
-into a typed `Plan` record. SI units, math headings, local x/y east/north of the origin."""
+"""Plan-file stage: the one plan.json record (schema `salvo.plan` v1, docs/plan_schema.md).
+
+Read and validated into a typed `Plan` (SI units, math headings, local x/y east/north of the
+origin) by every consumer — the bridge, the closed loop, the verdict, the figures; written by
+`dumps_plan_doc` with the file's fixed rounding and key order, so equal plans are equal bytes
+(the planner maps its own records to the document, planner/planjson.py)."""
 
 from __future__ import annotations
 
@@ -21,6 +25,18 @@ MAX_SAMPLE_INTERVAL_S = 0.1 + 1e-6
 #: How far the trajectory may start from the declared start pose [m].
 START_TOLERANCE_M = 0.5
 _TRAJECTORY_KEYS = ("t_s", "x_m", "y_m", "heading_rad", "speed_m_s")
+#: Decimals the file keeps for lengths [m] (1 µm) and for every other value.
+LENGTH_DECIMALS, VALUE_DECIMALS = 6, 9
+
+
+def rounded(x, decimals: int = VALUE_DECIMALS) -> np.ndarray:
+    """`x` rounded as the file stores it; -0.0 becomes 0.0."""
+    return np.round(np.asarray(x, dtype=float), decimals) + 0.0
+
+
+def dumps_plan_doc(doc: dict) -> str:
+    """plan.json text of a (rounded) document: sorted keys, no spaces, no NaN, one line."""
+    return json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
 
 
 class PlanFileError(SalvoError):
@@ -60,14 +76,25 @@ class Orbit:
 
 
 @dataclass(frozen=True)
+class TargetEdge:
+    """The target edge an aircraft arrives on: edge `index` of the target polygon, from a_m to
+    b_m [m]."""
+
+    index: int
+    a_m: tuple[float, float]
+    b_m: tuple[float, float]
+
+
+@dataclass(frozen=True)
 class PlanAircraft:
-    """One aircraft's plan: start pose at t = 0, orbit, trajectory, arrival."""
+    """One aircraft's plan: start pose at t = 0, orbit, trajectory, arrival on its edge."""
 
     id: str
     altitude_m: float
     start_m: tuple[float, float]
     start_heading_rad: float
     start_speed_m_s: float
+    target_edge: TargetEdge
     arrival_point_m: tuple[float, float]
     arrival_heading_rad: float
     arrival_time_s: float
@@ -85,7 +112,8 @@ class SpeedLimits:
 
 @dataclass(frozen=True)
 class Plan:
-    """A validated plan: origin, limits and per-aircraft plans."""
+    """A validated plan: origin, limits, the building offset [m] it keeps and per-aircraft
+    plans."""
 
     source: str
     stage: str
@@ -94,6 +122,7 @@ class Plan:
     origin: Origin
     limits: SpeedLimits
     aircraft: tuple[PlanAircraft, ...]
+    building_offset_m: float = 0.0
 
     def by_id(self, aircraft_id: str) -> PlanAircraft:
         """The aircraft called `aircraft_id`; PlanFileError if absent."""
@@ -136,19 +165,30 @@ def parse_plan(data: Any, *, source: str = "<plan>") -> Plan:
     ids = [a.id for a in aircraft]
     if len(set(ids)) != len(ids):
         raise r.fail("aircraft", f"duplicate aircraft ids in {ids}")
+    offset = r.number(sc.get("building_offset_m", 0.0), "scenario.building_offset_m")
+    if offset < 0:
+        raise r.fail("scenario.building_offset_m", f"must be >= 0, got {offset!r}")
     return Plan(source=source, stage=str(data.get("stage", "seed")),
                 scenario_name=str(sc.get("name", "")),
                 arrival_time_s=r.number(data["arrival_time_s"], "arrival_time_s"),
-                origin=origin, limits=limits, aircraft=aircraft)
+                origin=origin, limits=limits, aircraft=aircraft, building_offset_m=offset)
 
 
 def _aircraft(r: _Reader, a: Any, f: str) -> PlanAircraft:
-    r.table(a, f, ("id", "altitude_m", "start", "arrival_point_m", "arrival_heading_rad",
-                   "arrival_time_s", "orbit", "trajectory"))
+    r.table(a, f, ("id", "altitude_m", "start", "target_edge", "arrival_point_m",
+                   "arrival_heading_rad", "arrival_time_s", "orbit", "trajectory"))
     ident = a["id"]
     if not isinstance(ident, str) or not ident:
         raise r.fail(f"{f}.id", f"expected a non-empty string, got {ident!r}")
     st = r.table(a["start"], f"{f}.start", ("x_m", "y_m", "heading_rad", "speed_m_s"))
+    te = r.table(a["target_edge"], f"{f}.target_edge", ("index", "a_m", "b_m"))
+    index = te["index"]
+    if isinstance(index, bool) or not isinstance(index, int) or index < 0:
+        raise r.fail(f"{f}.target_edge.index", f"expected an edge number >= 0, got {index!r}")
+    edge = TargetEdge(index, r.point(te["a_m"], f"{f}.target_edge.a_m"),
+                      r.point(te["b_m"], f"{f}.target_edge.b_m"))
+    if edge.a_m == edge.b_m:
+        raise r.fail(f"{f}.target_edge", f"a_m and b_m are the same point {list(edge.a_m)}")
     ob = r.table(a["orbit"], f"{f}.orbit",
                  ("count", "time_s", "center_m", "radius_m", "direction", "speed_m_s"))
     count = ob["count"]
@@ -181,7 +221,7 @@ def _aircraft(r: _Reader, a: Any, f: str) -> PlanAircraft:
     return PlanAircraft(
         id=ident, altitude_m=r.number(a["altitude_m"], f"{f}.altitude_m"), start_m=start,
         start_heading_rad=r.number(st["heading_rad"], f"{f}.start.heading_rad"),
-        start_speed_m_s=r.number(st["speed_m_s"], f"{f}.start.speed_m_s"),
+        start_speed_m_s=r.number(st["speed_m_s"], f"{f}.start.speed_m_s"), target_edge=edge,
         arrival_point_m=r.point(a["arrival_point_m"], f"{f}.arrival_point_m"),
         arrival_heading_rad=r.number(a["arrival_heading_rad"], f"{f}.arrival_heading_rad"),
         arrival_time_s=arrival_time, orbit=orbit, trajectory=traj)

@@ -14,11 +14,11 @@ import xml.etree.ElementTree as ET
 import pytest
 
 from factories import PAPER
+from harness.check_cli import DEFAULT_MARGIN
+from harness.closedloop import Conditions, RunConfig, fly
 from planner.plan import plan
-from planner.planjson import plan_to_dict
-from salvo.check_cli import DEFAULT_MARGIN
-from salvo.closedloop import Conditions, RunConfig, fly
 from salvo.scenario import load_scenario
+from truth_check import assert_flown_together, plan_record, truth_crossing
 
 CONFIG = RunConfig(mode="mission", speedup=40.0)
 
@@ -29,46 +29,40 @@ def scenario():
 
 
 @pytest.fixture(scope="module")
-def plan_doc(scenario):
-    return plan_to_dict(plan(scenario, margin=DEFAULT_MARGIN))
+def record(scenario):
+    return plan_record(plan(scenario, margin=DEFAULT_MARGIN))
 
 
-def _assert_within_limits(verdict, spread_s: float) -> None:
-    assert verdict.passed, verdict.reason
-    assert verdict.arrival_spread_s <= spread_s, verdict.reason
-    for a in verdict.aircraft:
-        assert a.arrived, a
-        assert a.position_error_m <= 1.5, a
-        assert a.heading_error_deg <= 10.0, a
-        assert a.building_entries == 0, a
-
-
-def test_calm_arrival_within_a_tenth_of_a_second(scenario, plan_doc):
-    run = fly(scenario, plan_doc, config=CONFIG)
-    _assert_within_limits(run.verdict, 0.1)
+def test_calm_arrival_within_a_tenth_of_a_second(scenario, record):
+    run = fly(scenario, record, config=CONFIG)
+    assert run.verdict.passed, run.verdict.reason
+    assert_flown_together(run, record, scenario, spread_s=0.1, position_m=1.5)
 
 
 @pytest.mark.parametrize("wind_to_deg, seed", [(0.0, 1), (90.0, 2), (180.0, 3), (270.0, 4)])
-def test_wind_and_gps_noise_within_half_a_second(scenario, plan_doc, wind_to_deg, seed):
+def test_wind_and_gps_noise_within_half_a_second(scenario, record, wind_to_deg, seed):
     cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(wind_to_deg), gps_noise_m=1.0,
                       seed=seed)
-    run = fly(scenario, plan_doc, conditions=cond, config=CONFIG)
-    _assert_within_limits(run.verdict, 0.5)
+    run = fly(scenario, record, conditions=cond, config=CONFIG)
+    assert run.verdict.passed, run.verdict.reason
+    assert_flown_together(run, record, scenario, spread_s=0.5)
 
 
-def test_start_skew_is_caught_and_names_the_aircraft(scenario, plan_doc):
-    run = fly(scenario, plan_doc, conditions=Conditions(start_skew_s={"A1": 5.0}),
+def test_start_skew_is_caught_and_names_the_aircraft(scenario, record):
+    run = fly(scenario, record, conditions=Conditions(start_skew_s={"A1": 5.0}),
               config=CONFIG)
     v = run.verdict
     assert not v.passed
     assert "arrival spread" in v.reason and "A1 late by" in v.reason, v.reason
-    a1 = next(a for a in v.aircraft if a.id == "A1")
-    assert a1.lateness_s == pytest.approx(5.0, abs=0.5)
+    # the truth agrees: A1 crossed its edge about 5 s after the others
+    crossed = {ac.id: truth_crossing(run, ac)[0] for ac in record.aircraft}
+    others = [t for aid, t in crossed.items() if aid != "A1"]
+    assert crossed["A1"] - max(others) == pytest.approx(5.0, abs=0.5)
 
 
 def _check(tmp_path, *extra):
     junit = tmp_path / "junit.xml"
-    proc = subprocess.run([sys.executable, "-m", "salvo.cli", "check", str(PAPER),
+    proc = subprocess.run([sys.executable, "-m", "harness.cli", "check", str(PAPER),
                            "-o", str(tmp_path / "out"), "--junit", str(junit), *extra],
                           capture_output=True, text=True, timeout=300)
     return proc, junit

@@ -16,9 +16,9 @@ COMMANDS = {
     "upload": ("mavlink_bridge.cli_upload", "upload missions over MAVLink and verify them"),
     "fly": ("mavlink_bridge.cli_fly", "upload, start all vehicles together, watch progress"),
     "sim": ("sim.cli", "run simulated MAVLink fixed-wing vehicles"),
-    "check": ("salvo.check_cli", "plan, fly in the simulator and judge simultaneous arrival"),
-    "montecarlo": ("salvo.montecarlo_cli", "randomised closed-loop checks"),
-    "linkem": ("salvo.linkem", "UDP relay with loss, duplication, reordering, delay"),
+    "check": ("harness.check_cli", "plan, fly in the simulator and judge simultaneous arrival"),
+    "montecarlo": ("harness.montecarlo_cli", "randomised closed-loop checks"),
+    "linkem": ("harness.linkem", "UDP relay with loss, duplication, reordering, delay"),
 }
 
 

@@ -93,8 +93,8 @@ def parse_skews(items: list[str], ids: list[str]) -> dict[str, float]:
 
 def run_config(args: argparse.Namespace, signing_key: bytes | None):
     """The RunConfig of the shared run options, validated."""
-    from salvo.closedloop import RunConfig
-    from salvo.verdict import Limits
+    from harness.closedloop import RunConfig
+    from harness.verdict import Limits
 
     if args.tolerance <= 0:
         raise CheckOptionError(f"--tolerance: must be positive, got {args.tolerance:g}")
@@ -107,25 +107,27 @@ def run_config(args: argparse.Namespace, signing_key: bytes | None):
 
 
 def make_plan(scenario, *, seed_only: bool, margin: float):
-    """The plan to fly and its plan.json dict (optimal unless seed_only; the seed plan with
-    its status when the optimal stage fails)."""
+    """The plan to fly (optimal unless seed_only; the seed plan with its status when the
+    optimal stage fails), its plan.json document and the plan-file record read from it."""
     from planner.plan import plan
     from planner.planjson import plan_to_dict
+    from salvo.planfile import parse_plan
 
     if not 0.0 <= margin <= 1.0:
         raise CheckOptionError(f"--margin: expected a fraction in [0, 1], got {margin:g}")
     result = plan(scenario, optimal=not seed_only, fallback="seed", margin=margin)
-    return result, plan_to_dict(result)
+    doc = plan_to_dict(result)
+    return result, doc, parse_plan(doc, source=scenario.path)
 
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from planner.planjson import dumps_plan
+    from harness.closedloop import Conditions, fly
+    from harness.verdict import write_junit, write_report
     from salvo.atomic import write_atomic
-    from salvo.closedloop import Conditions, fly
+    from salvo.planfile import dumps_plan_doc
     from salvo.scenario import UNIT_TO_M, load_scenario
-    from salvo.verdict import write_junit, write_report
 
     scenario = load_scenario(args.scenario)
     scale = UNIT_TO_M[scenario.units]
@@ -137,24 +139,24 @@ def run(args: argparse.Namespace) -> int:
 
         signing = load_signing_key(args.signing_key)
     console = Console(stderr=True)
-    plan, doc = make_plan(scenario, seed_only=args.seed_only, margin=args.margin)
+    plan, doc, record = make_plan(scenario, seed_only=args.seed_only, margin=args.margin)
     out = Path(args.out)
-    write_atomic(out / "plan.json", dumps_plan(plan))
+    write_atomic(out / "plan.json", dumps_plan_doc(doc))
     if plan.status != "ok":
         console.print(f"[yellow]warning:[/] {plan.status}")
     conditions = Conditions(wind_m_s=wind_m_s, wind_to_rad=wind_to,
                             gust_sigma_m_s=args.gusts * scale, gps_noise_m=args.gps_noise,
                             start_skew_s=skews, seed=args.seed)
     config = run_config(args, signing)
-    with _Progress(console, doc) as progress:
-        flown = fly(scenario, doc, conditions=conditions, config=config, progress=progress)
+    with _Progress(console, record) as progress:
+        flown = fly(scenario, record, conditions=conditions, config=config, progress=progress)
     verdict = flown.verdict
     write_report(verdict, out / "report.json")
     if args.junit is not None:
         write_junit(verdict, args.junit)
-    from salvo.check_figure import write_check_figure
+    from harness.check_figure import write_check_figure
 
-    write_check_figure(plan, doc, flown.tracks, verdict, out / "check.png")
+    write_check_figure(plan, record, flown.tracks, verdict, out / "check.png")
     print(summary_table(verdict))
     print(("PASSED: " if verdict.passed else "FAILED: ") + verdict.reason
           + f"  ({plan.stage} plan, {args.mode} mode, {flown.wall_s:.1f} s wall)")
@@ -179,15 +181,15 @@ def summary_table(verdict) -> str:
 class _Progress:
     """Live progress per aircraft: time flown and distance left to its arrival point."""
 
-    def __init__(self, console, plan_doc: dict):
+    def __init__(self, console, plan):
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-        self._arrival = float(plan_doc["arrival_time_s"])
+        self._arrival = plan.arrival_time_s
         self._progress = Progress(TextColumn("{task.description}"), BarColumn(),
                                   TextColumn("{task.fields[left]}"), TimeElapsedColumn(),
                                   console=console, transient=True)
-        self._tasks = {a["id"]: self._progress.add_task(a["id"], total=self._arrival, left="")
-                       for a in plan_doc["aircraft"]}
+        self._tasks = {a.id: self._progress.add_task(a.id, total=self._arrival, left="")
+                       for a in plan.aircraft}
 
     def __enter__(self):
         self._progress.start()

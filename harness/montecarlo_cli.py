@@ -10,7 +10,7 @@ import argparse
 import json
 from pathlib import Path
 
-from salvo.check_cli import CheckOptionError, add_run_options, make_plan, run_config
+from harness.check_cli import CheckOptionError, add_run_options, make_plan, run_config
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -37,8 +37,8 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
+    from harness.montecarlo import Ranges, run_campaign, write_histogram
     from salvo.atomic import write_atomic
-    from salvo.montecarlo import Ranges, run_campaign, write_histogram
     from salvo.scenario import UNIT_TO_M, load_scenario
 
     if args.runs < 1:
@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
         signing = load_signing_key(args.signing_key)
     config = run_config(args, signing)
-    _, doc = make_plan(scenario, seed_only=args.seed_only, margin=args.margin)
+    _, _, record = make_plan(scenario, seed_only=args.seed_only, margin=args.margin)
     console = Console(stderr=True)
     with Progress(TextColumn("runs"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[failed]} failed"), console=console) as bar:
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
             failed += not result.passed
             bar.update(task, advance=1, failed=failed)
 
-        campaign = run_campaign(args.scenario, doc, runs=args.runs, seed=args.seed,
+        campaign = run_campaign(args.scenario, record, runs=args.runs, seed=args.seed,
                                 ranges=ranges, config=config, workers=args.workers,
                                 scheduler=args.scheduler, on_result=tick)
     out = Path(args.out)

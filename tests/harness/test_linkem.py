@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from salvo.linkem import Impairment, LinkemError, Relay, parse_delay
+from harness.linkem import Impairment, LinkemError, Relay, parse_delay
 
 
 def _pair():

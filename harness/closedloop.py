@@ -26,10 +26,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from harness.verdict import Limits, Track, Verdict, judge
 from salvo.errors import SalvoError
 from salvo.geodesy import geodetic_to_enu
+from salvo.planfile import Plan
 from salvo.scenario import Scenario
-from salvo.verdict import Limits, Track, Verdict, judge
 
 
 class CheckError(SalvoError):
@@ -58,7 +59,7 @@ class RunConfig:
     is that far ahead in sim time (at least 3 sim seconds). A NAV_DELAY time that has already
     passed would hold a vehicle until the next day, as on ArduPilot. signing_key: MAVLink 2
     signing on both sides (32 bytes). link_loss: datagram loss probability on every link, each
-    way (a salvo.linkem relay per vehicle).
+    way (a harness.linkem relay per vehicle).
     """
 
     mode: str = "mission"
@@ -106,21 +107,19 @@ def free_udp_ports(count: int) -> int:
     raise CheckError("no free block of UDP ports on loopback")
 
 
-def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditions(),
+def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions(),
         config: RunConfig = RunConfig(),
         progress: Callable[[float, dict], None] | None = None) -> FlownRun:
-    """Fly `plan_doc` (plan.json as a dict) in the simulator and judge it.
+    """Fly `plan` (the plan-file record) in the simulator and judge it.
 
     progress(t_from_release_s, {aircraft: distance_to_arrival_m}) is called while flying.
     """
     from mavlink_bridge.fleet import Fleet, parse_connect
     from mavlink_bridge.mission import DENSE, build_missions
-    from mavlink_bridge.planfile import parse_plan
     from sim.vehicle import WindSpec
     from sim.world import World
 
     wall0 = time.monotonic()
-    bridge_plan = parse_plan(plan_doc, source="plan")
     wind = WindSpec(east_m_s=conditions.wind_m_s * math.cos(conditions.wind_to_rad),
                     north_m_s=conditions.wind_m_s * math.sin(conditions.wind_to_rad),
                     gust_sigma_m_s=conditions.gust_sigma_m_s)
@@ -144,20 +143,18 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
             late = max([0.0, *(float(s) for s in conditions.start_skew_s.values())])
             if config.mode == "mission":
                 world.set_speedup(PREPARE_SPEEDUP)
-                release = _upload_timed(world, fleet, bridge_plan, config, build_missions,
-                                        DENSE)
-                end = release + float(plan_doc["arrival_time_s"]) + config.margin_s + late
+                release = _upload_timed(world, fleet, plan, config, build_missions, DENSE)
+                end = release + plan.arrival_time_s + config.margin_s + late
                 _start(fleet, "AUTO", config.timeout_s)
                 world.set_speedup(config.speedup)
-                _watch(world, end, release, plan_doc, recorded, scenario, progress,
+                _watch(world, end, release, plan, recorded, scenario, progress,
                        config.timeout_s)
             elif config.mode == "stream":
                 release = float(math.ceil(world.sim_time
                                           + max(3.0, config.lead_wall_s * config.speedup)))
-                end = release + float(plan_doc["arrival_time_s"]) + config.margin_s + late
-                player = _play_streams(world, fleet, bridge_plan, scenario, release, end,
-                                       config)
-                _watch(world, end, release, plan_doc, recorded, scenario, progress,
+                end = release + plan.arrival_time_s + config.margin_s + late
+                player = _play_streams(world, fleet, plan, scenario, release, end, config)
+                _watch(world, end, release, plan, recorded, scenario, progress,
                        config.timeout_s)
                 player.join(timeout=5.0)
             else:
@@ -167,12 +164,12 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
         world.stop()
         for relay in relays:
             relay.stop()
-    verdict = judge(plan_doc, tracks, list(scenario.footprints), limits=config.limits,
+    verdict = judge(plan, tracks, list(scenario.footprints), limits=config.limits,
                     extra={"mode": config.mode, "conditions": _conditions_dict(conditions)})
     return FlownRun(verdict, tracks, release, time.monotonic() - wall0)
 
 
-def _upload_timed(world, fleet, bridge_plan, config: RunConfig, build_missions, options) -> float:
+def _upload_timed(world, fleet, plan: Plan, config: RunConfig, build_missions, options) -> float:
     """Upload missions released at a whole sim second far enough ahead; if the (verified,
     possibly retried) upload took so long that the release is about to pass, upload again
     with a release as far ahead as that upload took, and more. Returns the release [sim s]."""
@@ -181,7 +178,7 @@ def _upload_timed(world, fleet, bridge_plan, config: RunConfig, build_missions, 
         release = float(math.ceil(world.sim_time + max(3.0, lead_wall * world.speedup)))
         release_utc = dt.datetime.fromtimestamp(world.epoch_utc_s + release, dt.UTC)
         t0 = time.monotonic()
-        fleet.upload(build_missions(bridge_plan, release_utc=release_utc, **options))
+        fleet.upload(build_missions(plan, release_utc=release_utc, **options))
         took = time.monotonic() - t0
         if world.sim_time < release - config.lead_wall_s * world.speedup / 2:
             return release
@@ -191,11 +188,11 @@ def _upload_timed(world, fleet, bridge_plan, config: RunConfig, build_missions, 
 
 
 def _relays(vehicle_base: int, n: int, config: RunConfig) -> list:
-    """With `config.link_loss`, a seeded lossy relay (salvo.linkem) in front of every vehicle:
+    """With `config.link_loss`, a seeded lossy relay (harness.linkem) in front of every vehicle:
     vehicle i sends to the relay on vehicle_base + i, which forwards to a ground port."""
     if config.link_loss <= 0:
         return []
-    from salvo.linkem import Impairment, Relay
+    from harness.linkem import Impairment, Relay
 
     ground = free_udp_ports(n)
     return [Relay(("127.0.0.1", vehicle_base + i), ("127.0.0.1", ground + i),
@@ -212,7 +209,7 @@ def _ground_urls(world, relays) -> list[tuple[str, str]]:
             for (ident, _), relay in zip(urls, relays, strict=True)]
 
 
-def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float, end: float,
+def _play_streams(world, fleet, plan: Plan, scenario: Scenario, release: float, end: float,
                   config: RunConfig):
     """Stream mode: arm, GUIDED, and play every vehicle's setpoint stream on the sim clock
     from the release instant (the first setpoint releases a held vehicle)."""
@@ -221,7 +218,7 @@ def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float,
     from mavlink_bridge.player import StreamPlayer
     from mavlink_bridge.stream import build_streams
 
-    streams = build_streams(bridge_plan, rate_hz=STREAM_RATE_HZ, kind=config.stream_kind)
+    streams = build_streams(plan, rate_hz=STREAM_RATE_HZ, kind=config.stream_kind)
     _start(fleet, "GUIDED", config.timeout_s)
     player = StreamPlayer(fleet, streams, origin=scenario.origin,
                           clock=lambda: world.sim_time, link_timeout_s=2.0,
@@ -277,10 +274,10 @@ def _wait_sim(world, ready: Callable[[], bool], timeout_s: float) -> None:
         time.sleep(0.01)
 
 
-def _watch(world, end_sim_s, release, plan_doc, recorded, scenario, progress, timeout_s):
+def _watch(world, end_sim_s, release, plan: Plan, recorded, scenario, progress, timeout_s):
     """Wait (wall clock bounded) until the sim reaches end_sim_s, reporting progress."""
     deadline = time.monotonic() + timeout_s
-    goals = {a["id"]: np.asarray(a["arrival_point_m"]) for a in plan_doc["aircraft"]}
+    goals = {a.id: np.asarray(a.arrival_point_m) for a in plan.aircraft}
     while world.sim_time < end_sim_s:
         if time.monotonic() > deadline:
             raise CheckError(f"sim reached only {world.sim_time:.1f} s of {end_sim_s:.1f} s "
