@@ -31,9 +31,9 @@ def write_check_figure(plan, record: PlanRecord, tracks: dict[str, Track], verdi
             c = aircraft_color(i)
             axis.plot(ac.trajectory.x_m, ac.trajectory.y_m, ls="--", color=c, lw=1.2, alpha=0.8)
             flown = tracks.get(ac.id)
-            if flown is not None and flown.truth_xy_m is not None:
-                keep = flown.truth_t_s >= 0
-                axis.plot(flown.truth_xy_m[keep, 0], flown.truth_xy_m[keep, 1], color=c, lw=1.6,
+            if flown is not None and flown.truth is not None:
+                keep = flown.truth.t_s >= 0
+                axis.plot(flown.truth.x_m[keep], flown.truth.y_m[keep], color=c, lw=1.6,
                           label=f"{ac.id} flown")
             (ax0, ay0), (bx0, by0) = ac.target_edge.a_m, ac.target_edge.b_m
             axis.plot([ax0, bx0], [ay0, by0], color=c, lw=3.5, solid_capstyle="butt")

@@ -29,6 +29,7 @@ import numpy as np
 from harness.verdict import Limits, Track, Verdict, judge
 from salvo.errors import SalvoError
 from salvo.geodesy import geodetic_to_enu
+from salvo.history import StateHistory
 from salvo.planfile import Plan
 from salvo.scenario import Scenario
 
@@ -223,8 +224,7 @@ def _play_streams(world, fleet, plan: Plan, scenario: Scenario, release: float, 
     player = StreamPlayer(fleet, streams, origin=scenario.origin,
                           clock=lambda: world.sim_time, link_timeout_s=2.0,
                           preview_s=STREAM_PREVIEW_S)
-    _wait_sim(world, lambda: world.sim_time >= release - STREAM_PREVIEW_S
-              - 1.0 / STREAM_RATE_HZ, config.timeout_s)
+    _wait_sim(world, release - STREAM_PREVIEW_S - 1.0 / STREAM_RATE_HZ, config.timeout_s)
     thread = threading.Thread(target=player.play, kwargs={"start_at": release,
                                                           "until_s": end - release},
                               name="stream-player", daemon=True)
@@ -266,11 +266,13 @@ def _start(fleet, mode: str, timeout_s: float) -> None:
             time.sleep(0.1)
 
 
-def _wait_sim(world, ready: Callable[[], bool], timeout_s: float) -> None:
+def _wait_sim(world, until_s: float, timeout_s: float) -> None:
+    """Wait until the sim clock reaches until_s [s]; CheckError after timeout_s wall seconds."""
     deadline = time.monotonic() + timeout_s
-    while not ready():
+    while world.sim_time < until_s:
         if time.monotonic() > deadline:
-            raise CheckError(f"vehicles not ready after {timeout_s:.0f} s")
+            raise CheckError(f"sim time {world.sim_time:.2f} s, waited for {until_s:.2f} s: "
+                             f"not reached within {timeout_s:.0f} s wall time")
         time.sleep(0.01)
 
 
@@ -308,8 +310,9 @@ def _tracks(recorded, world, release, end, scenario: Scenario) -> dict[str, Trac
         e, nn, _ = geodetic_to_enu(scenario.origin, lat, lon)
         course = np.arctan2([p.vn_m_s for p in pos], [p.ve_m_s for p in pos])
         truth = world.truth_log(idx)
-        keep = np.asarray(truth.t) <= end
-        tracks[a.id] = Track(a.id, t, np.asarray(e), np.asarray(nn), np.unwrap(course),
-                             np.asarray(truth.t)[keep] - release,
-                             np.column_stack([truth.x, truth.y])[keep])
+        keep = truth.t_s <= end
+        tracks[a.id] = Track(t, np.asarray(e), np.asarray(nn), np.unwrap(course),
+                             aircraft_id=a.id,
+                             truth=StateHistory(truth.t_s[keep] - release, truth.x_m[keep],
+                                                truth.y_m[keep], truth.heading_rad[keep]))
     return tracks

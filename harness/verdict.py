@@ -17,6 +17,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from salvo.atomic import write_atomic
+from salvo.history import StateHistory
 from salvo.planfile import Plan
 
 
@@ -30,22 +31,15 @@ class Limits:
 
 
 @dataclass(frozen=True, eq=False)
-class Track:
-    """One aircraft's flown track, seconds from release, local ENU metres, math heading.
+class Track(StateHistory):
+    """One aircraft's flown track: its state history as the ground sees it (telemetry, seconds
+    from release, local ENU metres, course as the heading), and `truth`, the simulator's true
+    history on the same time base (for building entries), or None. Building entries count
+    from release to arrival: what an aircraft does after it crossed its edge is not part of
+    the plan."""
 
-    t_s, x_m, y_m, heading_rad: (N,) arrays in time order (telemetry as the ground sees it);
-    truth_t_s (M,), truth_xy_m (M, 2): true positions from the simulator (for building
-    entries), or None. Building entries count from release to arrival: what an aircraft
-    does after it crossed its edge is not part of the plan.
-    """
-
-    aircraft_id: str
-    t_s: np.ndarray
-    x_m: np.ndarray
-    y_m: np.ndarray
-    heading_rad: np.ndarray
-    truth_t_s: np.ndarray | None = None
-    truth_xy_m: np.ndarray | None = None
+    aircraft_id: str = ""
+    truth: StateHistory | None = None
 
 
 @dataclass(frozen=True)
@@ -192,12 +186,12 @@ def _spread(arrivals) -> float | None:
 def _building_use(track: Track | None, raw, until_s: float | None) -> tuple[int, float | None]:
     """(entries into a raw footprint, smallest distance to one [m]) of the truth from release
     until `until_s` (the arrival; None = the whole track)."""
-    if track is None or track.truth_xy_m is None or raw.is_empty:
+    if track is None or track.truth is None or raw.is_empty:
         return 0, None
-    keep = track.truth_t_s >= 0.0
+    keep = track.truth.t_s >= 0.0
     if until_s is not None:
-        keep &= track.truth_t_s <= until_s
-    xy = track.truth_xy_m[keep]
+        keep &= track.truth.t_s <= until_s
+    xy = track.truth.xy_m[keep]
     if len(xy) < 2:
         return 0, None
     pts = shapely.points(xy)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from salvo.errors import SalvoError
+from salvo.history import StateHistory
 from salvo.scenario import Origin
 
 SCHEMA = "salvo.plan"
@@ -49,15 +50,11 @@ class PlanFileError(SalvoError):
 
 
 @dataclass(frozen=True, eq=False)
-class Trajectory:
-    """Planned time series (orbit then transit), read-only arrays: t [s] from the common
-    release, x/y [m], heading [rad, math, unwrapped], speed [m/s], heading rate [rad/s],
-    phase (0 = orbit, i >= 1 transit corridor triangle)."""
+class Trajectory(StateHistory):
+    """Planned time series (orbit then transit), read-only arrays: the state history (t from
+    the common release, heading unwrapped) plus speed [m/s], heading rate [rad/s] and phase
+    (0 = orbit, i >= 1 transit corridor triangle)."""
 
-    t_s: np.ndarray
-    x_m: np.ndarray
-    y_m: np.ndarray
-    heading_rad: np.ndarray
     speed_m_s: np.ndarray
     heading_rate_rad_s: np.ndarray
     phase: np.ndarray

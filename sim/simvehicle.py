@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from salvo.history import StateHistory
 from salvo.scenario import Aircraft, Scenario
 from sim.autopilot import Autopilot
 from sim.estimator import NavEstimator, NavState
@@ -18,23 +19,20 @@ from sim.vehicle import Compass, Gps, Unicycle, Wind, WindSpec
 #: (fix time − latency) [s], and when it has no record: a physics step at the slowest rate
 #: (50 Hz) and then some, so each fix finds the very step it would in a full history.
 GPS_RECORD_MARGIN_S = 0.025
-TRUTH_FIELDS = ("t", "x", "y", "heading", "heading_rate", "speed", "ground_speed", "alt")
+TRUTH_FIELDS = ("t_s", "x_m", "y_m", "heading_rad", "heading_rate_rad_s", "speed_m_s",
+                "ground_speed_m_s", "alt_m")
 
 
-@dataclass(frozen=True)
-class TruthLog:
-    """Truth history of one vehicle: sim time [s], ENU x, y [m], heading [rad, math],
-    heading rate [rad/s], airspeed `speed` and `ground_speed` [m/s], altitude [m above home].
-    """
+@dataclass(frozen=True, eq=False)
+class TruthLog(StateHistory):
+    """Truth history of one vehicle: the state history (sim time [s], heading not unwrapped)
+    plus heading rate [rad/s], airspeed `speed_m_s` and `ground_speed_m_s` [m/s], altitude
+    [m above home]; columns in TRUTH_FIELDS order."""
 
-    t: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    heading_rate: np.ndarray
-    speed: np.ndarray
-    ground_speed: np.ndarray
-    alt: np.ndarray
+    heading_rate_rad_s: np.ndarray
+    speed_m_s: np.ndarray
+    ground_speed_m_s: np.ndarray
+    alt_m: np.ndarray
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ Python API (what a harness uses)::
     world.start()                      # background thread; or world.run_for(sim_seconds)
     world.connection_strings()         # per vehicle: id, sysid, pymavlink and MAVSDK URLs
     world.sim_time                     # [s] since spawn; UTC = world.epoch_utc_s + sim_time
-    log = world.truth_log(0)           # TruthLog: t, x, y, heading, speed, ... arrays
+    log = world.truth_log(0)           # TruthLog: t_s, x_m, y_m, heading_rad, speed_m_s, ... arrays
     world.stop()                       # joins the thread, closes sockets and tlogs
 
 Vehicles spawn airborne at the scenario start poses at the start speed, disarmed, in LOITER
@@ -59,9 +59,10 @@ POLL_INTERVAL_S = 0.002
 LOCKSTEP_WAIT_S = 5e-5
 #: Real-time mode drops sim time rather than bursting when it falls this far behind [s].
 MAX_LAG_S = 0.5
+
+
 class SimError(SalvoError):
     """Bad simulator option (value and limit in the message)."""
-
 
 
 class World:

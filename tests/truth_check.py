@@ -22,10 +22,10 @@ def truth_crossing(run, aircraft) -> tuple[float, np.ndarray] | None:
     """(time from release [s], point (2,) [m]) where the true path first crosses the aircraft's
     target edge after release, or None."""
     track = run.tracks.get(aircraft.id)
-    if track is None or track.truth_t_s is None:
+    if track is None or track.truth is None:
         return None
-    keep = track.truth_t_s >= 0
-    t, xy = track.truth_t_s[keep], track.truth_xy_m[keep]
+    keep = track.truth.t_s >= 0
+    t, xy = track.truth.t_s[keep], track.truth.xy_m[keep]
     edge = LineString([aircraft.target_edge.a_m, aircraft.target_edge.b_m])
     steps = shapely.linestrings(np.stack([xy[:-1], xy[1:]], axis=1))
     hits = np.flatnonzero(shapely.intersects(steps, edge))
@@ -53,11 +53,11 @@ def assert_flown_together(run, record: Plan, scenario, *, spread_s: float,
             miss = float(np.linalg.norm(point - np.asarray(ac.arrival_point_m)))
             assert miss <= position_m, f"{ac.id}: crossed {miss:.2f} m from the planned " \
                                        f"arrival point (limit {position_m} m)"
-        track = run.tracks[ac.id]
-        flown = (track.truth_t_s >= 0) & (track.truth_t_s <= times[ac.id])
-        inside = shapely.contains_xy(walls, *track.truth_xy_m[flown].T)
+        truth = run.tracks[ac.id].truth
+        flown = (truth.t_s >= 0) & (truth.t_s <= times[ac.id])
+        inside = shapely.contains_xy(walls, truth.x_m[flown], truth.y_m[flown])
         assert not inside.any(), f"{ac.id}: {int(inside.sum())} true samples inside a " \
-                                 f"building, first at {track.truth_xy_m[flown][inside][0]}"
+                                 f"building, first at {truth.xy_m[flown][inside][0]}"
     spread = max(times.values()) - min(times.values())
     assert spread <= spread_s, f"true arrival spread {spread:.3f} s > {spread_s} s: {times}"
     return times

@@ -9,6 +9,7 @@ import pytest
 from shapely.geometry import box
 
 from harness.verdict import Limits, Track, edge_crossing, judge, write_junit, write_report
+from salvo.history import StateHistory
 from truth_check import plan_record
 
 
@@ -28,7 +29,8 @@ def _track(ac, delay_s=0.0, overshoot_s=2.0, dt=0.1):
     v = tr.speed_m_s[-1]
     x[past] += v * (t[past] - tr.t_s[-1]) * np.cos(tr.heading_rad[-1])
     y[past] += v * (t[past] - tr.t_s[-1]) * np.sin(tr.heading_rad[-1])
-    return Track(ac.id, t + delay_s, x, y, h, t + delay_s, np.column_stack([x, y]))
+    return Track(t + delay_s, x, y, h, aircraft_id=ac.id,
+                 truth=StateHistory(t + delay_s, x, y, h))
 
 
 def test_planned_tracks_pass(record, paper_scenario):
@@ -55,9 +57,10 @@ def test_missing_arrival_and_building_entry(record):
     ac = record.aircraft[0]
     full = _track(ac)
     cut = full.t_s < 10.0
-    short = Track(ac.id, full.t_s[cut], full.x_m[cut], full.y_m[cut], full.heading_rad[cut],
-                  full.truth_t_s[cut], full.truth_xy_m[cut])
-    x0, y0 = full.truth_xy_m[50]
+    short = Track(full.t_s[cut], full.x_m[cut], full.y_m[cut], full.heading_rad[cut],
+                  aircraft_id=ac.id, truth=StateHistory(full.t_s[cut], full.x_m[cut],
+                                                        full.y_m[cut], full.heading_rad[cut]))
+    x0, y0 = full.truth.xy_m[50]
     wall = box(x0 - 1, y0 - 1, x0 + 1, y0 + 1)
     v = judge(dataclasses.replace(record, aircraft=(ac,)), {ac.id: short}, [wall])
     assert not v.passed and v.arrival_spread_s is None
@@ -66,8 +69,8 @@ def test_missing_arrival_and_building_entry(record):
 
 
 def test_crossing_is_interpolated():
-    tr = Track("X", np.array([0.0, 1.0]), np.array([0.0, 0.0]), np.array([-1.0, 3.0]),
-               np.array([np.pi / 2, np.pi / 2]))
+    tr = Track(np.array([0.0, 1.0]), np.array([0.0, 0.0]), np.array([-1.0, 3.0]),
+               np.array([np.pi / 2, np.pi / 2]), aircraft_id="X")
     t, p, h = edge_crossing(tr, (-1, 0), (1, 0))
     assert t == pytest.approx(0.25) and p == pytest.approx([0, 0])
     assert edge_crossing(tr, (5, 0), (6, 0)) is None

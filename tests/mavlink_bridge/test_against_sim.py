@@ -64,7 +64,7 @@ def test_upload_start_and_fly_against_the_simulator(backend):
                 [(m.command, m.x, m.y) for m in uploaded]
             assert ap.released_at == pytest.approx(release, abs=0.05)
             log = world.truth_log(i)
-            moved = math.hypot(log.x[-1] - a.start_m[0], log.y[-1] - a.start_m[1])
+            moved = math.hypot(log.x_m[-1] - a.start_m[0], log.y_m[-1] - a.start_m[1])
             assert moved > 10.0
     finally:
         world.stop()

@@ -55,15 +55,17 @@ def speed_item(seq: int, speed: float, *, ground: bool = True) -> MissionItem:
                        param1=1.0 if ground else 0.0, param2=speed, param3=-1.0)
 
 
-def wait_for(pred, timeout: float, what: str):
-    """Poll pred() until truthy (returned) or fail after timeout wall seconds."""
+def wait_for(pred, timeout: float, what: str, *, seen=None, want: str = ""):
+    """Poll pred() until truthy (returned); after timeout wall seconds fail, naming what was
+    awaited, the target `want` and the value `seen()` last read."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         value = pred()
         if value:
             return value
         time.sleep(0.01)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+    detail = f": want {want}, got {seen()!r}" if seen is not None else f" (last {value!r})"
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}{detail}")
 
 
 def ang_close(a: float, b: float, tol: float) -> bool:

@@ -108,8 +108,8 @@ def test_waypoint_reached_on_entering_its_own_acceptance_radius(scenario):
     assert rows[k, 1] < wx - 0.9 * radius
     # the truth agrees with the estimate the autopilot used (noise-free sensors)
     log = world.truth_log(0)
-    j = np.searchsorted(log.t, t1 - 1e-9)
-    assert abs(math.hypot(log.x[j] - wx, log.y[j] - wy) - radius) < 0.5
+    j = np.searchsorted(log.t_s, t1 - 1e-9)
+    assert abs(math.hypot(log.x_m[j] - wx, log.y_m[j] - wy) - radius) < 0.5
 
 
 def test_waypoint_passed_abeam_is_reached_on_crossing_its_normal_line(scenario):
@@ -151,11 +151,11 @@ def test_loiter_turns_whole_turns_radius_and_direction(scenario, p1, p3):
     direction = -1.0 if p3 > 0 else 1.0
     assert direction * sweep == pytest.approx(2 * 2 * math.pi, abs=0.05)
     log = world.truth_log(0)
-    on = (log.t > rows[arrive, 0] + 10.0) & (log.t < t1)
-    fx, fy, fr = fit_circle(log.x[on], log.y[on])
+    on = (log.t_s > rows[arrive, 0] + 10.0) & (log.t_s < t1)
+    fx, fy, fr = fit_circle(log.x_m[on], log.y_m[on])
     assert math.hypot(fx - cx, fy - cy) < 1.0
     assert fr == pytest.approx(r, abs=0.5)
-    assert np.all(np.sign(log.heading_rate[on]) == direction)
+    assert np.all(np.sign(log.heading_rate_rad_s[on]) == direction)
 
 
 def test_loiter_time_counts_from_reaching_the_circle(scenario):
@@ -171,8 +171,8 @@ def test_loiter_time_counts_from_reaching_the_circle(scenario):
     assert t_arrive > rows[0, 0] + 3.0  # it had to fly there first
     assert t1 - t_arrive == pytest.approx(hold_s, abs=0.05)
     log = world.truth_log(0)
-    on = (log.t > t_arrive + 5.0) & (log.t < t1)
-    assert fit_circle(log.x[on], log.y[on])[2] == pytest.approx(r, abs=0.5)
+    on = (log.t_s > t_arrive + 5.0) & (log.t_s < t1)
+    assert fit_circle(log.x_m[on], log.y_m[on])[2] == pytest.approx(r, abs=0.5)
 
 
 # ----------------------------------------------------------------- NAV_DELAY
@@ -193,10 +193,10 @@ def test_delay_relative_releases_param1_seconds_after_it_starts(scenario):
     delay = float(np.float32(delay))  # MAVLink params are float32
     assert ap.released_at == pytest.approx(started + delay, abs=1e-9)
     log = world.truth_log(0)
-    frozen = log.t <= started + delay + 1e-9
-    assert np.all(log.x[frozen] == v.start[0]) and np.all(log.y[frozen] == v.start[1])
-    assert np.any(np.abs(log.t - (started + delay)) < 1e-9)  # a step ends at the release
-    assert np.all(log.x[~frozen] > v.start[0])  # and it flies from then on
+    frozen = log.t_s <= started + delay + 1e-9
+    assert np.all(log.x_m[frozen] == v.start[0]) and np.all(log.y_m[frozen] == v.start[1])
+    assert np.any(np.abs(log.t_s - (started + delay)) < 1e-9)  # a step ends at the release
+    assert np.all(log.x_m[~frozen] > v.start[0])  # and it flies from then on
 
 
 def test_delay_absolute_hour_releases_at_that_utc_time(scenario):
@@ -247,11 +247,11 @@ def test_after_last_item_loiters_on_last_waypoint_at_wp_loiter_rad(scenario):
     t1, _ = rec.first(1)
     assert ap.mission_state == MissionState.COMPLETE
     log = world.truth_log(0)
-    late = log.t > t1 + 30.0
-    cx, cy, r = fit_circle(log.x[late], log.y[late])
+    late = log.t_s > t1 + 30.0
+    cx, cy, r = fit_circle(log.x_m[late], log.y_m[late])
     assert math.hypot(cx - wx, cy - wy) < 0.5
     assert r == pytest.approx(rad, abs=0.3)
-    assert np.all(log.heading_rate[late] < 0)
+    assert np.all(log.heading_rate_rad_s[late] < 0)
 
 
 # ----------------------------------------------------------------- modes
@@ -263,11 +263,11 @@ def test_manual_flies_wings_level(scenario):
     assert ap.set_mode(int(Mode.MANUAL))[0] == ACCEPTED
     world.run_for(15.0)
     log = world.truth_log(0)
-    late = log.t > 18.0
-    assert np.max(np.abs(log.heading_rate[late])) < 1e-3
-    assert np.ptp(np.unwrap(log.heading[late])) < 2e-3
+    late = log.t_s > 18.0
+    assert np.max(np.abs(log.heading_rate_rad_s[late])) < 1e-3
+    assert np.ptp(np.unwrap(log.heading_rad[late])) < 2e-3
     # a straight line: no point off the chord by more than a few centimetres
-    x, y = log.x[late], log.y[late]
+    x, y = log.x_m[late], log.y_m[late]
     ux, uy = x[-1] - x[0], y[-1] - y[0]
     off = ((x - x[0]) * uy - (y - y[0]) * ux) / math.hypot(ux, uy)
     assert np.max(np.abs(off)) < 0.05
@@ -280,10 +280,10 @@ def test_circle_mode_turns_on_wp_loiter_rad(scenario):
     assert ap.set_mode(int(Mode.CIRCLE))[0] == ACCEPTED
     world.run_for(40.0)
     log = world.truth_log(0)
-    late = log.t > 15.0
-    _, _, r = fit_circle(log.x[late], log.y[late])
+    late = log.t_s > 15.0
+    _, _, r = fit_circle(log.x_m[late], log.y_m[late])
     assert r == pytest.approx(26.0, abs=0.3)
-    assert np.all(log.heading_rate[late] > 0)
+    assert np.all(log.heading_rate_rad_s[late] > 0)
 
 
 def test_rtl_circles_home(scenario):
@@ -297,13 +297,13 @@ def test_rtl_circles_home(scenario):
     assert ap.set_mode(int(Mode.RTL))[0] == ACCEPTED
     world.run_for(70.0)
     log = world.truth_log(0)
-    late = log.t > 55.0
-    cx, cy, r = fit_circle(log.x[late], log.y[late])
+    late = log.t_s > 55.0
+    cx, cy, r = fit_circle(log.x_m[late], log.y_m[late])
     hx, hy = ap.home
     assert (hx, hy) == (X0, Y0)
     assert math.hypot(cx - hx, cy - hy) < 0.5
     assert r == pytest.approx(22.0, abs=0.3)  # RTL_RADIUS 0: WP_LOITER_RAD
-    assert np.all(log.heading_rate[late] < 0)
+    assert np.all(log.heading_rate_rad_s[late] < 0)
 
 
 # ----------------------------------------------------------------- altitude
@@ -313,8 +313,8 @@ def test_climb_is_first_order_and_rate_limited(scenario):
     world, ap, rec = fly(scenario, items, 30.0)
     t_start = rec.rows[0][0]
     log = world.truth_log(0)
-    after = log.t >= t_start - 1e-9
-    t, h = log.t[after], log.alt[after]
+    after = log.t_s >= t_start - 1e-9
+    t, h = log.t_s[after], log.alt_m[after]
     assert h[0] == pytest.approx(ALT0)
     rate = np.diff(h) / np.diff(t)
     assert np.max(rate) <= CLIMB_RATE_MAX_M_S + 1e-9
@@ -346,10 +346,10 @@ def test_guidance_flies_the_estimate_not_the_truth(scenario, monkeypatch):
         assert v.autopilot.set_mode(int(Mode.RTL))[0] == ACCEPTED
         world.run_for(70.0)
         log = world.truth_log(0)
-        late = log.t > 40.0
+        late = log.t_s > 40.0
         rows = nav.array()
         est = rows[:, 0] > 40.0
-        return fit_circle(log.x[late], log.y[late]), fit_circle(rows[est, 1], rows[est, 2])
+        return fit_circle(log.x_m[late], log.y_m[late]), fit_circle(rows[est, 1], rows[est, 2])
 
     (cx0, cy0, r0), _ = centre()
     sample = Gps.sample

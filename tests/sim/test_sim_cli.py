@@ -50,7 +50,7 @@ def test_connection_strings_work_and_ctrl_c_stops_cleanly(tmp_path, processes):
     with truth.open() as f:
         rows = list(csv.DictReader(f))
     assert {r["id"] for r in rows} == {"A1", "A2", "A3"}
-    assert min(float(r["t"]) for r in rows if r["id"] == "A3") == 0.0
+    assert min(float(r["t_s"]) for r in rows if r["id"] == "A3") == 0.0
 
 
 @pytest.mark.parametrize("args, message", [

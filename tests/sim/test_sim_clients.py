@@ -67,15 +67,19 @@ def test_mavproxy_headless_loads_arms_and_flies_auto(scenario, tmp_path):
         proc.stdin.flush()
 
     try:
-        wait_for(lambda: world.links[0].stats.received > 0, 30, "MAVProxy traffic")
+        wait_for(lambda: world.links[0].stats.received > 0, 30, "MAVProxy traffic",
+                 seen=lambda: world.links[0].stats.received, want="> 0 frames")
         wait_for(lambda: ap.estimator_ok, 30, "estimator convergence")
         say(f"wp load {wps}")
-        wait_for(lambda: len(ap.mission.items) == 4, 30, "mission upload from MAVProxy")
+        wait_for(lambda: len(ap.mission.items) == 4, 30, "mission upload from MAVProxy",
+                 seen=lambda: len(ap.mission.items), want="4 items")
         say("arm throttle")
         wait_for(lambda: ap.armed, 30, "arming by MAVProxy")
         say("mode AUTO")
-        wait_for(lambda: ap.mode == Mode.AUTO, 30, "AUTO from MAVProxy")
-        wait_for(lambda: ap.current >= 2, 60, "mission progress")
+        wait_for(lambda: ap.mode == Mode.AUTO, 30, "AUTO from MAVProxy",
+                 seen=lambda: ap.mode, want="AUTO")
+        wait_for(lambda: ap.current >= 2, 60, "mission progress",
+                 seen=lambda: ap.current, want="current item >= 2")
         say("wp list")
         time.sleep(1.0)
         say("disarm")

@@ -191,7 +191,7 @@ def _run(scenario, n: int, seconds: float):
     assert stats.unknown_id > 0 and stats.foreign_target > 0 and stats.rejected_value > n // 10
     # the flight is exactly that of the unfuzzed run
     assert cur == ref_cur
-    for f in ("t", "x", "y", "heading", "speed", "alt"):
+    for f in ("t_s", "x_m", "y_m", "heading_rad", "speed_m_s", "alt_m"):
         a, b = getattr(ref, f), getattr(got, f)
         assert a.shape == b.shape and (a == b).all(), f
     return stats

@@ -62,10 +62,10 @@ def fly_stream(world, ref, *, position: bool = True, until: float | None = None,
 
 def errors(release, log, ref, t_from: float):
     t, x, y, _, _, _ = ref
-    keep = (log.t >= release + t_from) & (log.t <= release + t[-1])
-    px = np.interp(log.t[keep] - release, t, x)
-    py = np.interp(log.t[keep] - release, t, y)
-    return np.hypot(log.x[keep] - px, log.y[keep] - py)
+    keep = (log.t_s >= release + t_from) & (log.t_s <= release + t[-1])
+    px = np.interp(log.t_s[keep] - release, t, x)
+    py = np.interp(log.t_s[keep] - release, t, y)
+    return np.hypot(log.x_m[keep] - px, log.y_m[keep] - py)
 
 
 def test_follows_a_straight_stream(scenario):
@@ -109,9 +109,9 @@ def test_loiters_on_setpoint_timeout(scenario):
     world.run_for(30.0)
     assert ap._guided is None and ap.mode == Mode.GUIDED
     log = world.truth_log(0)
-    last = log.t > log.t[-1] - 20.0
+    last = log.t_s > log.t_s[-1] - 20.0
     cx, cy = ap._loiter.cx, ap._loiter.cy
-    r = np.hypot(log.x[last] - cx, log.y[last] - cy)
+    r = np.hypot(log.x_m[last] - cx, log.y_m[last] - cy)
     assert abs(r.mean() - ap._loiter.radius) < 0.2 * ap._loiter.radius  # circling there
 
 
@@ -167,6 +167,6 @@ def test_held_vehicle_fed_ahead_is_released_in_its_first_turn(scenario):
         if k < 0:
             assert ap.held  # fed ahead: still waiting for its first setpoint's time
     log = world.truth_log(0)
-    at = np.searchsorted(log.t, release + 0.05)
-    assert abs(log.heading_rate[at] - w0) < 0.05
+    at = np.searchsorted(log.t_s, release + 0.05)
+    assert abs(log.heading_rate_rad_s[at] - w0) < 0.05
     assert errors(release, log, ref, 0.0).max() < 0.3

@@ -56,7 +56,7 @@ def rig(scenario):
 
 
 def wait_sim(world, t: float, what: str = "sim time") -> None:
-    wait_for(lambda: world.sim_time >= t, 30, what)
+    wait_for(lambda: world.sim_time >= t, 30, what, seen=lambda: world.sim_time, want=f">= {t}")
 
 
 def collect(gcs, kinds, sim_s: float, clock: str = "GLOBAL_POSITION_INT"):
@@ -83,8 +83,8 @@ def orbit(world, t_from: float, t_to: float) -> tuple[float, float, float]:
     """Circle fitted to the truth track between two sim times (waits for t_to)."""
     wait_sim(world, t_to)
     log = world.truth_log(0)
-    keep = (log.t >= t_from) & (log.t <= t_to)
-    return fit_circle(log.x[keep], log.y[keep])
+    keep = (log.t_s >= t_from) & (log.t_s <= t_to)
+    return fit_circle(log.x_m[keep], log.y_m[keep])
 
 
 def geo(sc, east: float, north: float) -> tuple[int, int]:
@@ -233,13 +233,13 @@ def test_single_item_upload_clears_mission_and_leaves_auto(rig, scenario):
     # minute of sim time, so the circle itself is checked), and the vehicle stays by it
     ap = world.vehicles[0].autopilot
     log = world.truth_log(0)
-    px, py = np.interp(t_clear, log.t, log.x), np.interp(t_clear, log.t, log.y)
+    px, py = np.interp(t_clear, log.t_s, log.x_m), np.interp(t_clear, log.t_s, log.y_m)
     c, r_loiter = ap._loiter, ap.params["WP_LOITER_RAD"]
     assert c.radius == r_loiter and abs(math.hypot(c.cx - px, c.cy - py) - r_loiter) < 3.0
     wait_sim(world, t_clear + 25.0)
     log = world.truth_log(0)
-    after = log.t >= t_clear
-    assert np.hypot(log.x[after] - c.cx, log.y[after] - c.cy).max() < 2 * r_loiter + 20.0
+    after = log.t_s >= t_clear
+    assert np.hypot(log.x_m[after] - c.cx, log.y_m[after] - c.cy).max() < 2 * r_loiter + 20.0
 
 
 def test_fence_upload_leaves_flight_mission(rig, scenario):
@@ -374,7 +374,7 @@ def test_guided_timeout_loiters_on_last_setpoint(rig, scenario, monkeypatch):
     wait_for(lambda: ap._guided is None, 10, "the setpoint timeout")
     t_out = world.sim_time
     log = world.truth_log(0)
-    assert math.hypot(log.x[-1] - last[0], log.y[-1] - last[1]) > 80.0  # still far from it
+    assert math.hypot(log.x_m[-1] - last[0], log.y_m[-1] - last[1]) > 80.0  # still far from it
     gcs.recv("HEARTBEAT", cond=lambda m: m.custom_mode == GUIDED)  # stays in GUIDED
     cx, cy, r = orbit(world, t_out + 50.0, t_out + 63.0)
     assert math.hypot(cx - last[0], cy - last[1]) < 3.0

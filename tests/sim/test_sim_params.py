@@ -14,7 +14,7 @@ from sim_helpers import fit_circle, quiet_world
 
 def window(log, seconds: float):
     """Mask of the last `seconds` of a truth log."""
-    return log.t > log.t[-1] - seconds
+    return log.t_s > log.t_s[-1] - seconds
 
 
 def test_cruise_speed_param_flown_in_loiter(scenario):
@@ -22,14 +22,14 @@ def test_cruise_speed_param_flown_in_loiter(scenario):
     ap = world.vehicles[0].autopilot
     world.run_for(20.0)
     before = world.truth_log(0)
-    v0 = float(np.median(before.speed[window(before, 10.0)]))
+    v0 = float(np.median(before.speed_m_s[window(before, 10.0)]))
     assert abs(v0 - ap.params["AIRSPEED_CRUISE"]) < 0.05  # flying the default cruise
     new = round(0.5 * (ap.params["AIRSPEED_MIN"] + ap.params["AIRSPEED_MAX"]), 2)
     assert ap.params.set("AIRSPEED_CRUISE", new) is None
     world.run_for(30.0)
     log = world.truth_log(0)
     assert ap.mode == Mode.LOITER
-    assert abs(float(np.median(log.speed[window(log, 15.0)])) - new) < 0.05
+    assert abs(float(np.median(log.speed_m_s[window(log, 15.0)])) - new) < 0.05
 
 
 def test_change_speed_overrides_cruise_param_until_reset(scenario):
@@ -42,15 +42,15 @@ def test_change_speed_overrides_cruise_param_until_reset(scenario):
     assert ap.params.set("AIRSPEED_CRUISE", cruise) is None
     world.run_for(25.0)
     log = world.truth_log(0)
-    assert abs(float(np.median(log.speed[window(log, 10.0)])) - override) < 0.05
+    assert abs(float(np.median(log.speed_m_s[window(log, 10.0)])) - override) < 0.05
     assert ap.change_speed(0, -2.0)[0] == M.MAV_RESULT_ACCEPTED  # back to AIRSPEED_CRUISE
     world.run_for(25.0)
     log = world.truth_log(0)
-    assert abs(float(np.median(log.speed[window(log, 10.0)])) - cruise) < 0.05
+    assert abs(float(np.median(log.speed_m_s[window(log, 10.0)])) - cruise) < 0.05
     assert ap.params.set("AIRSPEED_CRUISE", lo + 2.0) is None  # followed again after the reset
     world.run_for(25.0)
     log = world.truth_log(0)
-    assert abs(float(np.median(log.speed[window(log, 10.0)])) - (lo + 2.0)) < 0.05
+    assert abs(float(np.median(log.speed_m_s[window(log, 10.0)])) - (lo + 2.0)) < 0.05
 
 
 def test_loiter_radius_param_resizes_current_loiter(scenario):
@@ -58,17 +58,17 @@ def test_loiter_radius_param_resizes_current_loiter(scenario):
     ap = world.vehicles[0].autopilot
     world.run_for(40.0)
     log = world.truth_log(0)
-    _, _, r0 = fit_circle(log.x[window(log, 20.0)], log.y[window(log, 20.0)])
+    _, _, r0 = fit_circle(log.x_m[window(log, 20.0)], log.y_m[window(log, 20.0)])
     assert abs(r0 - ap.params["WP_LOITER_RAD"]) < 0.3
     new = ap.params["WP_LOITER_RAD"] + 15.0
     assert ap.params.set("WP_LOITER_RAD", new) is None
     world.run_for(80.0)
     log = world.truth_log(0)
     late = window(log, 40.0)
-    cx, cy, r = fit_circle(log.x[late], log.y[late])
+    cx, cy, r = fit_circle(log.x_m[late], log.y_m[late])
     assert ap.mode == Mode.LOITER
     assert abs(r - new) < 0.3
-    assert np.ptp(np.hypot(log.x[late] - cx, log.y[late] - cy)) < 0.6
+    assert np.ptp(np.hypot(log.x_m[late] - cx, log.y_m[late] - cy)) < 0.6
 
 
 def test_rtl_radius_param_resizes_rtl_circle(scenario):
@@ -81,10 +81,10 @@ def test_rtl_radius_param_resizes_rtl_circle(scenario):
     world.run_for(80.0)
     log = world.truth_log(0)
     late = window(log, 40.0)
-    cx, cy, r = fit_circle(log.x[late], log.y[late])
+    cx, cy, r = fit_circle(log.x_m[late], log.y_m[late])
     assert abs(r - new) < 0.3
     assert math.hypot(cx - ap.home[0], cy - ap.home[1]) < 0.5
-    assert np.all(log.heading_rate[late] > 0.0)
+    assert np.all(log.heading_rate_rad_s[late] > 0.0)
 
 
 def test_inconsistent_airspeed_limits_refused(scenario):

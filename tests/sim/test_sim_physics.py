@@ -55,11 +55,11 @@ def test_loiter_radius_matches_parameter(scenario):
     ap = world.vehicles[0].autopilot
     world.run_for(60.0)
     log = world.truth_log(0)
-    late = log.t > 30.0
-    cx, cy, r = fit_circle(log.x[late], log.y[late])
+    late = log.t_s > 30.0
+    cx, cy, r = fit_circle(log.x_m[late], log.y_m[late])
     assert ap.mode == Mode.LOITER
     assert abs(r - ap.params["WP_LOITER_RAD"]) < 0.3
-    d = np.hypot(log.x[late] - cx, log.y[late] - cy)
+    d = np.hypot(log.x_m[late] - cx, log.y_m[late] - cy)
     assert np.ptp(d) < 0.6
 
 
@@ -111,15 +111,15 @@ def test_ground_speed_legs_and_acceptance_radius(scenario):
     assert ap.mission_start(0, 0)[0] == mavlink.MAV_RESULT_ACCEPTED
     world.run_for(60.0)
     log = world.truth_log(0)
-    leg1 = (log.x > 40) & (log.x < 150) & (log.t > 5)
-    assert abs(np.median(log.ground_speed[leg1]) - 6.0) < 0.03
-    assert np.max(np.abs(log.y[leg1] - Y0)) < 0.3
-    t4 = log.t[np.argmax(np.hypot(log.x - 160, log.y - 200) < 3.0)]
-    leg2 = (log.y > 120) & (log.y < 190) & (log.t < t4)
-    assert abs(np.median(log.ground_speed[leg2]) - 8.5) < 0.03
-    assert np.max(np.abs(log.x[leg2] - 160)) < 0.5
+    leg1 = (log.x_m > 40) & (log.x_m < 150) & (log.t_s > 5)
+    assert abs(np.median(log.ground_speed_m_s[leg1]) - 6.0) < 0.03
+    assert np.max(np.abs(log.y_m[leg1] - Y0)) < 0.3
+    t4 = log.t_s[np.argmax(np.hypot(log.x_m - 160, log.y_m - 200) < 3.0)]
+    leg2 = (log.y_m > 120) & (log.y_m < 190) & (log.t_s < t4)
+    assert abs(np.median(log.ground_speed_m_s[leg2]) - 8.5) < 0.03
+    assert np.max(np.abs(log.x_m[leg2] - 160)) < 0.5
     # waypoint 2 accepted on its 3 m circle, not earlier
-    d = np.hypot(log.x - 160, log.y - Y0)
+    d = np.hypot(log.x_m - 160, log.y_m - Y0)
     assert d.min() < 3.0
     reached = [e for e in ap.events if e[0] == "reached"]
     assert [e[1] for e in reached] == [1, 2, 3, 4]
@@ -130,9 +130,9 @@ def test_ground_speed_held_in_wind(scenario):
     items = [home_item(), speed_item(1, 7.0), waypoint(sc, 2, 300, Y0, radius=3.0)]
     world, v = _fly_mission(sc, items, 30.0, wind=WindSpec(2.5, 1.5), gps_noise_m=0.3)
     log = world.truth_log(0)
-    leg = (log.x > 120) & (log.x < 280)
-    assert abs(np.median(log.ground_speed[leg]) - 7.0) < 0.1
-    assert np.max(np.abs(log.y[leg] - Y0)) < 1.5
+    leg = (log.x_m > 120) & (log.x_m < 280)
+    assert abs(np.median(log.ground_speed_m_s[leg]) - 7.0) < 0.1
+    assert np.max(np.abs(log.y_m[leg] - Y0)) < 1.5
 
 
 def test_loiter_turns_count_radius_and_direction(scenario):
@@ -145,11 +145,11 @@ def test_loiter_turns_count_radius_and_direction(scenario):
     log = world.truth_log(0)
     reached = {e[1] for e in ap.events if e[0] == "reached"}
     assert {1, 2} <= reached
-    on = (np.hypot(log.x - 150, log.y - 80) < 30) & (log.t > 25)
-    cx, cy, r = fit_circle(log.x[on], log.y[on])
+    on = (np.hypot(log.x_m - 150, log.y_m - 80) < 30) & (log.t_s > 25)
+    cx, cy, r = fit_circle(log.x_m[on], log.y_m[on])
     assert abs(r - 25.0) < 1.0
     # counter-clockwise: heading rate positive while circling
-    assert np.median(log.heading_rate[on]) > 0
+    assert np.median(log.heading_rate_rad_s[on]) > 0
 
 
 def test_hold_release_exact_and_deterministic(scenario):
@@ -176,16 +176,16 @@ def test_hold_release_exact_and_deterministic(scenario):
     (w1, rel), (w2, _), (w3, _) = run(5, 2.0), run(5, 3.37), run(6, 2.0)
     a, b, c = w1.truth_log(0), w2.truth_log(0), w3.truth_log(0)
     start = w1.vehicles[0].start
-    before = a.t <= rel + 1e-5
-    assert np.all(a.x[before] == start[0]) and np.all(a.y[before] == start[1])
-    assert np.any(np.abs(a.t - rel) < 1e-5)  # a truth sample at the release instant
-    assert a.x[a.t > rel + 1e-5][0] > start[0]
-    after_a, after_b = a.t > rel + 1e-5, b.t > rel + 1e-5
+    before = a.t_s <= rel + 1e-5
+    assert np.all(a.x_m[before] == start[0]) and np.all(a.y_m[before] == start[1])
+    assert np.any(np.abs(a.t_s - rel) < 1e-5)  # a truth sample at the release instant
+    assert a.x_m[a.t_s > rel + 1e-5][0] > start[0]
+    after_a, after_b = a.t_s > rel + 1e-5, b.t_s > rel + 1e-5
     n = min(after_a.sum(), after_b.sum())
     assert n > 1000
-    assert np.array_equal(a.x[after_a][:n], b.x[after_b][:n])
-    assert np.array_equal(a.heading[after_a][:n], b.heading[after_b][:n])
-    assert not np.array_equal(a.x[after_a], c.x[c.t > rel + 1e-5])
+    assert np.array_equal(a.x_m[after_a][:n], b.x_m[after_b][:n])
+    assert np.array_equal(a.heading_rad[after_a][:n], b.heading_rad[after_b][:n])
+    assert not np.array_equal(a.x_m[after_a], c.x_m[c.t_s > rel + 1e-5])
 
 
 def test_fix_fusion_is_the_textbook_ekf_update():
@@ -257,7 +257,7 @@ def test_gps_recording_window_gives_the_full_history_fixes(scenario, monkeypatch
             world.step()
             if not got or v.last_fix is not got[-1]:
                 got.append(v.last_fix)
-        return got, world.truth_log(0).x
+        return got, world.truth_log(0).x_m
 
     windowed, x_windowed = fixes(simvehicle.GPS_RECORD_MARGIN_S)
     full, x_full = fixes(1e9)  # records every step

@@ -208,7 +208,8 @@ def test_malformed_and_hostile_traffic_is_counted_and_ignored(rig):
                                                 0, 0, 0, 0)
     gcs.mav.mission_count_send(1, 1, 65535, 0)
     gcs.recv("MISSION_ACK")
-    wait_for(lambda: link.stats.rejected_value >= b[4] + 2, 5, "rejections counted")
+    wait_for(lambda: link.stats.rejected_value >= b[4] + 2, 5, "rejections counted",
+             seen=lambda: link.stats.rejected_value, want=f">= {b[4] + 2}")
     s = link.stats
     assert s.bad_crc >= b[0] + 1
     assert s.unknown_id >= b[1] + 1

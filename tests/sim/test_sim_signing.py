@@ -87,7 +87,8 @@ def test_unsigned_and_wrong_key_refused(rig, scenario, which, counter):
                                                0b110111111000, 100, 100, -30, 0, 0, 0,
                                                0, 0, 0, 0, 0)
     assert no_reply(gcs, ["COMMAND_ACK", "PARAM_VALUE"])
-    wait_for(lambda: getattr(link.stats, counter) >= 5, 5.0, f"{counter} counted")
+    wait_for(lambda: getattr(link.stats, counter) >= 5, 5.0, f"{counter} counted",
+             seen=lambda: getattr(link.stats, counter), want=">= 5")
     assert (len(ap.mission.items), int(ap.mode), ap.armed, ap.params["WP_RADIUS"]) == before
     assert ap._guided is None
     assert link.stats.received == 0
@@ -110,7 +111,8 @@ def test_replayed_signed_frames_refused(rig, scenario):
     assert good.command(M.MAV_CMD_DO_SET_MODE, 1, LOITER) == M.MAV_RESULT_ACCEPTED
     for frame in (to_auto, clear):
         good.conn.write(frame)
-    wait_for(lambda: link.stats.replayed >= 2, 5.0, "replays counted")
+    wait_for(lambda: link.stats.replayed >= 2, 5.0, "replays counted",
+             seen=lambda: link.stats.replayed, want=">= 2")
     time.sleep(0.2)
     assert int(ap.mode) == LOITER and len(ap.mission.items) == 3
     # the genuine stream goes on after the replays
@@ -128,7 +130,8 @@ def test_forged_future_timestamp_does_not_block_the_stream(rig):
     frame = forged.pack(bad.conn.mav)
     sock_addr = ("127.0.0.1", world.links[0].sock.getsockname()[1])
     bad.conn.port.sendto(frame, sock_addr)
-    wait_for(lambda: link.stats.bad_signature >= 1, 5.0, "forgery counted")
+    wait_for(lambda: link.stats.bad_signature >= 1, 5.0, "forgery counted",
+             seen=lambda: link.stats.bad_signature, want=">= 1")
     assert int(world.vehicles[0].autopilot.mode) == LOITER
     assert good.command(M.MAV_CMD_DO_SET_MODE, 1, LOITER) == M.MAV_RESULT_ACCEPTED
 

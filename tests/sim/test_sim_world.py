@@ -37,8 +37,8 @@ def _released_truth(scenario, speedup: float):
     start = world.sim_time
     world.run_for(6.0)
     log = world.truth_log(0)
-    after = log.t > start + 2.013 + 1e-6
-    return log.t[after], log.x[after], log.y[after]
+    after = log.t_s > start + 2.013 + 1e-6
+    return log.t_s[after], log.x_m[after], log.y_m[after]
 
 
 def test_paced_run_flies_what_the_accelerated_run_flies(scenario):
@@ -91,5 +91,5 @@ def test_cli_options_reach_the_vehicles(tmp_path):
         rows = list(csv.DictReader(f))
     assert sorted({r["id"] for r in rows}) == ["A1", "A1-4", "A2", "A3"]
     for ident in ("A1", "A1-4"):  # held at their start pose all along: no mission released them
-        xs = {r["x"] for r in rows if r["id"] == ident}
+        xs = {r["x_m"] for r in rows if r["id"] == ident}
         assert len(xs) == 1

@@ -27,7 +27,7 @@ def test_split_world_flies_exactly_as_one_process(scenario):
     assert [(ident, sysid) for ident, sysid, _ in logs] == [("A1", 1), ("A2", 2), ("A3", 3)]
     for i, (_, _, log) in enumerate(logs):
         ref = one.truth_log(i)
-        assert len(ref.t) == 2001
+        assert len(ref.t_s) == 2001
         for f in TRUTH_FIELDS:
             assert np.array_equal(getattr(log, f), getattr(ref, f)), (i, f)
 
