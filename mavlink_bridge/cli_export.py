@@ -1,5 +1,8 @@
-"""`salvo export PLAN --format waypoints|plan|stream -o DIR`: one file per aircraft, written
-atomically; mission formats print the timing error each mission implies against the plan."""
+"""`salvo export PLAN --format waypoints|plan|stream|geojson|kml -o DIR`: one file per aircraft
+(waypoints, plan, stream) or one for the whole plan (geojson, kml: `plan.geojson`, `plan.kml`),
+written atomically; mission formats print the timing error each mission implies against the
+plan. `.plan` files carry the keep-outs as QGroundControl geofence polygons (`--no-fence`:
+leave the geofence empty)."""
 
 from __future__ import annotations
 
@@ -8,7 +11,8 @@ import datetime as dt
 
 from salvo.errors import SalvoError
 
-FORMATS = {"waypoints": ".waypoints", "plan": ".plan", "stream": ".stream.csv"}
+FORMATS = {"waypoints": ".waypoints", "plan": ".plan", "stream": ".stream.csv",
+           "geojson": ".geojson", "kml": ".kml"}
 
 
 def parse_release(text: str) -> dt.datetime:
@@ -40,13 +44,38 @@ def add_mission_options(parser: argparse.ArgumentParser, *, release_default: str
                              + (f" (default {release_default})" if release_default else ""))
 
 
+def add_fence_storage_option(parser: argparse.ArgumentParser) -> None:
+    """--fence-storage BYTES, shared by export, upload and fly."""
+    from mavlink_bridge.fence import FENCE_STORAGE_BYTES
+
+    parser.add_argument("--fence-storage", type=int, default=FENCE_STORAGE_BYTES,
+                        metavar="BYTES",
+                        help="fence storage of the autopilot (default "
+                             f"{FENCE_STORAGE_BYTES}: ArduPlane on a 16 KB board; with an SD "
+                             "card BRD_SD_FENCE × 1024)")
+
+
+def build_fence(args, plan):
+    """The plan's fence for --fence-storage (FenceError if it does not fit)."""
+    from mavlink_bridge.fence import build_fence as build
+
+    if args.fence_storage < 10:
+        raise SalvoError(f"--fence-storage: expected a byte count >= 10, got "
+                         f"{args.fence_storage}")
+    return build(plan, storage_capacity_bytes=args.fence_storage)
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     add_mission_options(parser, release_default=None)
-    parser.add_argument("--format", choices=tuple(FORMATS), required=True)
+    # checked in run (not argparse choices), so an unknown format is one line and exit 2
+    parser.add_argument("--format", required=True, metavar="|".join(FORMATS))
     parser.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--rate", type=float, default=10.0, help="stream rate [Hz]")
     parser.add_argument("--stream", choices=("position", "velocity"), default="position",
                         help="setpoint kind of --format stream")
+    parser.add_argument("--no-fence", action="store_true",
+                        help="--format plan: leave the geofence empty")
+    add_fence_storage_option(parser)
 
 
 def build(args):
@@ -72,8 +101,18 @@ def run(args) -> int:
 
     from mavlink_bridge import files
 
+    if args.format not in FORMATS:
+        raise SalvoError(f"--format {args.format!r}: unknown (expected one of "
+                         f"{', '.join(FORMATS)})")
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if args.format in ("geojson", "kml"):
+        from mavlink_bridge.gis import geojson_text, kml_text
+        from mavlink_bridge.planfile import load_plan
+
+        plan = load_plan(args.plan)
+        text = geojson_text(plan) if args.format == "geojson" else kml_text(plan)
+        print(files.write_atomic(out / f"plan{FORMATS[args.format]}", text))
+        return 0
     if args.format == "stream":
         from mavlink_bridge.planfile import load_plan
         from mavlink_bridge.stream import build_streams
@@ -82,12 +121,20 @@ def run(args) -> int:
                                     kind=args.stream).items():
             print(files.write_stream(out / f"{aid}{FORMATS['stream']}", s))
         return 0
-    _, missions = build(args)
+    plan, missions = build(args)
+    geofence = None
+    if args.format == "plan" and not args.no_fence and plan.geometry is not None:
+        from mavlink_bridge.fence import qgc_geofence
+
+        fence = build_fence(args, plan)
+        geofence = qgc_geofence(fence, plan)
+        print(f"geofence: {len(fence.polygons)} polygons, {fence.n_vertices} vertices, "
+              f"{fence.storage_bytes}/{fence.storage_capacity_bytes} bytes")
     for aid, m in missions.items():
         path = out / f"{aid}{FORMATS[args.format]}"
         if args.format == "waypoints":
             files.write_waypoints(path, m.items)
         else:
-            files.write_plan_file(path, m.items, dialect=m.dialect)
+            files.write_plan_file(path, m.items, dialect=m.dialect, geofence=geofence)
         print(path)
     return 0

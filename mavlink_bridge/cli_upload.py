@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 
-from mavlink_bridge.cli_export import add_mission_options, build
+from mavlink_bridge.cli_export import add_fence_storage_option, add_mission_options, build
 
 BACKENDS = ("pymavlink", "mavsdk")
 
@@ -23,6 +23,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="MAVLink 2 signing: FILE holds the 32-byte secret (raw or 64 hex "
                              "digits) or a passphrase (hashed as MAVProxy's 'signing setup'); "
                              "frames sent are signed, unsigned or badly signed ones dropped")
+    parser.add_argument("--fence", action="store_true",
+                        help="also upload the keep-outs as the vehicles' geofence (exclusion "
+                             "polygons, the domain as inclusion), verify it and enable it")
+    add_fence_storage_option(parser)
 
 
 def open_fleet(args):
@@ -45,16 +49,32 @@ def open_fleet(args):
 
 def upload(args):
     """Build, connect and upload; returns (plan, missions, open fleet)."""
+    from salvo.errors import SalvoError
+
+    if args.fence and args.backend == "mavsdk":
+        raise SalvoError("--fence: the mavsdk backend does not upload fences; use --backend "
+                         "pymavlink")
     plan, missions = build(args)
+    fence_items = None
+    if args.fence:  # built (and checked against the storage) before connecting
+        from mavlink_bridge.cli_export import build_fence
+        from mavlink_bridge.fence import fence_items as items_of
+
+        fence = build_fence(args, plan)
+        fence_items = items_of(fence, plan)
     fleet = open_fleet(args)
     try:
         results = fleet.upload({aid: missions[aid] for aid in fleet.channels})
+        fences = fleet.upload_fence(fence_items) if fence_items is not None else {}
     except BaseException:
         fleet.close()
         raise
     for aid, r in results.items():
         print(f"{aid}: uploaded and verified {r.n_items} items in {r.duration_s:.2f} s "
               f"({r.attempts} transfers)")
+    for aid, r in fences.items():
+        print(f"{aid}: fence of {len(fence.polygons)} polygons ({r.n_items} vertices, "
+              f"{fence.storage_bytes} bytes) uploaded, verified and enabled")
     return plan, missions, fleet
 
 

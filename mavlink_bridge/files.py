@@ -180,8 +180,10 @@ def read_waypoints(path: str | Path) -> tuple[MissionItem, ...]:
 # --- QGroundControl .plan -------------------------------------------------------------------
 
 
-def plan_text(items: tuple[MissionItem, ...], *, dialect: str) -> str:
-    """QGroundControl .plan JSON (fileType "Plan", version 1, mission version 2)."""
+def plan_text(items: tuple[MissionItem, ...], *, dialect: str,
+              geofence: dict | None = None) -> str:
+    """QGroundControl .plan JSON (fileType "Plan", version 1, mission version 2); `geofence`
+    is its `geoFence` object (`mavlink_bridge.fence.qgc_geofence`), empty by default."""
     has_home = dialect == "ardupilot"
     body = items[1:] if has_home else items
     anchor = items[0] if has_home else next(i for i in items if i.frame in GLOBAL_FRAMES)
@@ -189,7 +191,7 @@ def plan_text(items: tuple[MissionItem, ...], *, dialect: str) -> str:
     speeds = [i.param2 for i in items if i.command == mavlink.MAV_CMD_DO_CHANGE_SPEED]
     doc = {
         "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": geofence or {"circles": [], "polygons": [], "version": 2},
         "groundStation": "salvo",
         "mission": {
             "cruiseSpeed": float(_f32_text(speeds[0])) if speeds else 15.0,
@@ -283,9 +285,30 @@ def parse_plan_file(text: str, *,
     return dialect, tuple(items)
 
 
-def write_plan_file(path: str | Path, items: tuple[MissionItem, ...], *, dialect: str) -> Path:
+def write_plan_file(path: str | Path, items: tuple[MissionItem, ...], *, dialect: str,
+                    geofence: dict | None = None) -> Path:
     """Write a QGC `.plan` file atomically."""
-    return write_atomic(path, plan_text(items, dialect=dialect))
+    return write_atomic(path, plan_text(items, dialect=dialect, geofence=geofence))
+
+
+def read_plan_geofence(path: str | Path) -> list[tuple[bool, list[tuple[float, float]]]]:
+    """The `geoFence` polygons of a QGC `.plan` file: (inclusion, [(lat, lon), ...])."""
+    source = str(path)
+    try:
+        doc = json.loads(_read(path))
+    except (json.JSONDecodeError, RecursionError, ValueError) as exc:
+        raise MissionFileError(source, "file", f"not JSON: {exc}") from None
+    fence = _member(source, "file", doc, "geoFence", dict)
+    out = []
+    for k, poly in enumerate(_member(source, "geoFence", fence, "polygons", list)):
+        where = f"geoFence.polygons[{k}]"
+        inclusion = _member(source, where, poly, "inclusion", bool)
+        pts = _member(source, where, poly, "polygon", list)
+        if len(pts) < 3 or not all(isinstance(q, list) and len(q) == 2 and all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in q) for q in pts):
+            raise MissionFileError(source, f"{where}.polygon", "expected >= 3 [lat, lon] pairs")
+        out.append((inclusion, [(float(a), float(b)) for a, b in pts]))
+    return out
 
 
 def read_plan_file(path: str | Path) -> tuple[str, tuple[MissionItem, ...]]:

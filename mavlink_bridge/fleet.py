@@ -154,6 +154,19 @@ class Fleet:
             ch, missions[aid].items, aircraft_id=aid, has_home=missions[aid].has_home,
             **options))
 
+    def upload_fence(self, items, *, enable: bool = True, **options) -> dict[str, UploadResult]:
+        """The same fence items (mission_type FENCE) to every vehicle, verified by read-back
+        like a mission (no home item), then, with `enable`, MAV_CMD_DO_FENCE_ENABLE 1 (the
+        breach action is the vehicle's FENCE_ACTION)."""
+        def job(aid, ch):
+            result = upload_verified(ch, items, aircraft_id=aid, has_home=False,
+                                     mission_type=mavlink.MAV_MISSION_TYPE_FENCE, **options)
+            if enable:
+                command(ch, mavlink.MAV_CMD_DO_FENCE_ENABLE, (1,), aircraft_id=aid)
+            return result
+
+        return self._each(job)
+
     def set_mode(self, mode: str) -> None:
         """DO_SET_MODE on every vehicle concurrently."""
         self._each(lambda aid, ch: command(ch, mavlink.MAV_CMD_DO_SET_MODE,

@@ -83,6 +83,19 @@ class SpeedLimits:
     v_max_m_s: float
 
 
+@dataclass(frozen=True, eq=False)
+class Geometry:
+    """The scenario's polygons as plan.json carries them (local x/y [m], exterior rings
+    without the closing vertex, each an (N, 2) array): the domain, the target, the raw
+    building footprints and the keep-outs (footprints grown by `building_offset_m`)."""
+
+    domain_m: np.ndarray
+    target_m: np.ndarray
+    footprints_m: tuple[np.ndarray, ...]
+    keepouts_m: tuple[np.ndarray, ...]
+    building_offset_m: float
+
+
 @dataclass(frozen=True)
 class Plan:
     """A validated plan: origin, limits and per-aircraft plans."""
@@ -94,6 +107,7 @@ class Plan:
     origin: Origin
     limits: SpeedLimits
     aircraft: tuple[PlanAircraft, ...]
+    geometry: Geometry | None = None
 
     def by_id(self, aircraft_id: str) -> PlanAircraft:
         """The aircraft called `aircraft_id`; PlanFileError if absent."""
@@ -139,7 +153,29 @@ def parse_plan(data: Any, *, source: str = "<plan>") -> Plan:
     return Plan(source=source, stage=str(data.get("stage", "seed")),
                 scenario_name=str(sc.get("name", "")),
                 arrival_time_s=r.number(data["arrival_time_s"], "arrival_time_s"),
-                origin=origin, limits=limits, aircraft=aircraft)
+                origin=origin, limits=limits, aircraft=aircraft, geometry=_geometry(r, sc))
+
+
+def _geometry(r: _Reader, sc: dict) -> Geometry | None:
+    """The optional scenario polygons (plans written before they were added have none)."""
+    if "domain_m" not in sc:
+        return None
+    r.table(sc, "scenario", ("target_m", "footprints_m", "keepouts_m", "building_offset_m"))
+    for key in ("footprints_m", "keepouts_m"):
+        if not isinstance(sc[key], list):
+            raise r.fail(f"scenario.{key}", "expected a list of polygons")
+    if len(sc["footprints_m"]) != len(sc["keepouts_m"]):
+        raise r.fail("scenario.keepouts_m", f"{len(sc['keepouts_m'])} keep-outs for "
+                                            f"{len(sc['footprints_m'])} footprints")
+    offset = r.number(sc["building_offset_m"], "scenario.building_offset_m")
+    return Geometry(
+        domain_m=r.ring(sc["domain_m"], "scenario.domain_m"),
+        target_m=r.ring(sc["target_m"], "scenario.target_m"),
+        footprints_m=tuple(r.ring(p, f"scenario.footprints_m[{i}]")
+                           for i, p in enumerate(sc["footprints_m"])),
+        keepouts_m=tuple(r.ring(p, f"scenario.keepouts_m[{i}]")
+                         for i, p in enumerate(sc["keepouts_m"])),
+        building_offset_m=offset)
 
 
 def _aircraft(r: _Reader, a: Any, f: str) -> PlanAircraft:
@@ -240,6 +276,17 @@ class _Reader:
         if not isinstance(value, list) or len(value) != 2:
             raise self.fail(field, f"expected [x, y], got {value!r}")
         return self.number(value[0], f"{field}[0]"), self.number(value[1], f"{field}[1]")
+
+    def ring(self, value: Any, field: str) -> np.ndarray:
+        """A polygon ring [[x, y], ...] of at least 3 finite points → (N, 2) read-only."""
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise self.fail(field, "expected a list of [x, y] points") from None
+        if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 3 or not np.all(np.isfinite(arr)):
+            raise self.fail(field, "expected at least 3 finite [x, y] points")
+        arr.setflags(write=False)
+        return arr
 
     def array(self, value: Any, field: str) -> np.ndarray:
         try:

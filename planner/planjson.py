@@ -45,10 +45,19 @@ def plan_to_dict(plan: Plan) -> dict:
                        ("v_min_m_s", "v_max_m_s", "heading_rate_max_rad_s", "gamma_max_rad_s2",
                         "accel_max_m_s2")},
             "building_offset_m": float(_r(sc.building_offset_m, _M)),
-            "target_m": _list(np.asarray(sc.target.exterior.coords)[:-1], _M),
+            "target_m": _ring(sc.target),
+            # the geometry the fences and GIS exports need (the bridge never reads scenarios)
+            "domain_m": _ring(sc.domain),
+            "footprints_m": [_ring(p) for p in sc.footprints],
+            "keepouts_m": [_ring(p) for p in sc.keepouts],
         },
         "aircraft": [_aircraft(ap) for ap in plan.aircraft],
     }
+
+
+def _ring(poly) -> list:
+    """A polygon's exterior ring [m], without the closing vertex (keep-outs have no holes)."""
+    return _list(np.asarray(poly.exterior.coords)[:-1], _M)
 
 
 def _aircraft(ap: AircraftPlan) -> dict:
