@@ -75,6 +75,7 @@ from mavlink_bridge.wire import MissionItem, mavlink
 from salvo.geodesy import geodetic_to_enu
 from salvo.scenario import Limits, Origin
 from sim.estimator import NavState
+from sim.fence import FenceMonitor
 
 TWO_PI = 2.0 * math.pi
 #: Heading-rate loop gain: γ = K_RATE·(θ̇_demand − θ̇) [1/s].
@@ -247,6 +248,11 @@ def default_params(limits: Limits, *, sysid: int, cruise_m_s: float) -> Params:
         "RTL_RADIUS": ParamSpec(0.0, -1000.0, 1000.0, "m"),
         "NAVL1_PERIOD": ParamSpec(12.0, 4.0, 60.0, "s"),
         "NAVL1_DAMPING": ParamSpec(0.75, 0.6, 1.0, ""),
+        # AC_Fence: ArduPlane's defaults (FENCE_TYPE 4 = circles + polygons, ACTION 1 = RTL);
+        # of ACTION's Plane values only 0 (report) and 1 (RTL) are simulated
+        "FENCE_ENABLE": ParamSpec(0.0, 0.0, 1.0, ""),
+        "FENCE_TYPE": ParamSpec(4.0, 0.0, 15.0, ""),
+        "FENCE_ACTION": ParamSpec(1.0, 0.0, 1.0, ""),
         "SIM_HDG_RATE_MAX": ParamSpec(math.degrees(limits.heading_rate_max_rad_s), 0, 1e3,
                                       "deg/s", read_only=True),
         "SIM_HDG_ACC_MAX": ParamSpec(math.degrees(limits.gamma_max_rad_s2), 0, 1e4,
@@ -1077,6 +1083,8 @@ class Autopilot:
         self._track_k = 0
         self._track_s = 0.0
         self._retime_at = math.inf
+        #: the geofence (sim.fence): zones, breach state, enabled by FENCE_ENABLE or command
+        self.fence = FenceMonitor(origin)
         self.params.on_set = self._param_set
 
     # ----------------------------------------------------------------- parameters
@@ -1085,6 +1093,11 @@ class Autopilot:
         path): AIRSPEED_CRUISE becomes the speed target unless a DO_CHANGE_SPEED is in force;
         WP_LOITER_RAD / RTL_RADIUS re-size the circles built from them, about the same centre
         (ArduPlane reads them live), so the per-step path never rebuilds a circle."""
+        if name in ("FENCE_ENABLE", "FENCE_TYPE"):  # a FENCE_TYPE change keeps the enable
+            enabled = bool(self.params["FENCE_ENABLE"]) if name == "FENCE_ENABLE" \
+                else self.fence.enabled
+            self.fence.configure(enabled=enabled, types=int(self.params["FENCE_TYPE"]))
+            return
         if name == "AIRSPEED_CRUISE":
             if not self._speed_override:
                 self.speed_is_ground = False
@@ -1126,13 +1139,19 @@ class Autopilot:
         m = self.missions.get(mission_type)
         return m.items if m is not None else ()
 
-    def commit_mission(self, mission_type: int, items: tuple[MissionItem, ...]) -> None:
-        """Replace a whole mission at once (after a complete, validated upload or a clear)."""
+    def commit_mission(self, mission_type: int, items: tuple[MissionItem, ...]) -> int:
+        """Replace a whole mission at once (after a complete, validated upload or a clear);
+        returns the MAV_MISSION_RESULT (a fence is validated as a whole, and refused whole)."""
         items = tuple(replace(it, seq=k, mission_type=mission_type)
                       for k, it in enumerate(items))
+        if mission_type == CMD.MAV_MISSION_TYPE_FENCE:
+            reason = self.fence.commit(items)
+            if reason is not None:
+                self._text(4, reason)
+                return CMD.MAV_MISSION_ERROR
         self.missions[mission_type] = localise(items, self.origin)
         if mission_type != CMD.MAV_MISSION_TYPE_MISSION:
-            return
+            return CMD.MAV_MISSION_ACCEPTED
         self._active = None
         self._track = None
         self._jumps = {}
@@ -1149,6 +1168,30 @@ class Autopilot:
             self.mission_state = (MissionState.ACTIVE if self.mode == Mode.AUTO
                                   else MissionState.NOT_STARTED)
         self.events.append(("current", self.current))
+        return CMD.MAV_MISSION_ACCEPTED
+
+    # ----------------------------------------------------------------- geofence
+    def fence_enable(self, value: float) -> tuple[int, str | None]:
+        """MAV_CMD_DO_FENCE_ENABLE: 1 enables the configured fences, 0 disables them (not
+        persisted in FENCE_ENABLE, as on ArduPilot)."""
+        if value not in (0.0, 1.0):
+            return R_DENIED, f"DO_FENCE_ENABLE param1 {value:g} not 0 or 1"
+        self.fence.configure(enabled=value == 1.0, types=int(self.params["FENCE_TYPE"]))
+        return R_ACCEPTED, None
+
+    def _fence_check(self, t: float, nav: NavState) -> None:
+        """AC_Fence::check at 10 Hz on the estimate: a new breach is announced (STATUSTEXT,
+        FENCE_STATUS) and, with FENCE_ACTION 1 and armed, answered by RTL."""
+        change = self.fence.check(t, nav.x, nav.y)
+        if change == 0:
+            return
+        self.events.append(("fence",))
+        if change < 0:
+            return
+        self._text(5, "Polygon fence breached")
+        if self.params["FENCE_ACTION"] == 1.0 and self.armed and self.mode != Mode.RTL:
+            self.set_mode(int(Mode.RTL))
+            self._text(5, "Fence breach: RTL")
 
     # ----------------------------------------------------------------- commands
     def arm(self, arm: bool, *, force: bool) -> tuple[int, str | None]:
@@ -1569,6 +1612,8 @@ class Autopilot:
         self._t = t
         self._last_nav = nav
         self._rate = rate
+        if self.fence.active and t >= self.fence.next_check_s:
+            self._fence_check(t, nav)
         if self._loiter is None:
             self._enter_loiter_here()
         # the mode and mission checks inlined (each step; `_auto_running` spelt out)

@@ -339,6 +339,7 @@ class VehicleLink:
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
             M.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
+            M.MAVLINK_MSG_ID_FENCE_STATUS: self._fence_status,
         }
         self._handlers = {
             "COMMAND_LONG": self._on_command_long,
@@ -510,6 +511,8 @@ class VehicleLink:
                     self._send(M.MAVLink_mission_item_reached_message(ev[1]))
                 elif ev[0] == "current":
                     self._emit(*self._mission_current())
+                elif ev[0] == "fence":  # a new breach or its end: FENCE_STATUS at once
+                    self._emit(*self._fence_status())
                 else:
                     self._statustext(ev[1], ev[2])
         if self._upload is not None:
@@ -571,8 +574,24 @@ class VehicleLink:
         if self.vehicle.last_fix is None:
             health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
         errors = min(self.stats.ignored, 65535)
-        return M.MAVLink_sys_status_message, (SENSORS, SENSORS, health, 200, 12600, -1, -1, 0,
+        present, enabled = SENSORS, SENSORS
+        fence = self.ap.fence
+        if not fence.zones.empty:  # AC_Fence::sys_status_present / _enabled / _failed
+            present |= M.MAV_SYS_STATUS_GEOFENCE
+            health |= 0 if fence.state.breached else M.MAV_SYS_STATUS_GEOFENCE
+            if fence.active and self.ap.params["FENCE_ACTION"] != 0.0:
+                enabled |= M.MAV_SYS_STATUS_GEOFENCE
+        return M.MAVLink_sys_status_message, (present, enabled, health, 200, 12600, -1, -1, 0,
                                               errors, 0, 0, 0, 0)
+
+    def _fence_status(self):
+        """FENCE_STATUS as ArduPilot sends it: breached, count, type (BOUNDARY for polygons
+        and circles), time of the last breach [ms since boot]."""
+        st = self.ap.fence.state
+        return M.MAVLink_fence_status_message, (
+            int(st.breached), st.count,
+            M.FENCE_BREACH_BOUNDARY if st.breached else M.FENCE_BREACH_NONE,
+            int(st.breach_time_s * 1000) & 0xFFFFFFFF, M.FENCE_MITIGATE_NONE)
 
     def _snapshot(self):
         """(nav, lat, lon, alt_rel, yaw, climb, boot_ms, heading rate, airspeed) of this tick,
@@ -703,6 +722,8 @@ class VehicleLink:
             result, text = self._request_message(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         elif command == M.MAV_CMD_GET_HOME_POSITION:
             result, text = self._request_message(M.MAVLINK_MSG_ID_HOME_POSITION)
+        elif command == M.MAV_CMD_DO_FENCE_ENABLE:
+            result, text = ap.fence_enable(p[0])
         else:
             result, text = M.MAV_RESULT_UNSUPPORTED, None
         if result == R_DENIED and text:
@@ -820,8 +841,8 @@ class VehicleLink:
             self._request_item()
             return
         self._upload = None
-        self.ap.commit_mission(up.mission_type, tuple(up.items))
-        self._mission_ack(up.peer, up.mission_type, M.MAV_MISSION_ACCEPTED)
+        self._mission_ack(up.peer, up.mission_type,
+                          self.ap.commit_mission(up.mission_type, tuple(up.items)))
 
     def _item_from(self, msg) -> MissionItem | None:
         """MISSION_ITEM_INT or MISSION_ITEM → MissionItem; None (counted) if out of range."""
