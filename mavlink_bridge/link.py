@@ -54,6 +54,20 @@ class Channel:
         self.records: queue.Queue = queue.Queue()
         self.telemetry = Telemetry()
         self.positions: list[wire.GlobalPosition] | None = None
+        self.tlog = None
+
+    def start_tlog(self, path) -> None:
+        """Log every frame from and to this vehicle as a tlog at `path` (`mavlink_bridge.tlog`:
+        written atomically when the link closes or `stop_tlog` is called)."""
+        from mavlink_bridge.tlog import TlogWriter
+
+        self.stop_tlog()
+        self.tlog = TlogWriter(path)
+
+    def stop_tlog(self):
+        """Close the tlog (renamed into place); returns its path or None."""
+        tlog, self.tlog = self.tlog, None
+        return tlog.close() if tlog is not None else None
 
     def record_positions(self) -> list[wire.GlobalPosition]:
         """Keep every GLOBAL_POSITION_INT from now on (the list is returned and filled)."""
@@ -63,6 +77,9 @@ class Channel:
     def send(self, msg) -> None:
         """Send a pymavlink message built by `wire` to this vehicle."""
         self.link.send(self.sysid, msg)
+        tlog = self.tlog
+        if tlog is not None:
+            tlog.write(msg.get_msgbuf())
 
     def get(self, timeout_s: float):
         """Next transactional record, or None after `timeout_s` [s]."""
@@ -175,6 +192,8 @@ class Link:
         self._stop.set()
         self._thread.join(timeout=2.0)
         self.conn.close()
+        for ch in list(self._channels.values()):
+            ch.stop_tlog()
 
     def _run(self) -> None:
         next_beat = 0.0
@@ -224,6 +243,9 @@ class Link:
             return
         if self.signing_key is None and signing.is_signed_frame(msg.get_msgbuf()):
             self.signing_stats.signed_unverified += 1
+        logged = self._channels.get(msg.get_srcSystem())
+        if logged is not None and logged.tlog is not None:
+            logged.tlog.write(msg.get_msgbuf())
         decoded = wire.decode(msg)
         if decoded is None:
             return

@@ -60,6 +60,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--link-loss", type=float, default=0.0, metavar="P",
                         help="drop this fraction of datagrams on every link, each way "
                              "(seeded relay, salvo linkem)")
+    parser.add_argument("--no-logs", action="store_true",
+                        help="do not keep the per-aircraft ground tlogs and truth CSVs "
+                             "(OUT/logs/)")
 
 
 def parse_wind(text: str | None, scale: float) -> tuple[float, float]:
@@ -91,8 +94,9 @@ def parse_skews(items: list[str], ids: list[str]) -> dict[str, float]:
     return out
 
 
-def run_config(args: argparse.Namespace, signing_key: bytes | None):
-    """The RunConfig of the shared run options, validated."""
+def run_config(args: argparse.Namespace, signing_key: bytes | None,
+               log_dir: Path | None = None):
+    """The RunConfig of the shared run options, validated (`log_dir` unless --no-logs)."""
     from salvo.closedloop import RunConfig
     from salvo.verdict import Limits
 
@@ -103,7 +107,8 @@ def run_config(args: argparse.Namespace, signing_key: bytes | None):
                                f"{args.link_loss:g}")
     return RunConfig(mode=args.mode, speedup=args.speedup,
                      limits=Limits(spread_s=args.tolerance), signing_key=signing_key,
-                     link_loss=args.link_loss)
+                     link_loss=args.link_loss,
+                     log_dir=None if args.no_logs or log_dir is None else str(log_dir))
 
 
 def make_plan(scenario, *, seed_only: bool, margin: float):
@@ -145,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
     conditions = Conditions(wind_m_s=wind_m_s, wind_to_rad=wind_to,
                             gust_sigma_m_s=args.gusts * scale, gps_noise_m=args.gps_noise,
                             start_skew_s=skews, seed=args.seed)
-    config = run_config(args, signing)
+    config = run_config(args, signing, out / "logs")
     with _Progress(console, doc) as progress:
         flown = fly(scenario, doc, conditions=conditions, config=config, progress=progress)
     verdict = flown.verdict
@@ -155,6 +160,9 @@ def run(args: argparse.Namespace) -> int:
     from salvo.check_figure import write_check_figure
 
     write_check_figure(plan, doc, flown.tracks, verdict, out / "check.png")
+    if config.log_dir is not None:
+        console.print(f"logs: {config.log_dir}/ (ID.tlog: mavlogdump.py or MAVExplorer; "
+                      "ID.truth.csv)")
     print(summary_table(verdict))
     print(("PASSED: " if verdict.passed else "FAILED: ") + verdict.reason
           + f"  ({plan.stage} plan, {args.mode} mode, {flown.wall_s:.1f} s wall)")

@@ -23,6 +23,7 @@ import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -58,7 +59,9 @@ class RunConfig:
     is that far ahead in sim time (at least 3 sim seconds). A NAV_DELAY time that has already
     passed would hold a vehicle until the next day, as on ArduPilot. signing_key: MAVLink 2
     signing on both sides (32 bytes). link_loss: datagram loss probability on every link, each
-    way (a salvo.linkem relay per vehicle).
+    way (a salvo.linkem relay per vehicle). log_dir: keep per aircraft the ground side's tlog
+    (`ID.tlog`, every frame the bridge received from and sent to that vehicle) and the
+    simulator's truth (`ID.truth.csv`) there; None keeps none.
     """
 
     mode: str = "mission"
@@ -70,6 +73,7 @@ class RunConfig:
     signing_key: bytes | None = None
     link_loss: float = 0.0
     timeout_s: float = 120.0
+    log_dir: str | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,6 +145,9 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
                  _ground_urls(world, relays)]
         with Fleet(specs, heartbeat_timeout_s=10.0, signing_key=config.signing_key) as fleet:
             recorded = {aid: ch.record_positions() for aid, ch in fleet.channels.items()}
+            if config.log_dir is not None:  # renamed into place when the fleet closes
+                for aid, ch in fleet.channels.items():
+                    ch.start_tlog(Path(config.log_dir) / f"{aid}.tlog")
             late = max([0.0, *(float(s) for s in conditions.start_skew_s.values())])
             if config.mode == "mission":
                 world.set_speedup(PREPARE_SPEEDUP)
@@ -167,9 +174,22 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
         world.stop()
         for relay in relays:
             relay.stop()
+        if config.log_dir is not None:
+            write_truth_logs(world, config.log_dir)
     verdict = judge(plan_doc, tracks, list(scenario.footprints), limits=config.limits,
                     extra={"mode": config.mode, "conditions": _conditions_dict(conditions)})
     return FlownRun(verdict, tracks, release, time.monotonic() - wall0)
+
+
+def write_truth_logs(world, log_dir: str | Path) -> list[Path]:
+    """The simulator's truth per aircraft as `ID.truth.csv` in `log_dir` (atomic)."""
+    from sim.world import truth_csv
+
+    paths = []
+    for v in world.vehicles:
+        paths.append(Path(log_dir) / f"{v.ident}.truth.csv")
+        truth_csv(paths[-1], [(v.ident, v.sysid, v.truth_rows())])
+    return paths
 
 
 def _upload_timed(world, fleet, bridge_plan, config: RunConfig, build_missions, options) -> float:

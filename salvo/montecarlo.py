@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -61,6 +62,11 @@ def conditions_for(index: int, campaign_seed: int, ranges: Ranges,
                       start_skew_s={k: v for k, v in skews.items() if v > 0}, seed=run_seed)
 
 
+def run_log_name(index: int) -> str:
+    """The folder of run `index`'s logs under the campaign's log folder."""
+    return f"run{index:04d}"
+
+
 def run_one(job: tuple) -> RunResult:
     """One run in a worker: (index, campaign seed, scenario path, plan doc, ranges, config)."""
     from salvo.closedloop import fly
@@ -68,6 +74,8 @@ def run_one(job: tuple) -> RunResult:
     from salvo.scenario import load_scenario
 
     index, campaign_seed, scenario_path, plan_doc, ranges, config = job
+    if config.log_dir is not None:
+        config = replace(config, log_dir=str(Path(config.log_dir) / run_log_name(index)))
     scenario = load_scenario(scenario_path)
     cond = conditions_for(index, campaign_seed, ranges, [a.id for a in scenario.aircraft])
     cdict = {"wind_m_s": cond.wind_m_s, "wind_to_deg": math.degrees(cond.wind_to_rad),

@@ -54,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
         from salvo.signing import load_signing_key
 
         signing = load_signing_key(args.signing_key)
-    config = run_config(args, signing)
+    # each run keeps its logs in OUT/logs/runNNNN/ (on the worker's disk with --scheduler)
+    config = run_config(args, signing, Path(args.out) / "logs")
     _, doc = make_plan(scenario, seed_only=args.seed_only, margin=args.margin)
     console = Console(stderr=True)
     with Progress(TextColumn("runs"), BarColumn(), MofNCompleteColumn(),
