@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 
@@ -84,8 +86,44 @@ def test_cli_check_passes_then_fails_a_tight_tolerance(tmp_path):
     assert report["mode"] == "mission"
     root = ET.parse(junit).getroot()
     assert int(root.get("failures")) == 0 and int(root.get("tests")) > 0
+    _assert_logs_read_back(tmp_path / "out" / "logs")
 
-    proc, junit = _check(tmp_path, "--tolerance", "0.001")
+    shutil.rmtree(tmp_path / "out" / "logs")
+    proc, junit = _check(tmp_path, "--tolerance", "0.001", "--no-logs")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     root = ET.parse(junit).getroot()
     assert int(root.get("failures")) >= 1
+    assert not (tmp_path / "out" / "logs").exists()
+
+
+def _assert_logs_read_back(logs):
+    """Per aircraft a tlog pymavlink's mavlogdump.py reads — the ground's view: the read-back
+    of its mission, the vehicle in AUTO, positions that agree with the truth CSV beside it."""
+    import numpy as np
+
+    from salvo.geodesy import geodetic_to_enu
+
+    sc = load_scenario(PAPER)
+    assert sorted(p.name for p in logs.iterdir()) == sorted(
+        f"{a.id}{ext}" for a in sc.aircraft for ext in (".tlog", ".truth.csv"))
+    dump = shutil.which("mavlogdump.py") or str(Path(sys.executable).parent / "mavlogdump.py")
+    for a in sc.aircraft:
+        out = subprocess.run([sys.executable, dump, "--format", "json", str(logs / f"{a.id}.tlog")],
+                             capture_output=True, text=True, timeout=120, check=True).stdout
+        msgs = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+        kinds = {m["meta"]["type"] for m in msgs}
+        assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "MISSION_ITEM_INT", "MISSION_ACK",
+                "COMMAND_ACK", "MISSION_COUNT"} <= kinds
+        assert any(m["meta"]["type"] == "HEARTBEAT" and m["data"]["custom_mode"] == 10
+                   for m in msgs)
+        pos = [m["data"] for m in msgs if m["meta"]["type"] == "GLOBAL_POSITION_INT"]
+        truth = np.genfromtxt(logs / f"{a.id}.truth.csv", delimiter=",", names=True,
+                              dtype=None, encoding="utf-8")
+        t = np.array([p["time_boot_ms"] for p in pos]) * 1e-3
+        e, n, _ = geodetic_to_enu(sc.origin, np.array([p["lat"] for p in pos]) * 1e-7,
+                                  np.array([p["lon"] for p in pos]) * 1e-7)
+        keep = (t > truth["t"][0]) & (t < truth["t"][-1])
+        assert keep.sum() > 100
+        err = np.hypot(e[keep] - np.interp(t[keep], truth["t"], truth["x"]),
+                       n[keep] - np.interp(t[keep], truth["t"], truth["y"]))
+        assert np.median(err) < 1.0, np.median(err)

@@ -23,12 +23,22 @@ def plan_doc(paper_plan):
     return plan_to_dict(paper_plan)
 
 
-def test_local_cluster_matches_local_processes(plan_doc):
+def test_local_cluster_matches_local_processes(plan_doc, tmp_path):
+    """... and keeping the logs (local runs) changes no figure; each run has its own."""
+    from dataclasses import replace
+
     from distributed import LocalCluster
+    from pymavlink import mavutil
 
     config = RunConfig(speedup=40.0)
-    local = run_campaign(PAPER, plan_doc, runs=2, seed=5, ranges=RANGES, config=config,
-                         workers=2)
+    local = run_campaign(PAPER, plan_doc, runs=2, seed=5, ranges=RANGES,
+                         config=replace(config, log_dir=str(tmp_path)), workers=2)
+    for run in ("run0000", "run0001"):
+        names = sorted(p.name for p in (tmp_path / run).iterdir())
+        assert names == [f"A{k}{ext}" for k in (1, 2, 3) for ext in (".tlog", ".truth.csv")]
+        log = mavutil.mavlink_connection(str(tmp_path / run / "A2.tlog"))
+        assert log.recv_match(type="GLOBAL_POSITION_INT") is not None
+        log.close()
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster:
         dask = run_campaign(PAPER, plan_doc, runs=2, seed=5, ranges=RANGES, config=config,
