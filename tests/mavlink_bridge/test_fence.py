@@ -6,7 +6,10 @@ from __future__ import annotations
 
 import datetime as dt
 import math
+import sys
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -157,3 +160,39 @@ def test_fence_uploads_verified_and_the_planned_flight_never_trips_it(paper):
         assert modes == dict.fromkeys(modes, "AUTO")
     finally:
         world.stop()
+
+
+def test_a_vehicle_flown_into_a_building_is_caught_by_the_plans_fence(paper):
+    """The fence built from the plan, stored in a simulated vehicle, enabled: a mission
+    straight at a building's centre is caught on its way in (STATUSTEXT, RTL)."""
+    sys_path = str(Path(__file__).resolve().parents[1] / "sim")
+    if sys_path not in sys.path:
+        sys.path.insert(0, sys_path)
+    from sim.autopilot import Mode
+    from sim_helpers import home_item, quiet_world, waypoint
+
+    sc, plan = paper
+    full = build_fence(plan)  # its exclusions only: this vehicle starts by the domain's edge
+    items = fence_items(replace(full, polygons=full.polygons[1:]), plan)
+    world = quiet_world(sc, seed=11, vehicles=1, hold=False)
+    ap = world.vehicles[0].autopilot
+    assert ap.commit_mission(M.MAV_MISSION_TYPE_FENCE, items) == M.MAV_MISSION_ACCEPTED
+    assert ap.params.set("FENCE_ENABLE", 1.0) is None
+    inner = [f for f in sc.footprints if f.distance(sc.domain.exterior) > 40.0]
+    foot = min(inner, key=lambda f: f.distance(shapely.Point(sc.aircraft[0].start_m)))
+    c = foot.centroid
+    ap.commit_mission(0, (home_item(), waypoint(sc, 1, c.x, c.y)))
+    world.run_for(2.0)
+    assert ap.arm(True, force=False)[0] == M.MAV_RESULT_ACCEPTED
+    assert ap.set_mode(int(Mode.AUTO))[0] == M.MAV_RESULT_ACCEPTED
+    texts = []
+    for _ in range(400):
+        world.run_for(0.1)
+        texts += [e[2] for e in ap.events if e[0] == "text"]
+        ap.events.clear()
+        if ap.mode == Mode.RTL:
+            break
+    assert ap.mode == Mode.RTL and "Polygon fence breached" in texts
+    log = world.truth_log(0)
+    here = shapely.Point(log.x[-1], log.y[-1])
+    assert sc.keepout_union.covers(here) and here.distance(foot) < sc.building_offset_m
