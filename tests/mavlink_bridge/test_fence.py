@@ -196,3 +196,25 @@ def test_a_vehicle_flown_into_a_building_is_caught_by_the_plans_fence(paper):
     log = world.truth_log(0)
     here = shapely.Point(log.x[-1], log.y[-1])
     assert sc.keepout_union.covers(here) and here.distance(foot) < sc.building_offset_m
+
+
+def test_cli_upload_fence_against_the_simulator(paper, tmp_path, capsys):
+    from planner.planjson import dumps_plan
+    from salvo.cli import main
+
+    sc, _ = paper
+    src = tmp_path / "plan.json"
+    src.write_text(dumps_plan(plan_heuristic(sc)))
+    world = World.from_scenario(sc, seed=2, speedup=5.0, hold=True,
+                                base_port=free_udp_ports(len(sc.aircraft)))
+    world.start()
+    try:
+        connects = [f"--connect={i}={url}" for i, _, url, _ in world.connection_strings()]
+        assert main(["upload", str(src), *connects, "--fence"]) == 0
+    finally:
+        world.stop()
+    out = capsys.readouterr().out
+    for v in world.vehicles:
+        assert f"{v.ident}: fence of 13 polygons (69 vertices, 582 bytes) uploaded, verified " \
+               "and enabled" in out
+        assert v.autopilot.fence.active and len(v.autopilot.mission.items) > 1

@@ -45,6 +45,8 @@ def _local(sc, lonlat):
 def test_qgc_plan_carries_the_fence_as_geofence_polygons(paper, tmp_path):
     sc, path, plan = paper
     _export(path, "plan", tmp_path, "--release", RELEASE)
+    _export(path, "plan", tmp_path / "again", "--release", RELEASE)
+    assert (tmp_path / "A1.plan").read_bytes() == (tmp_path / "again" / "A1.plan").read_bytes()
     polys = files.read_plan_geofence(tmp_path / "A1.plan")
     fence = build_fence(plan)
     assert [inc for inc, _ in polys] == [True] + [False] * (len(fence.polygons) - 1)
