@@ -1,23 +1,19 @@
-"""plan.json writer: the versioned, SI-unit, byte-deterministic plan file (docs/plan_schema.md)."""
+"""plan.json writer: the planner's records as the versioned, SI-unit document of
+salvo/planfile.py (docs/plan_schema.md), rounded and serialised by its rules."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
-from planner.plan import SCHEMA, VERSION, AircraftPlan, Plan
+from planner.planrecord import AircraftPlan, Plan
 from planner.trajectory import ARRAYS, Trajectory
+from salvo.planfile import LENGTH_DECIMALS as _M
+from salvo.planfile import SCHEMA, VERSION, dumps_plan_doc
+from salvo.planfile import VALUE_DECIMALS as _X
+from salvo.planfile import rounded as _r
 
 #: solver statistics measured in wall time, left out of the (byte-deterministic) file
 WALL_CLOCK_STATS = frozenset({"solve_time_s"})
-#: decimals kept for lengths [m] (1 µm) and other values (times, angles, speeds)
-_M, _X = 6, 9
-
-
-def _r(x, nd=_X):
-    """Round for stable output; -0.0 is written as 0.0."""
-    return np.round(np.asarray(x, dtype=float), nd) + 0.0
 
 
 def _list(x, nd=_X):
@@ -45,10 +41,19 @@ def plan_to_dict(plan: Plan) -> dict:
                        ("v_min_m_s", "v_max_m_s", "heading_rate_max_rad_s", "gamma_max_rad_s2",
                         "accel_max_m_s2")},
             "building_offset_m": float(_r(sc.building_offset_m, _M)),
-            "target_m": _list(np.asarray(sc.target.exterior.coords)[:-1], _M),
+            "target_m": _ring(sc.target),
+            # the geometry the fences and GIS exports need (the bridge never reads scenarios)
+            "domain_m": _ring(sc.domain),
+            "footprints_m": [_ring(p) for p in sc.footprints],
+            "keepouts_m": [_ring(p) for p in sc.keepouts],
         },
         "aircraft": [_aircraft(ap) for ap in plan.aircraft],
     }
+
+
+def _ring(poly) -> list:
+    """A polygon's exterior ring [m], without the closing vertex (keep-outs have no holes)."""
+    return _list(np.asarray(poly.exterior.coords)[:-1], _M)
 
 
 def _aircraft(ap: AircraftPlan) -> dict:
@@ -122,5 +127,4 @@ def _trajectory(tr: Trajectory) -> dict:
 
 def dumps_plan(plan: Plan) -> str:
     """plan.json text: sorted keys, fixed rounding, so equal plans are equal bytes."""
-    return json.dumps(plan_to_dict(plan), sort_keys=True, separators=(",", ":"),
-                      allow_nan=False) + "\n"
+    return dumps_plan_doc(plan_to_dict(plan))

@@ -9,13 +9,13 @@ import time
 import pytest
 
 from factories import PAPER
+from harness.closedloop import free_udp_ports
 from mavlink_bridge.fleet import Fleet, FleetError, parse_connect
 from mavlink_bridge.mission import build_missions
-from mavlink_bridge.planfile import parse_plan
 from planner.plan import plan_heuristic
 from planner.planjson import plan_to_dict
 from salvo.ardupilot_mission import stored_mission
-from salvo.closedloop import free_udp_ports
+from salvo.planfile import parse_plan
 from salvo.scenario import load_scenario
 from sim.world import World
 
@@ -67,7 +67,7 @@ def test_upload_start_and_fly_against_the_simulator(backend):
                 [(m.command, m.x, m.y) for m in uploaded[1:]]
             assert ap.released_at == pytest.approx(release, abs=0.05)
             log = world.truth_log(i)
-            moved = math.hypot(log.x[-1] - a.start_m[0], log.y[-1] - a.start_m[1])
+            moved = math.hypot(log.x_m[-1] - a.start_m[0], log.y_m[-1] - a.start_m[1])
             assert moved > 10.0
     finally:
         world.stop()

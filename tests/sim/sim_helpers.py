@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_bridge.wire import MissionItem, mavlink
-from salvo.closedloop import free_udp_ports
+from harness.closedloop import free_udp_ports
 from salvo.geodesy import deg_e7, enu_to_geodetic
+from salvo.missionitem import MissionItem, mavlink
 from sim.world import World
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -55,15 +55,17 @@ def speed_item(seq: int, speed: float, *, ground: bool = True) -> MissionItem:
                        param1=1.0 if ground else 0.0, param2=speed, param3=-1.0)
 
 
-def wait_for(pred, timeout: float, what: str):
-    """Poll pred() until truthy (returned) or fail after timeout wall seconds."""
+def wait_for(pred, timeout: float, what: str, *, seen=None, want: str = ""):
+    """Poll pred() until truthy (returned); after timeout wall seconds fail, naming what was
+    awaited, the target `want` and the value `seen()` last read."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         value = pred()
         if value:
             return value
         time.sleep(0.01)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+    detail = f": want {want}, got {seen()!r}" if seen is not None else f" (last {value!r})"
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}{detail}")
 
 
 def ang_close(a: float, b: float, tol: float) -> bool:
@@ -107,7 +109,7 @@ class Gcs:
 
     def upload(self, items, mission_type: int = 0, timeout: float = 5.0) -> int:
         """Full mission upload; return the MISSION_ACK type."""
-        from mavlink_bridge.wire import mission_item_message
+        from salvo.missionitem import mission_item_message
 
         self.mav.mission_count_send(self.sysid, 1, len(items), mission_type)
         end = time.monotonic() + timeout
@@ -120,7 +122,7 @@ class Gcs:
 
     def download(self, mission_type: int = 0, timeout: float = 5.0):
         """Full mission download as MissionItem records (no final ACK, like MAVProxy)."""
-        from mavlink_bridge.wire import mission_item_from_message
+        from salvo.missionitem import mission_item_from_message
 
         self.mav.mission_request_list_send(self.sysid, 1, mission_type)
         count = self.recv("MISSION_COUNT", timeout).count

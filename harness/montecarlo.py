@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
+from harness.closedloop import Conditions, RunConfig, conditions_dict
 from salvo.atomic import save_figure
 from salvo.cli_options import towards_rad
-from salvo.closedloop import Conditions, RunConfig, conditions_dict
+from salvo.planfile import Plan
 
 
 @dataclass(frozen=True)
@@ -65,13 +67,21 @@ def conditions_for(index: int, campaign_seed: int, ranges: Ranges,
                       start_skew_s={k: v for k, v in skews.items() if v > 0}, seed=run_seed)
 
 
+def run_log_name(index: int) -> str:
+    """The folder of run `index`'s logs under the campaign's log folder."""
+    return f"run{index:04d}"
+
+
 def run_one(job: tuple) -> RunResult:
-    """One run in a worker: (index, campaign seed, scenario path, plan doc, ranges, config)."""
-    from salvo.closedloop import fly
+    """One run in a worker: (index, campaign seed, scenario path, plan record, ranges,
+    config)."""
+    from harness.closedloop import fly
     from salvo.errors import SalvoError
     from salvo.scenario import load_scenario
 
-    index, campaign_seed, scenario_path, plan_doc, ranges, config = job
+    index, campaign_seed, scenario_path, plan, ranges, config = job
+    if config.log_dir is not None:
+        config = replace(config, log_dir=str(Path(config.log_dir) / run_log_name(index)))
     scenario = load_scenario(scenario_path)
     cond = conditions_for(index, campaign_seed, ranges, [a.id for a in scenario.aircraft])
     cdict = conditions_dict(cond, scenario.units)
@@ -79,7 +89,7 @@ def run_one(job: tuple) -> RunResult:
     error = None
     for _attempt in range(3):  # a port another process grabbed first: try new ports
         try:
-            v = fly(scenario, plan_doc, conditions=cond, config=config).verdict
+            v = fly(scenario, plan, conditions=cond, config=config).verdict
             break
         except SalvoError as exc:
             error = str(exc)
@@ -132,13 +142,13 @@ class Campaign:
         return {"summary": self.summary(), "runs": [asdict(r) for r in self.runs]}
 
 
-def run_campaign(scenario_path: str, plan_doc: dict, *, runs: int, seed: int, ranges: Ranges,
+def run_campaign(scenario_path: str, plan: Plan, *, runs: int, seed: int, ranges: Ranges,
                  config: RunConfig, workers: int = 2, scheduler: str | None = None,
                  cluster=None, on_result: Callable[[RunResult], None] | None = None
                  ) -> Campaign:
     """Fly `runs` seeded runs; on local processes, or on a Dask cluster given by scheduler
     address (tcp://HOST:8786) or by a `distributed` cluster object."""
-    jobs = [(i, seed, str(scenario_path), plan_doc, ranges, config) for i in range(runs)]
+    jobs = [(i, seed, str(scenario_path), plan, ranges, config) for i in range(runs)]
     results: list[RunResult] = []
     if scheduler is not None or cluster is not None:
         from distributed import Client, as_completed

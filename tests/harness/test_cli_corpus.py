@@ -10,7 +10,7 @@ import io
 import pytest
 
 from factories import PAPER
-from salvo.cli import main
+from harness.cli import main
 
 SCN = str(PAPER)
 #: command → (fixed arguments, [(malformed options, text the error must contain)])
@@ -142,7 +142,7 @@ def test_malformed_option_is_one_line_and_exit_2(tmp_path, plan_file, command, f
 
 
 def test_every_command_is_in_the_corpus():
-    from salvo.cli import COMMANDS
+    from harness.cli import COMMANDS
 
     assert set(CORPUS) == set(COMMANDS)
 

@@ -7,9 +7,9 @@ import math
 import pytest
 
 from factories import PAPER
-from salvo.cli import main
+from harness.cli import main
+from harness.closedloop import Conditions, conditions_dict
 from salvo.cli_options import from_deg, towards_rad, wind, wind_or_speed
-from salvo.closedloop import Conditions, conditions_dict
 
 
 @pytest.mark.parametrize("args, message", [
