@@ -1,8 +1,13 @@
-"""`salvo plan SCENARIO [-o DIR]`: plan.json, plan.png and the paper's table."""
+"""`salvo plan SCENARIO [-o DIR]`: plan.json, plan.png and the paper's table.
+
+plan.json is written first; the figures come after it, drawn by planner.render's workers
+(forked before planning, so their matplotlib import overlaps the solve). `--seed-only`
+imports neither CasADi nor, with `--no-figures`, matplotlib."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -19,7 +24,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--margin", type=float, default=0.0, metavar="F",
                         help="timing margin: arrival later by this fraction of the longest "
                              "transit, so every aircraft has speed in hand (default 0)")
-    parser.add_argument("--no-figure", action="store_true", help="skip plan.png")
+    parser.add_argument("--no-figures", "--no-figure", dest="no_figures", action="store_true",
+                        help="write plan.json only: no plan.png, paths.png, controls.png, "
+                             "states.png")
 
 
 def seed_table(plan) -> str:
@@ -42,31 +49,31 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     for warning in scenario.warnings:
         print(f"warning: {warning}")
-
-    from planner.figures import write_plan_figure
-    from planner.plan import plan
-    from planner.planjson import dumps_plan
-    from salvo.atomic import write_atomic
-
     if not 0.0 <= args.margin <= 1.0:
         from salvo.errors import SalvoError
 
         raise SalvoError(f"--margin: expected a fraction in [0, 1], got {args.margin:g}")
-    result = plan(scenario, optimal=not args.seed_only, time_limit_s=args.time_limit,
-                  fallback=args.fallback, margin=args.margin)
-    out = Path(args.out)
-    write_atomic(out / "plan.json", dumps_plan(result))
-    print(seed_table(result))
-    written = [out / "plan.json"]
-    if not args.no_figure:
-        written.append(write_plan_figure(result, out / "plan.png"))
-    if result.stage == "optimal":
-        from planner import ocp
 
-        print()
-        print(ocp.table(result))
-        if not args.no_figure:
-            written.extend(ocp.figures.write_figures(result, out))
+    from planner.render import Renderer
+
+    jobs = () if args.no_figures else ("plan",) if args.seed_only else ("plan", "optimal")
+    with Renderer(jobs) as renderer:
+        from planner.plan import plan
+        from planner.planjson import dumps_plan
+        from salvo.atomic import write_atomic
+
+        result = plan(scenario, optimal=not args.seed_only, time_limit_s=args.time_limit,
+                      fallback=args.fallback, margin=args.margin)
+        out = Path(args.out)
+        write_atomic(out / "plan.json", dumps_plan(result))
+        print(seed_table(result))
+        if result.stage == "optimal":
+            from planner import ocp
+
+            print()
+            print(ocp.table(result))
+        sys.stdout.flush()
+        written = [out / "plan.json", *renderer.draw(result, out)]
     print(f"{result.stage} plan, common arrival {result.arrival_time_s:.3f} s; wrote "
           + ", ".join(str(p) for p in written))
     return 0

@@ -6,15 +6,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Circle  # noqa: E402
-
-from planner.plan import Plan  # noqa: E402
-from salvo.atomic import save_figure  # noqa: E402
+from planner.plan import Plan
+from salvo.atomic import save_figure
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
           "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
@@ -25,26 +20,34 @@ def aircraft_color(i: int) -> str:
 
 
 def draw_map(ax, plan: Plan, *, mesh: bool = True) -> None:
-    """Domain, mesh, offset keep-outs over raw footprints, target with arrival edges."""
+    """Domain, mesh, offset keep-outs over raw footprints, target with arrival edges.
+
+    Keep-outs and footprints go in as one PolyCollection each (a city map has hundreds)."""
+    from matplotlib.collections import PolyCollection
+
     sc = plan.scenario
     ax.plot(*sc.domain.exterior.xy, color="black", lw=0.8)
     if mesh:
         v = plan.mesh.vertices
         ax.triplot(v[:, 0], v[:, 1], plan.mesh.triangles, lw=0.25, color="0.75", zorder=1)
-    for poly in sc.keepouts:
-        for ring in getattr(poly, "geoms", [poly]):
-            ax.fill(*ring.exterior.xy, color="0.55", alpha=0.45, lw=0, zorder=2)
-    for poly in sc.footprints:
-        ax.fill(*poly.exterior.xy, color="0.25", lw=0, zorder=3)
+    rings = [np.asarray(ring.exterior.coords) for poly in sc.keepouts
+             for ring in getattr(poly, "geoms", [poly])]
+    ax.add_collection(PolyCollection(rings, facecolors="0.55", alpha=0.45, linewidths=0,
+                                     zorder=2))
+    ax.add_collection(PolyCollection([np.asarray(p.exterior.coords) for p in sc.footprints],
+                                     facecolors="0.25", linewidths=0, zorder=3))
     ax.fill(*sc.target.exterior.xy, color="gold", alpha=0.6, zorder=3, label="target")
 
 
 def draw_plan(ax, plan: Plan) -> None:
     """Corridors, seed paths, orbits, starts and arrival headings, one colour per aircraft."""
+    from matplotlib.collections import PolyCollection
+    from matplotlib.patches import Circle
+
     for i, ap in enumerate(plan.aircraft):
         c = aircraft_color(i)
-        for tri in ap.corridor.coords_m:
-            ax.fill(tri[:, 0], tri[:, 1], color=c, alpha=0.12, lw=0, zorder=4)
+        ax.add_collection(PolyCollection(list(ap.corridor.coords_m), facecolors=c, alpha=0.12,
+                                         linewidths=0, zorder=4))
         a, orbit = ap.aircraft, ap.slot.orbit
         if orbit.count:
             ax.add_patch(Circle(orbit.center_m, orbit.radius_m, fill=False, ls="--", color=c,
@@ -70,10 +73,13 @@ def draw_plan(ax, plan: Plan) -> None:
 
 
 def write_plan_figure(plan: Plan, path: Path) -> Path:
-    """plan.png: the whole map and a zoom on the target's gates side by side."""
+    """plan.png: the whole map and a zoom on the target's gates side by side (a bare
+    matplotlib Figure on the Agg canvas: no pyplot, no global figure state)."""
+    from matplotlib.figure import Figure
+
     sc = plan.scenario
-    fig, (ax, zoom) = plt.subplots(1, 2, figsize=(15, 7.5),
-                                   gridspec_kw={"width_ratios": [1.25, 1]})
+    fig = Figure(figsize=(15, 7.5))
+    ax, zoom = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.25, 1]})
     for axis in (ax, zoom):
         draw_map(axis, plan)
         draw_plan(axis, plan)
@@ -90,7 +96,5 @@ def write_plan_figure(plan: Plan, path: Path) -> Path:
     zoom.set_title("approach to the target")
     ax.set_title(f"{sc.name}: {plan.stage} plan, common arrival {plan.arrival_time_s:.2f} s")
     ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
-    fig.tight_layout()
-    out = save_figure(fig, path, dpi=110, metadata={"Software": None})
-    plt.close(fig)
-    return out
+    fig.subplots_adjust(left=0.045, right=0.995, bottom=0.07, top=0.955, wspace=0.12)
+    return save_figure(fig, path, dpi=110, metadata={"Software": None})

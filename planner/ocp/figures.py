@@ -11,11 +11,9 @@ from salvo.atomic import save_figure
 
 
 def write_figures(plan, out_dir) -> list[Path]:
-    """Write paths.png, controls.png and states.png into out_dir; return their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Write paths.png, controls.png and states.png into out_dir; return their paths (bare
+    matplotlib Figures on the Agg canvas: no pyplot)."""
+    from matplotlib.figure import Figure
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -24,7 +22,8 @@ def write_figures(plan, out_dir) -> list[Path]:
 
     from planner.figures import aircraft_color, draw_map
 
-    fig, ax = plt.subplots(figsize=(8, 8))
+    fig = Figure(figsize=(8, 8))
+    ax = fig.subplots()
     draw_map(ax, plan, mesh=False)
     for i, ap in enumerate(plan.aircraft):
         tr = ap.trajectory
@@ -39,14 +38,16 @@ def write_figures(plan, out_dir) -> list[Path]:
     ax.set_aspect("equal")
     ax.set(xlabel="x east [m]", ylabel="y north [m]", title=f"{sc.name}: optimal paths")
     ax.legend(loc="best")
-    paths.append(_save(fig, out / "paths.png", plt))
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.07, top=0.95)
+    paths.append(_save(fig, out / "paths.png"))
 
     for name, rows in (("controls", (("gamma_rad_s2", "γ [deg/s²]", True),
                                      ("accel_m_s2", "a [m/s²]", False))),
                        ("states", (("speed_m_s", "v [m/s]", False),
                                    ("heading_rad", "θ [deg]", True),
                                    ("heading_rate_rad_s", "θ̇ [deg/s]", True)))):
-        fig, axs = plt.subplots(len(rows), 1, figsize=(9, 2.6 * len(rows)), sharex=True)
+        fig = Figure(figsize=(9, 2.6 * len(rows)))
+        axs = fig.subplots(len(rows), 1, sharex=True)
         for axis, (field, label, degrees) in zip(axs, rows, strict=True):
             for ap in plan.aircraft:
                 tr = ap.trajectory
@@ -56,14 +57,14 @@ def write_figures(plan, out_dir) -> list[Path]:
             axis.grid(alpha=0.3)
         axs[0].legend(loc="best")
         axs[-1].set_xlabel("t since release [s]")
-        paths.append(_save(fig, out / f"{name}.png", plt))
+        fig.subplots_adjust(left=0.09, right=0.98, bottom=0.3 / fig.get_figheight() + 0.02,
+                            top=0.98, hspace=0.08)
+        paths.append(_save(fig, out / f"{name}.png"))
     return paths
 
 
-def _save(fig, path: Path, plt) -> Path:
-    fig.tight_layout()
-    save_figure(fig, path, dpi=110, metadata={"Software": None})
-    plt.close(fig)
-    return path
+def _save(fig, path: Path) -> Path:
+    """Fixed margins (set by the caller), not tight_layout: that draws every figure twice."""
+    return save_figure(fig, path, dpi=110, metadata={"Software": None})
 
 

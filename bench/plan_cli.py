@@ -1,0 +1,134 @@
+"""`salvo plan` as a user runs it: a fresh process per run, wall time, medians.
+
+Cases: paper_strike with its figures, `--seed-only` with and without figures, and with
+`--cases N` that many seeded city cases (bench/city_cases.py: 3 aircraft over the Helsinki
+footprints, random target and starts), each a fresh `salvo plan` with figures.
+
+With `--baseline REV` the code of git revision REV (`git archive` into a temporary folder,
+first on PYTHONPATH) runs the same cases back to back with the working tree, the order
+alternating per repeat, so a shared machine slows both alike; each line then gives the
+baseline's median, the median of the per-repeat ratios, and whether plan.json came out
+byte-identical (else the largest difference of the common arrival time).
+
+    python bench/plan_cli.py [--repeats 5] [--cases 10] [--baseline REV] [--city-repeats 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import io
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from city_cases import write_cases  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "scenarios" / "paper_strike.toml"
+TARGETS = {"paper_strike": 1.0, "paper_strike --seed-only": 0.4}
+
+
+def checkout(rev: str) -> Path:
+    """The packages of git revision rev, extracted into a temporary folder."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "salvo", "planner",
+                              "mavlink_bridge", "sim"], check=True, capture_output=True).stdout
+    where = Path(tempfile.mkdtemp(prefix="salvo-baseline-"))
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(where, filter="data")
+    return where
+
+
+def run_plan(code: Path | None, scenario: Path, extra: list[str], out: Path) -> dict:
+    """One fresh `python -m salvo.cli plan` (of code, else the working tree): wall time [s],
+    exit code, sha256 and arrival time of plan.json."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(code if code is not None else ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", str(scenario), "-o",
+                           str(out), *extra], capture_output=True, text=True, env=env,
+                          cwd=code if code is not None else ROOT)
+    wall = time.perf_counter() - t0
+    doc = out / "plan.json"
+    result = {"wall_s": wall, "code": proc.returncode, "sha": None, "arrival_s": None}
+    if proc.returncode == 0 and doc.exists():
+        raw = doc.read_bytes()
+        result["sha"] = hashlib.sha256(raw).hexdigest()
+        result["arrival_s"] = json.loads(raw)["arrival_time_s"]
+    elif proc.returncode != 2:
+        print(proc.stderr[-2000:], file=sys.stderr)
+    return result
+
+
+def compare(name: str, scenario: Path, extra: list[str], repeats: int, base: Path | None,
+            scratch: Path) -> dict:
+    """repeats fresh runs of the working tree (and the baseline, order alternating)."""
+    ours, theirs = [], []
+    for k in range(repeats):
+        runs = [(None, ours)] + ([(base, theirs)] if base is not None else [])
+        for code, sink in runs if k % 2 == 0 else runs[::-1]:
+            sink.append(run_plan(code, scenario, extra, scratch / str(len(ours) + len(theirs))))
+    line = {"name": name, "ours": ours, "theirs": theirs}
+    med = statistics.median(r["wall_s"] for r in ours)
+    walls = ", ".join(f"{r['wall_s']:.2f}" for r in ours)
+    text = f"{name}: median {med:.2f} s (runs: {walls}; exit {ours[0]['code']})"
+    if theirs:
+        ratio = statistics.median(a["wall_s"] / b["wall_s"]
+                                  for a, b in zip(ours, theirs, strict=True))
+        same = {r["sha"] for r in ours} == {r["sha"] for r in theirs}
+        diff = ("byte-identical plan.json" if same else
+                f"plan.json differs, arrival {ours[0]['arrival_s']} vs "
+                f"{theirs[0]['arrival_s']}")
+        text += (f"; baseline {statistics.median(r['wall_s'] for r in theirs):.2f} s "
+                 f"(exit {theirs[0]['code']}), ratio {ratio:.2f}; {diff}")
+    if name in TARGETS:
+        text += f"; target <= {TARGETS[name]:g} s {'met' if med <= TARGETS[name] else 'MISSED'}"
+    print(text, flush=True)
+    return line
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--cases", type=int, default=10, help="city cases (0: none)")
+    ap.add_argument("--city-repeats", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0, help="city case generator seed")
+    ap.add_argument("--baseline", metavar="REV")
+    ap.add_argument("--skip-paper", action="store_true")
+    args = ap.parse_args()
+    base = checkout(args.baseline) if args.baseline else None
+    with tempfile.TemporaryDirectory(prefix="salvo-plan-bench-") as tmp:
+        scratch = Path(tmp)
+        if not args.skip_paper:
+            for name, extra in (("paper_strike", []),
+                                ("paper_strike --seed-only", ["--seed-only"]),
+                                ("paper_strike --seed-only --no-figure",
+                                 ["--seed-only", "--no-figure"]),
+                                ("paper_strike --no-figure", ["--no-figure"])):
+                compare(name, PAPER, extra, args.repeats, base, scratch / name.replace(" ", "_"))
+        if args.cases:
+            cases = write_cases(scratch / "cases", args.cases, seed=args.seed)
+            lines = [compare(p.stem, p, [], args.city_repeats, base, scratch / p.stem)
+                     for p in cases]
+            for who in ("ours", "theirs"):
+                walls = [statistics.median(r["wall_s"] for r in ln[who]) for ln in lines
+                         if ln[who]]
+                if walls:
+                    label = "working tree" if who == "ours" else f"baseline {args.baseline}"
+                    failed = sum(ln[who][0]["code"] != 0 for ln in lines)
+                    print(f"city, {len(walls)} cases, {label}: median "
+                          f"{statistics.median(walls):.2f} s, max {max(walls):.2f} s, "
+                          f"{failed} exit non-zero"
+                          + ("; targets median <= 3 s, max <= 8 s" if who == "ours" else ""))
+
+
+if __name__ == "__main__":
+    main()

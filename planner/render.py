@@ -1,0 +1,154 @@
+"""The figures of `salvo plan`, drawn in worker processes while the plan is being made.
+
+matplotlib costs about as much to import as paper_strike costs to plan, and drawing four
+figures more than both; neither needs the solver. So on Linux one worker process is forked
+before planning starts: it imports matplotlib while the parent plans, then receives the
+finished plan (pickled, after plan.json is written), forks once more so that the two jobs
+are drawn side by side on two cores (matplotlib imported once), and exits when both are
+written. Elsewhere (no fork) the same jobs run one after the other in this process. The
+figures are the same either way.
+
+Jobs: "plan" → plan.png (any stage); "optimal" → paths.png, controls.png, states.png (drawn
+only when the plan's stage is "optimal").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pickle
+import sys
+import traceback
+from pathlib import Path
+
+from salvo.errors import SalvoError
+
+JOBS = ("plan", "optimal")
+_FORK = sys.platform.startswith("linux")
+
+
+class FigureError(SalvoError):
+    """A figure worker failed (its traceback went to stderr)."""
+
+
+def outputs(job: str, plan, out: Path) -> list[Path]:
+    """The files job writes for plan into out."""
+    if job == "plan":
+        return [out / "plan.png"]
+    if plan.stage == "optimal":
+        return [out / f"{name}.png" for name in ("paths", "controls", "states")]
+    return []
+
+
+def draw(job: str, plan, out: Path) -> list[Path]:
+    """Draw job's figures of plan into out (in this process)."""
+    if job == "plan":
+        from planner.figures import write_plan_figure
+
+        return [write_plan_figure(plan, out / "plan.png")]
+    if plan.stage == "optimal":
+        from planner.ocp.figures import write_figures
+
+        return write_figures(plan, out)
+    return []
+
+
+def _warm_up() -> None:
+    """What every job imports: matplotlib's Figure, the Agg canvas, the drawing modules."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.collections  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+    import planner.figures  # noqa: F401
+    import planner.ocp.figures  # noqa: F401
+
+
+def _portable(plan):
+    """plan without what cannot be pickled (the mesh's prepared geometries, caches)."""
+    mesh = plan.mesh
+    light = dataclasses.replace(mesh)  # init fields only: cached properties recomputed
+    return dataclasses.replace(plan, mesh=light)
+
+
+class Renderer:
+    """Figure jobs: a worker started now (forked, on Linux), fed a plan later by `draw`.
+
+    Use as a context manager: leaving it without `draw` stops the worker."""
+
+    def __init__(self, jobs=JOBS):
+        self.jobs = tuple(jobs)
+        self._worker: tuple[int, int] | None = None  # (pid, write end of its input)
+        if not _FORK or not self.jobs:
+            return
+        read, write = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the worker: never returns
+            os.close(write)
+            _serve(self.jobs, read)
+        os.close(read)
+        self._worker = (pid, write)
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def draw(self, plan, out: Path) -> list[Path]:
+        """Every job's figures of plan into out; the files written, in job order. Raises
+        FigureError when the worker fails."""
+        out = Path(out)
+        if self._worker is None:
+            return [p for job in self.jobs for p in draw(job, plan, out)]
+        payload = pickle.dumps((_portable(plan), out), protocol=pickle.HIGHEST_PROTOCOL)
+        try:
+            with os.fdopen(os.dup(self._worker[1]), "wb") as fh:
+                fh.write(payload)
+        except BrokenPipeError:
+            pass  # the worker died; its exit status says so below
+        if self.close() != 0:
+            raise FigureError("drawing the figures failed (see above)")
+        return [p for job in self.jobs for p in outputs(job, plan, out)]
+
+    def close(self) -> int:
+        """End of input for the worker; wait for it; its exit code (0 without a worker)."""
+        if self._worker is None:
+            return 0
+        pid, write = self._worker
+        self._worker = None
+        os.close(write)
+        return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+
+
+def _serve(jobs: tuple[str, ...], read: int) -> None:
+    """Worker body: import, wait for the pickled (plan, out), draw the first job here and the
+    others in a forked sibling, exit (0 = drawn, or no input: the parent gave up)."""
+    code = 1
+    try:
+        _warm_up()
+        with os.fdopen(read, "rb") as fh:
+            data = fh.read()
+        code = 0
+        if data:
+            plan, out = pickle.loads(data)
+            mine, rest = jobs[:1], [j for j in jobs[1:] if outputs(j, plan, out)]
+            sibling = os.fork() if rest else -1
+            if sibling == 0:
+                mine, rest = rest, []
+            try:
+                for job in mine:
+                    draw(job, plan, out)
+            finally:
+                if sibling == 0:
+                    sys.stderr.flush()
+                    os._exit(0)  # an exception skips this and exits 1 below
+            if sibling > 0:
+                code = os.waitstatus_to_exitcode(os.waitpid(sibling, 0)[1])
+    except KeyboardInterrupt:
+        code = 130
+    except BaseException:
+        traceback.print_exc()
+        code = 1
+    finally:
+        sys.stderr.flush()
+        os._exit(code)
