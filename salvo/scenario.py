@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pymap3d
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.base import BaseGeometry
@@ -307,6 +306,8 @@ def _read_geojson(r: _Reader, rel: str, origin: Origin,
         except (TypeError, ValueError, IndexError):
             raise r.fail("keepouts.geojson", f"{rel!r}: feature {k} has malformed "
                                              "coordinates") from None
+    import pymap3d  # here, not at the top: only GeoJSON needs it (0.1 s of every start-up)
+
     polys = []
     for ring in rings:
         if len(ring) < 4 or not np.all(np.isfinite(ring)):

@@ -14,8 +14,9 @@
 4. OCP 1 for every scheduled orbit, then each trajectory is assembled (orbit, then transit,
    t = 0 at the common release) from the re-integrated solutions.
 
-Aircraft are solved one after the other: CasADi solver calls do not run in parallel under the
-GIL here (measured: two threads are slower than one), and results never depend on order.
+CasADi solver calls do not run in parallel under the GIL (measured: two threads are slower
+than one), so the aircraft's first minimum-time transits, which are independent, are solved
+in forked worker processes (planner.ocp.parallel); results never depend on order or place.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner.ocp.parallel import fork_map
 from planner.ocp.problem import orbit_problem, transit_problem
 from planner.ocp.transit import Leg, orbit_leg, transit_leg
 from planner.plan import Plan
@@ -156,6 +158,18 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     def stale(i):  # not tried yet, or with an exit speed the schedule no longer gives
         return i not in tried or abs(tried[i] - exit_of(i, wanted[i])) > EXIT_SPEED_TOL_M_S
 
+    def first_round(i):  # what the first round below does for aircraft i
+        if i in wanted:
+            solve_turning(i, wanted[i])
+        else:
+            solve_straight(i)
+        return problems.get(i), fastest.get(i), turning.get(i), tried.get(i)
+
+    ids = [ap.aircraft.id for ap in heuristic.aircraft]
+    for i, found in zip(ids, fork_map(first_round, ids), strict=True):
+        for table, value in zip((problems, fastest, turning, tried), found, strict=True):
+            if value is not None:
+                table[i] = value
     for _ in range(3):
         for ap in heuristic.aircraft:
             i = ap.aircraft.id

@@ -1,0 +1,83 @@
+"""Independent solves side by side in forked processes (CasADi calls hold the GIL: threads
+do not help, measured). Results come back pickled and are exactly what the same calls give
+in this process: every solve is deterministic and depends only on its own inputs.
+
+Used for the aircraft's first minimum-time transits, the bulk of the optimal stage on a city
+map. Without fork (not Linux), with one item or one worker, everything runs here in order.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+
+_FORK = sys.platform.startswith("linux")
+
+
+def workers() -> int:
+    """Worker processes to use: the CPUs this process may run on (SALVO_WORKERS overrides;
+    1 = no worker processes)."""
+    env = os.environ.get("SALVO_WORKERS", "").strip()
+    if env.isdigit() and int(env) >= 1:
+        return int(env)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def fork_map(fn: Callable, items: Sequence, *, max_workers: int | None = None) -> list:
+    """[fn(item) for item in items], the items dealt round-robin to up to max_workers
+    (default `workers()`) forked processes. An exception in a worker is raised here as
+    RuntimeError with the worker's traceback."""
+    n = min(len(items), max_workers or workers())
+    if not _FORK or n <= 1:
+        return [fn(item) for item in items]
+    sys.stdout.flush()
+    sys.stderr.flush()
+    children = []
+    for w in range(n):
+        read, write = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # worker: never returns
+            os.close(read)
+            for _, other in children:
+                os.close(other)
+            _work(fn, [(k, items[k]) for k in range(w, len(items), n)], write)
+        os.close(write)
+        children.append((pid, read))
+    results: dict[int, object] = {}
+    errors = []
+    for pid, read in children:
+        with os.fdopen(read, "rb") as fh:
+            data = fh.read()
+        os.waitpid(pid, 0)
+        try:
+            ok, payload = pickle.loads(data)
+        except Exception:  # the worker died before writing (killed, out of memory)
+            errors.append(f"worker {pid} gave no result")
+            continue
+        if ok:
+            results.update(payload)
+        else:
+            errors.append(payload)
+    if errors:
+        raise RuntimeError("parallel solve failed:\n" + "\n".join(errors))
+    return [results[k] for k in range(len(items))]
+
+
+def _work(fn: Callable, jobs: list, write: int) -> None:
+    code = 0
+    try:
+        try:
+            payload = (True, {k: fn(item) for k, item in jobs})
+        except BaseException:
+            payload = (False, traceback.format_exc())
+            code = 1
+        with os.fdopen(write, "wb") as fh:
+            fh.write(pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL))
+    finally:
+        os._exit(code)
