@@ -271,11 +271,18 @@ def _orbit_solver(n: int, time_limit_s: float | None) -> ca.Function:
 
 @functools.lru_cache(maxsize=64)
 def _solver(structure: Structure) -> tuple[ca.Function, Layout]:
-    """Build (once per structure) the NLP and its IPOPT solver."""
+    """Build (once per structure) the NLP and its IPOPT solver.
+
+    The dynamics and defects of every interval of every phase are formed in one go, over
+    (NX, M) matrices of all M intervals' points, and then cut into per-phase row blocks in the
+    original order: the same scalar expressions as phase by phase (per-phase factors such as
+    h/8 stay one node, gathered per interval), with a few hundred CasADi calls instead of
+    thousands (a 100-phase city corridor's NLP took 0.3 s of Python to form)."""
     layout = _layout(structure)
     z = ca.SX.sym("z", layout.n_z)
     k_count = len(structure.intervals)
-    n_p = _WEIGHTS + (_PHASE_PARAMS * k_count if structure.position == "barycentric" else 0)
+    bary = structure.position == "barycentric"
+    n_p = _WEIGHTS + (_PHASE_PARAMS * k_count if bary else 0)
     p = ca.SX.sym("p", n_p)
     w_time, c_gamma, c_accel, c_speed, v_cruise = p[0], p[1], p[2], p[3], p[4]
     g: list = []
@@ -293,26 +300,51 @@ def _solver(structure: Structure) -> tuple[ca.Function, Layout]:
             rows[key].append(idx)
         return idx
 
+    counts = np.array(structure.intervals)
+    phase_of = np.repeat(np.arange(k_count), counts)       # (M,) phase of each interval
+    first = np.concatenate([[0], np.cumsum(counts)])       # interval columns of each phase
+    local = np.arange(len(phase_of)) - first[phase_of]     # interval index inside its phase
+
+    def points(j):  # (NX, M): point 2i + j of every interval i (j = 0, 1, 2)
+        idx = np.concatenate([layout.states[k][2 * local[first[k]:first[k + 1]] + j]
+                              for k in range(k_count)])
+        return ca.reshape(z[idx.ravel().tolist()], NX, len(phase_of))
+
+    x0, xm, x1 = points(0), points(1), points(2)
+    u = ca.reshape(z[np.concatenate(layout.controls).ravel().tolist()], NU, len(phase_of))
+    h = z[layout.tau.tolist()] / ca.DM(counts.astype(float))  # (K,) h_k = τ_k / n_k
+
+    def per_interval(col):  # (K,) per-phase nodes → (NX, M), the same node down each column
+        return ca.repmat(ca.reshape(col[phase_of.tolist()], 1, len(phase_of)), NX, 1)
+
+    h8, h6 = per_interval(h / 8), per_interval(h / 6)
+    if bary:
+        base = _WEIGHTS + _PHASE_PARAMS * phase_of
+        e_inv = [ca.reshape(p[(base + 6 + j).tolist()], 1, len(phase_of)) for j in range(4)]
+    else:
+        e_inv = None
+    f0, fm, f1 = (_dynamics(xi, u, e_inv) for xi in (x0, xm, x1))
+    d_mid = xm - (x0 + x1) / 2 - h8 * (f0 - f1)
+    d_end = x1 - x0 - h6 * (f0 + 4 * fm + f1)
+
     ends = []
     for k, n in enumerate(structure.intervals):
+        cols = slice(int(first[k]), int(first[k + 1]))
         x = ca.reshape(z[layout.states[k].ravel().tolist()], NX, 2 * n + 1)
-        u = ca.reshape(z[layout.controls[k].ravel().tolist()], NU, n)
-        h = z[int(layout.tau[k])] / n
-        if structure.position == "barycentric":
-            base = _WEIGHTS + _PHASE_PARAMS * k
-            p2 = p[base:base + 2]
-            e = ca.reshape(p[base + 2:base + 6], 2, 2).T
-            e_inv = ca.reshape(p[base + 6:base + 10], 2, 2).T
+        hk = h[k]
+        if bary:
+            b = _WEIGHTS + _PHASE_PARAMS * k
+            p2 = p[b:b + 2]
+            e = ca.reshape(p[b + 2:b + 6], 2, 2).T
         else:
-            p2, e, e_inv = ca.DM.zeros(2), ca.DM.eye(2), ca.DM.eye(2)
-        x0, xm, x1 = (x[:, list(range(j, 2 * n + j, 2))] for j in (0, 1, 2))
-        f0, fm, f1 = (_dynamics(xi, u, e_inv) for xi in (x0, xm, x1))
-        add(xm - (x0 + x1) / 2 - h / 8 * (f0 - f1), "defect")
-        add(x1 - x0 - h / 6 * (f0 + 4 * fm + f1), "defect")
-        cost += h * (c_gamma * ca.sumsqr(u[0, :]) + c_accel * ca.sumsqr(u[1, :]))
-        dv0, dvm, dv1 = (xi[4, :] - v_cruise for xi in (x0, xm, x1))
-        cost += h / 6 * c_speed * (ca.sumsqr(dv0) + 4 * ca.sumsqr(dvm) + ca.sumsqr(dv1))
-        if structure.position == "barycentric":
+            p2, e = ca.DM.zeros(2), ca.DM.eye(2)
+        add(d_mid[:, cols], "defect")
+        add(d_end[:, cols], "defect")
+        uk = u[:, cols]
+        cost += hk * (c_gamma * ca.sumsqr(uk[0, :]) + c_accel * ca.sumsqr(uk[1, :]))
+        dv0, dvm, dv1 = (xi[4, cols] - v_cruise for xi in (x0, xm, x1))
+        cost += hk / 6 * c_speed * (ca.sumsqr(dv0) + 4 * ca.sumsqr(dvm) + ca.sumsqr(dv1))
+        if bary:
             add(1 - x[0, :] - x[1, :], "alpha2")
         if structure.obstacles:
             add(_exclusions(x[:2, 1:-1] if k == k_count - 1 else x[:2, 1:],
@@ -322,11 +354,11 @@ def _solver(structure: Structure) -> tuple[ca.Function, Layout]:
         add(pa + ea @ xa[:2, -1] - (pb + eb @ xb[:2, 0]))
         add(xa[2:, -1] - xb[2:, 0])
     if structure.final_edge is not None:
-        x0, y0, x1, y1 = structure.final_edge
+        xe0, ye0, xe1, ye1 = structure.final_edge
         xf = ends[-1][0][:2, -1]
-        dx, dy = x1 - x0, y1 - y0
-        add(((xf[0] - x0) * dy - (xf[1] - y0) * dx) / math.hypot(dx, dy), "edge")
-        add(((xf[0] - x0) * dx + (xf[1] - y0) * dy) / (dx * dx + dy * dy), "edge")
+        dx, dy = xe1 - xe0, ye1 - ye0
+        add(((xf[0] - xe0) * dy - (xf[1] - ye0) * dx) / math.hypot(dx, dy), "edge")
+        add(((xf[0] - xe0) * dx + (xf[1] - ye0) * dy) / (dx * dx + dy * dy), "edge")
     total = add(ca.sum1(z[layout.tau.tolist()]))
     layout = Layout(layout.tau, layout.states, layout.controls, layout.n_z,
                     tuple(rows["alpha2"]), int(total[0]),
@@ -364,9 +396,15 @@ def _layout(structure: Structure) -> Layout:
 
 
 def _dynamics(x, u, e_inv):
-    """f(x, u) (NX × n), column by column: q̇ = E⁻¹ (v cos θ, v sin θ), θ̇, θ̈ = γ, v̇ = a."""
-    vel = ca.vertcat(x[4, :] * ca.cos(x[2, :]), x[4, :] * ca.sin(x[2, :]))
-    return ca.vertcat(e_inv @ vel, x[3, :], u[0, :], u[1, :])
+    """f(x, u) (NX × M), column by column: q̇ = E⁻¹ (v cos θ, v sin θ), θ̇, θ̈ = γ, v̇ = a.
+    e_inv: the four entries of each column's E⁻¹ (row-major), each (1, M); None: q̇ is the
+    velocity itself (Cartesian position)."""
+    vx, vy = x[4, :] * ca.cos(x[2, :]), x[4, :] * ca.sin(x[2, :])
+    if e_inv is None:
+        q_dot = ca.vertcat(vx, vy)
+    else:  # as SX mtimes forms each entry: E⁻¹[i, 0]·vx + E⁻¹[i, 1]·vy
+        q_dot = ca.vertcat(e_inv[0] * vx + e_inv[1] * vy, e_inv[2] * vx + e_inv[3] * vy)
+    return ca.vertcat(q_dot, x[3, :], u[0, :], u[1, :])
 
 
 def _exclusions(xy, obstacles):

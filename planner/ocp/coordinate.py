@@ -41,6 +41,8 @@ RATE_HZ = 10.0
 EXIT_SPEED_TOL_M_S = 0.3
 #: planned arrivals must agree to this [s]
 ARRIVAL_TOL_S = 1e-3
+#: no optimisation has run in this process yet (see _min_time_legs)
+_FRESH = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,7 +168,11 @@ def _min_time_legs(heuristic: Plan, opts: dict):
         return problems.get(i), fastest.get(i), turning.get(i), tried.get(i)
 
     ids = [ap.aircraft.id for ap in heuristic.aircraft]
-    for i, found in zip(ids, fork_map(first_round, ids), strict=True):
+    global _FRESH
+    # Workers pay off in a fresh process (nothing is cached anywhere); a long-lived one that
+    # plans again is better served by its own solver cache, which workers cannot fill.
+    max_workers, _FRESH = (None if _FRESH else 1), False
+    for i, found in zip(ids, fork_map(first_round, ids, max_workers=max_workers), strict=True):
         for table, value in zip((problems, fastest, turning, tried), found, strict=True):
             if value is not None:
                 table[i] = value
