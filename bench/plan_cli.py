@@ -34,6 +34,8 @@ from city_cases import write_cases  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper_strike.toml"
 TARGETS = {"paper_strike": 1.0, "paper_strike --seed-only": 0.4}
+#: code measured as "ours": None = the working tree (see --rev)
+OURS: Path | None = None
 
 
 def checkout(rev: str) -> Path:
@@ -75,6 +77,7 @@ def compare(name: str, scenario: Path, extra: list[str], repeats: int, base: Pat
     for k in range(repeats):
         runs = [(None, ours)] + ([(base, theirs)] if base is not None else [])
         for code, sink in runs if k % 2 == 0 else runs[::-1]:
+            code = OURS if sink is ours else code
             sink.append(run_plan(code, scenario, extra, scratch / str(len(ours) + len(theirs))))
     line = {"name": name, "ours": ours, "theirs": theirs}
     med = statistics.median(r["wall_s"] for r in ours)
@@ -102,12 +105,18 @@ def main() -> None:
     ap.add_argument("--city-repeats", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0, help="city case generator seed")
     ap.add_argument("--baseline", metavar="REV")
+    ap.add_argument("--rev", metavar="REV",
+                    help="measure git revision REV instead of the working tree")
     ap.add_argument("--skip-paper", action="store_true")
     args = ap.parse_args()
     base = checkout(args.baseline) if args.baseline else None
+    global OURS
+    OURS = checkout(args.rev) if args.rev else None
     with tempfile.TemporaryDirectory(prefix="salvo-plan-bench-") as tmp:
         scratch = Path(tmp)
         if not args.skip_paper:
+            compare("helsinki_block", ROOT / "scenarios" / "helsinki_block.toml", [],
+                    max(1, args.repeats // 2), base, scratch / "helsinki_block")
             for name, extra in (("paper_strike", []),
                                 ("paper_strike --seed-only", ["--seed-only"]),
                                 ("paper_strike --seed-only --no-figure",
