@@ -269,6 +269,15 @@ def _orbit_solver(n: int, time_limit_s: float | None) -> ca.Function:
 
 # --- building -----------------------------------------------------------------------------
 
+#: every transit structure whose solver this process built, in order
+BUILT: list[Structure] = []
+
+
+def solver_for(structure: Structure) -> tuple[ca.Function, Layout]:
+    """The (cached) IPOPT solver and layout of a transit structure."""
+    return _solver(structure)
+
+
 @functools.lru_cache(maxsize=64)
 def _solver(structure: Structure) -> tuple[ca.Function, Layout]:
     """Build (once per structure) the NLP and its IPOPT solver.
@@ -367,6 +376,7 @@ def _solver(structure: Structure) -> tuple[ca.Function, Layout]:
                     g_rows, np.concatenate(rows["defect"]))
     solver = ca.nlpsol("ocp", "ipopt", {"x": z, "p": p, "f": cost, "g": ca.vertcat(*g)},
                        _options(structure.time_limit_s))
+    BUILT.append(structure)
     return solver, layout
 
 

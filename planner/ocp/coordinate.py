@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.ocp.parallel import fork_map
+from planner.ocp import collocation
+from planner.ocp.parallel import fork_map, workers
 from planner.ocp.problem import orbit_problem, transit_problem
 from planner.ocp.transit import Leg, orbit_leg, transit_leg
 from planner.plan import Plan
@@ -41,8 +42,8 @@ RATE_HZ = 10.0
 EXIT_SPEED_TOL_M_S = 0.3
 #: planned arrivals must agree to this [s]
 ARRIVAL_TOL_S = 1e-3
-#: no optimisation has run in this process yet (see _min_time_legs)
-_FRESH = True
+#: solver structures built in worker processes but not in this one (see _min_time_legs)
+_PENDING: list = []
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,22 +161,28 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     def stale(i):  # not tried yet, or with an exit speed the schedule no longer gives
         return i not in tried or abs(tried[i] - exit_of(i, wanted[i])) > EXIT_SPEED_TOL_M_S
 
-    def first_round(i):  # what the first round below does for aircraft i
+    def first_round(i):  # what the first round below does for aircraft i (in a worker)
+        built = len(collocation.BUILT)
         if i in wanted:
             solve_turning(i, wanted[i])
         else:
             solve_straight(i)
-        return problems.get(i), fastest.get(i), turning.get(i), tried.get(i)
+        return (problems.get(i), fastest.get(i), turning.get(i), tried.get(i),
+                collocation.BUILT[built:])
 
+    # A worker's solvers die with it; build here what the last workers built, so that a
+    # process that plans again (a re-planning loop) forks workers with warm solvers.
+    for structure in _PENDING:
+        collocation.solver_for(structure)
+    _PENDING.clear()
     ids = [ap.aircraft.id for ap in heuristic.aircraft]
-    global _FRESH
-    # Workers pay off in a fresh process (nothing is cached anywhere); a long-lived one that
-    # plans again is better served by its own solver cache, which workers cannot fill.
-    max_workers, _FRESH = (None if _FRESH else 1), False
-    for i, found in zip(ids, fork_map(first_round, ids, max_workers=max_workers), strict=True):
-        for table, value in zip((problems, fastest, turning, tried), found, strict=True):
+    parallel = workers() > 1 and len(ids) > 1
+    for i, found in zip(ids, fork_map(first_round, ids), strict=True):
+        for table, value in zip((problems, fastest, turning, tried), found[:4], strict=True):
             if value is not None:
                 table[i] = value
+        if parallel:
+            _PENDING.extend(s for s in found[4] if s not in _PENDING)
     for _ in range(3):
         for ap in heuristic.aircraft:
             i = ap.aircraft.id

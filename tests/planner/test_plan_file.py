@@ -89,3 +89,15 @@ def test_table_and_figure(seed_runs):
     assert "aircraft" in stdout and "A3" in stdout and "arrival" in stdout
     png = (out / "plan.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
+
+
+def test_seed_only_without_figures_imports_neither_casadi_nor_matplotlib(tmp_path):
+    code = ("import sys; from salvo.cli import main; "
+            f"main(['plan', {str(PAPER)!r}, '-o', {str(tmp_path)!r}, '--seed-only', "
+            "'--no-figures']); print(sorted(m for m in ('casadi', 'matplotlib') "
+            "if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().endswith("[]")
+    assert (tmp_path / "plan.json").exists() and not (tmp_path / "plan.png").exists()

@@ -1,0 +1,48 @@
+"""planner.ocp.parallel: forked solves give what the same calls give here, in order, and a
+worker's failure is raised, not lost."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from factories import PAPER
+from planner.ocp.parallel import fork_map
+
+
+def test_results_come_back_in_item_order_from_other_processes():
+    items = list(range(7))
+    out = fork_map(lambda k: (k * k, os.getpid()), items, max_workers=3)
+    assert [v for v, _ in out] == [k * k for k in items]
+    pids = {pid for _, pid in out}
+    assert os.getpid() not in pids and len(pids) == 3
+
+
+def test_one_worker_runs_here():
+    assert fork_map(lambda k: os.getpid(), [1, 2], max_workers=1) == [os.getpid()] * 2
+
+
+def test_a_worker_exception_is_raised_with_its_traceback():
+    def fail(k):
+        if k == 2:
+            raise ValueError("bad item 2")
+        return k
+
+    with pytest.raises(RuntimeError, match="bad item 2"):
+        fork_map(fail, [1, 2, 3], max_workers=2)
+
+
+def test_parallel_plan_is_byte_identical_to_the_serial_one(tmp_path):
+    """The optimal stage with worker processes and without (SALVO_WORKERS=1)."""
+    docs = []
+    for n in ("2", "1"):
+        out = tmp_path / n
+        proc = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", str(PAPER), "-o",
+                               str(out), "--no-figures"], capture_output=True, text=True,
+                              env={**os.environ, "SALVO_WORKERS": n}, timeout=600)
+        assert proc.returncode == 0, proc.stderr
+        docs.append((out / "plan.json").read_bytes())
+    assert docs[0] == docs[1]
