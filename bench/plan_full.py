@@ -32,9 +32,12 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--generated", default="", help="aircraft counts, e.g. 2,5,10")
     ap.add_argument("--sweep", action="store_true", help="aircraft 1-10, keep-outs 50-2000")
+    ap.add_argument("--grid", default="", help="instead of --sweep's: KEEPOUTSxAIRCRAFT,...")
     args = ap.parse_args()
-    if args.sweep:
+    if args.sweep or args.grid:
         grid = [(500, n) for n in (1, 2, 5, 10)] + [(k, 3) for k in (50, 200, 500, 1000, 2000)]
+        if args.grid:
+            grid = [tuple(int(v) for v in g.split("x")) for g in args.grid.split(",")]
         cases = [parse_scenario(random_city(keepouts=k, aircraft=n, seed=1)) for k, n in grid]
     else:
         cases = [load_scenario(path) for path in args.scenarios]
