@@ -59,6 +59,11 @@ class OptimalResult:
 
 def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalResult:
     """The optimal stage on top of a heuristic plan (stage "seed")."""
+    # A worker's solvers die with it: build here what the last optimisation's workers built,
+    # so that a process that plans again (a re-planning loop) forks workers with warm solvers.
+    for structure in _PENDING:
+        collocation.solver_for(structure)
+    _PENDING.clear()
     t_start = time.perf_counter()
     deadline = None if time_limit_s is None else t_start + time_limit_s
     sc = heuristic.scenario
@@ -68,7 +73,7 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
     if failures:
         return _failed([*fastest.values(), *(leg for _, leg in turning.values())], failures,
                        t_start)
-    transits, orbits, slots = {}, {}, {}
+    transits, orbits, slots, todo = {}, {}, {}, []
     for slot in schedule.slots:
         i = slot.aircraft_id
         if slot.status == "infeasible":
@@ -79,16 +84,32 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
         problem, quickest = turning.get(i, straight) if slot.orbit.count else straight
         fastest[i] = quickest
         problems[i] = problem
-        if slot.transit_time_s - quickest.solution.duration_s > 1e-9:
-            transits[i] = transit_leg(problem, transit_time_s=slot.transit_time_s,
-                                      warm=quickest.solution, **opts)
-        else:
-            transits[i] = quickest
+        todo.append(slot)
+
+    def slower(slot):
+        return slot.transit_time_s - fastest[slot.aircraft_id].solution.duration_s > 1e-9
+
+    def finish(slot):  # an aircraft's fixed-time transit (None: its quickest) and orbit
+        i = slot.aircraft_id
+        transit = orbit = None
+        if slower(slot):
+            transit = transit_leg(problems[i], transit_time_s=slot.transit_time_s,
+                                  warm=fastest[i].solution, **opts)
         if slot.orbit.count:
             ac = next(ap.aircraft for ap in heuristic.aircraft if ap.aircraft.id == i)
-            orbits[i], slot = _orbit(ac, slot, problem.start.speed_m_s, sc.limits, keepouts,
-                                     time_limit_s, deadline)
-            slots[i] = slot
+            orbit, slot = _orbit(ac, slot, problems[i].start.speed_m_s, sc.limits, keepouts,
+                                 time_limit_s, deadline)
+        return transit, orbit, slot
+
+    work = [slot for slot in todo if slower(slot) or slot.orbit.count]
+    done = dict(zip([slot.aircraft_id for slot in work], _in_workers(finish, work),
+                    strict=True))
+    for slot in todo:
+        i = slot.aircraft_id
+        transit, orbit, slot = done.get(i, (None, None, slot))
+        transits[i] = fastest[i] if transit is None else transit
+        if orbit is not None:
+            orbits[i], slots[i] = orbit, slot
     legs = [*transits.values(), *orbits.values()]
     failures += [leg.message() for leg in legs if not leg.ok]
     if failures:
@@ -161,28 +182,18 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     def stale(i):  # not tried yet, or with an exit speed the schedule no longer gives
         return i not in tried or abs(tried[i] - exit_of(i, wanted[i])) > EXIT_SPEED_TOL_M_S
 
-    def first_round(i):  # what the first round below does for aircraft i (in a worker)
-        built = len(collocation.BUILT)
+    def first_round(i):  # what the first round below does for aircraft i
         if i in wanted:
             solve_turning(i, wanted[i])
         else:
             solve_straight(i)
-        return (problems.get(i), fastest.get(i), turning.get(i), tried.get(i),
-                collocation.BUILT[built:])
+        return problems.get(i), fastest.get(i), turning.get(i), tried.get(i)
 
-    # A worker's solvers die with it; build here what the last workers built, so that a
-    # process that plans again (a re-planning loop) forks workers with warm solvers.
-    for structure in _PENDING:
-        collocation.solver_for(structure)
-    _PENDING.clear()
     ids = [ap.aircraft.id for ap in heuristic.aircraft]
-    parallel = workers() > 1 and len(ids) > 1
-    for i, found in zip(ids, fork_map(first_round, ids), strict=True):
-        for table, value in zip((problems, fastest, turning, tried), found[:4], strict=True):
+    for i, found in zip(ids, _in_workers(first_round, ids), strict=True):
+        for table, value in zip((problems, fastest, turning, tried), found, strict=True):
             if value is not None:
                 table[i] = value
-        if parallel:
-            _PENDING.extend(s for s in found[4] if s not in _PENDING)
     for _ in range(3):
         for ap in heuristic.aircraft:
             i = ap.aircraft.id
@@ -200,6 +211,22 @@ def _min_time_legs(heuristic: Plan, opts: dict):
         if same and not any(stale(i) for i in now):
             break
     return problems, fastest, turning, schedule, []
+
+
+def _in_workers(fn, items) -> list:
+    """[fn(item) for item in items] in worker processes (planner.ocp.parallel); the solver
+    structures they built are noted in _PENDING."""
+
+    def job(item):
+        built = len(collocation.BUILT)
+        return fn(item), collocation.BUILT[built:]
+
+    out = []
+    for result, built in fork_map(job, items):
+        if workers() > 1 and len(items) > 1:
+            _PENDING.extend(s for s in built if s not in _PENDING)
+        out.append(result)
+    return out
 
 
 def _schedule(heuristic: Plan, fastest: dict, turning: dict, orbiting: set):

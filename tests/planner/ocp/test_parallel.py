@@ -35,13 +35,15 @@ def test_a_worker_exception_is_raised_with_its_traceback():
         fork_map(fail, [1, 2, 3], max_workers=2)
 
 
-def test_parallel_plan_is_byte_identical_to_the_serial_one(tmp_path):
+@pytest.mark.parametrize("margin", ["0", "0.3"])  # 0.3: fixed-time transits in workers too
+def test_parallel_plan_is_byte_identical_to_the_serial_one(tmp_path, margin):
     """The optimal stage with worker processes and without (SALVO_WORKERS=1)."""
     docs = []
     for n in ("2", "1"):
         out = tmp_path / n
         proc = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", str(PAPER), "-o",
-                               str(out), "--no-figures"], capture_output=True, text=True,
+                               str(out), "--no-figures", "--margin", margin],
+                              capture_output=True, text=True,
                               env={**os.environ, "SALVO_WORKERS": n}, timeout=600)
         assert proc.returncode == 0, proc.stderr
         docs.append((out / "plan.json").read_bytes())
