@@ -9,7 +9,8 @@ import sys
 from salvo.errors import SalvoError
 
 #: subcommand → module defining `configure(parser)` and `run(args) -> int`.
-#: Modules import their heavy dependencies inside `run`, so `salvo --help` stays fast.
+#: Only the module of the command given is imported (the others' start-up, e.g. linkem's,
+#: cost `salvo plan` a second); modules import their heavy dependencies inside `run`.
 COMMANDS = {
     "plan": ("planner.cli", "plan coordinated trajectories for a scenario"),
     "export": ("mavlink_bridge.cli_export", "write missions / setpoint streams to files"),
@@ -22,29 +23,36 @@ COMMANDS = {
 }
 
 
-def _available():
-    for name, (module, help_text) in COMMANDS.items():
-        try:
-            mod = importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name == module:
-                continue  # not built yet
-            raise
-        yield name, mod, help_text
+def _module(name: str):
+    """The command's module, or None when it is not built yet."""
+    module = COMMANDS[name][0]
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name == module:
+            return None
+        raise
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; only the subcommand named in argv (if any) is configured in full."""
+    args = sys.argv[1:] if argv is None else argv
+    chosen = next((a for a in args if not a.startswith("-")), None)
     parser = argparse.ArgumentParser(prog="salvo", description=__doc__.split(":")[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, mod, help_text in _available():
+    for name, (_, help_text) in COMMANDS.items():
+        mod = _module(name) if name == chosen else None
+        if name == chosen and mod is None:
+            continue  # not built yet: argparse says "invalid choice"
         p = sub.add_parser(name, help=help_text, description=help_text)
-        mod.configure(p)
-        p.set_defaults(_run=mod.run)
+        if mod is not None:
+            mod.configure(p)
+            p.set_defaults(_run=mod.run)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         code = args._run(args)
