@@ -8,8 +8,10 @@ guess is the flyable (tracked) seed, so IPOPT starts from a consistent point —
 time warm-started from it. If that does not converge either: continuation over the limits
 (θ̇, γ, a loosened ×2, ×1.4, then the real ones, each step warm-started). Then refinement:
 phases whose intervals exceed `interval_s` of solved time, or whose re-integration error
-exceeds the tolerance, get more intervals and the problem is re-solved warm, until the check
-passes (at most `REFINEMENTS` times).
+exceeds the tolerance, get more intervals and the problem is re-solved warm — from the last
+solution, with IPOPT's barrier parameter starting small (`collocation.WARM_IPOPT`: 40 % fewer
+iterations on city maps; from scratch if that fails) — until the check passes (at most
+`REFINEMENTS` times).
 """
 
 from __future__ import annotations
@@ -117,7 +119,8 @@ def transit_leg(problem: TransitProblem, *, keepouts: BaseGeometry | None,
                 break
         sol = step
     return _refine(run, "transit", problem.aircraft_id, problem.phases, sol,
-                   lambda s, iv: solve_transit(problem, warm=s, intervals=iv, **opts),
+                   lambda s, iv, ws: solve_transit(problem, warm=s, intervals=iv,
+                                                   warm_start=ws, **opts),
                    keepouts, problem.corridor.polygon, problem.limits, interval_s)
 
 
@@ -144,7 +147,10 @@ def _refine(run: _Run, kind, aircraft_id, phases, sol, resolve, keepouts, corrid
         intervals = _refined(sol, report, interval_s)
         if intervals == sol.structure.intervals or run.expired():
             break
-        sol = run.note("refine", resolve(sol, intervals))
+        previous = sol
+        sol = run.note("refine", resolve(previous, intervals, True))
+        if not sol.ok and not run.expired():  # the warm start did not work: from scratch
+            sol = run.note("refine_cold", resolve(previous, intervals, False))
     status = sol.status if not sol.ok else "check_failed"
     if run.expired() and not sol.ok:
         status = "time_limit"
