@@ -20,6 +20,7 @@ import hashlib
 import io
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -87,9 +88,10 @@ def compare(name: str, scenario: Path, extra: list[str], repeats: int, base: Pat
         ratio = statistics.median(a["wall_s"] / b["wall_s"]
                                   for a, b in zip(ours, theirs, strict=True))
         same = {r["sha"] for r in ours} == {r["sha"] for r in theirs}
-        diff = ("byte-identical plan.json" if same else
-                f"plan.json differs, arrival {ours[0]['arrival_s']} vs "
-                f"{theirs[0]['arrival_s']}")
+        a, b = ours[0]["arrival_s"], theirs[0]["arrival_s"]
+        diff = ("byte-identical plan.json" if same else "plan.json differs" + (
+            f": arrival by {abs(a - b) * 1e3:.2g} ms" if a is not None and b is not None
+            else ""))
         text += (f"; baseline {statistics.median(r['wall_s'] for r in theirs):.2f} s "
                  f"(exit {theirs[0]['code']}), ratio {ratio:.2f}; {diff}")
     if name in TARGETS:
@@ -112,6 +114,15 @@ def main() -> None:
     base = checkout(args.baseline) if args.baseline else None
     global OURS
     OURS = checkout(args.rev) if args.rev else None
+    try:
+        run_all(args, base)
+    finally:
+        for where in (base, OURS):
+            if where is not None:
+                shutil.rmtree(where, ignore_errors=True)
+
+
+def run_all(args, base: Path | None) -> None:
     with tempfile.TemporaryDirectory(prefix="salvo-plan-bench-") as tmp:
         scratch = Path(tmp)
         if not args.skip_paper:
@@ -131,7 +142,8 @@ def main() -> None:
                 walls = [statistics.median(r["wall_s"] for r in ln[who]) for ln in lines
                          if ln[who]]
                 if walls:
-                    label = "working tree" if who == "ours" else f"baseline {args.baseline}"
+                    label = (f"rev {args.rev}" if args.rev else "working tree") if who == "ours" \
+                        else f"baseline {args.baseline}"
                     failed = sum(ln[who][0]["code"] != 0 for ln in lines)
                     print(f"city, {len(walls)} cases, {label}: median "
                           f"{statistics.median(walls):.2f} s, max {max(walls):.2f} s, "
