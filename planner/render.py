@@ -18,6 +18,7 @@ import dataclasses
 import os
 import pickle
 import sys
+import threading
 import traceback
 from pathlib import Path
 
@@ -78,8 +79,8 @@ class Renderer:
     def __init__(self, jobs=JOBS):
         self.jobs = tuple(jobs)
         self._worker: tuple[int, int] | None = None  # (pid, write end of its input)
-        if not _FORK or not self.jobs:
-            return
+        if not _FORK or not self.jobs or threading.active_count() > 1:
+            return  # drawn here by `draw` (a forked child would get only this thread)
         read, write = os.pipe()
         pid = os.fork()
         if pid == 0:  # the worker: never returns

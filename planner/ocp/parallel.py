@@ -2,8 +2,10 @@
 do not help, measured). Results come back pickled and are exactly what the same calls give
 in this process: every solve is deterministic and depends only on its own inputs.
 
-Used for the aircraft's first minimum-time transits, the bulk of the optimal stage on a city
-map. Without fork (not Linux), with one item or one worker, everything runs here in order.
+Used for the aircraft's minimum-time transits (the bulk of the optimal stage on a city map),
+then their fixed-time transits and orbits. Without fork (not Linux), in a process running
+other threads (a forked child gets only the calling thread, and locks another thread held
+stay locked there), with one item or one worker, everything runs here in order.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import os
 import pickle
 import sys
+import threading
 import traceback
 from collections.abc import Callable, Sequence
 
@@ -34,7 +37,7 @@ def fork_map(fn: Callable, items: Sequence, *, max_workers: int | None = None) -
     (default `workers()`) forked processes. An exception in a worker is raised here as
     RuntimeError with the worker's traceback."""
     n = min(len(items), max_workers or workers())
-    if not _FORK or n <= 1:
+    if not _FORK or n <= 1 or threading.active_count() > 1:
         return [fn(item) for item in items]
     sys.stdout.flush()
     sys.stderr.flush()

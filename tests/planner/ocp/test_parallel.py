@@ -48,3 +48,16 @@ def test_parallel_plan_is_byte_identical_to_the_serial_one(tmp_path, margin):
         assert proc.returncode == 0, proc.stderr
         docs.append((out / "plan.json").read_bytes())
     assert docs[0] == docs[1]
+
+
+def test_a_process_running_threads_does_not_fork():
+    import threading
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert fork_map(lambda k: os.getpid(), [1, 2], max_workers=2) == [os.getpid()] * 2
+    finally:
+        stop.set()
+        other.join()
