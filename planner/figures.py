@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.plan import Plan
+from planner.planrecord import Plan
 from salvo.atomic import save_figure
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",

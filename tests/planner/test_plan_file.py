@@ -16,7 +16,7 @@ def _runs(tmp_path_factory, *extra):
     outs = []
     for name in ("a", "b"):
         out = tmp_path_factory.mktemp(name)
-        proc = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", str(PAPER), "-o",
+        proc = subprocess.run([sys.executable, "-m", "harness.cli", "plan", str(PAPER), "-o",
                                str(out), *extra], capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, proc.stderr
         outs.append((out, proc.stdout))
@@ -92,7 +92,7 @@ def test_table_and_figure(seed_runs):
 
 
 def test_seed_only_without_figures_imports_neither_casadi_nor_matplotlib(tmp_path):
-    code = ("import sys; from salvo.cli import main; "
+    code = ("import sys; from harness.cli import main; "
             f"main(['plan', {str(PAPER)!r}, '-o', {str(tmp_path)!r}, '--seed-only', "
             "'--no-figures']); print(sorted(m for m in ('casadi', 'matplotlib') "
             "if m in sys.modules))")

@@ -12,10 +12,10 @@ import sys
 
 import pytest
 
-from salvo.cli import main
+from harness.cli import main
 from sim_helpers import SCENARIO, Gcs, free_base_port
 
-SALVO = [sys.executable, "-c", "import sys; from salvo.cli import main; sys.exit(main())"]
+SALVO = [sys.executable, "-c", "import sys; from harness.cli import main; sys.exit(main())"]
 
 
 @pytest.mark.parametrize("processes", [1, 2])
@@ -50,7 +50,7 @@ def test_connection_strings_work_and_ctrl_c_stops_cleanly(tmp_path, processes):
     with truth.open() as f:
         rows = list(csv.DictReader(f))
     assert {r["id"] for r in rows} == {"A1", "A2", "A3"}
-    assert min(float(r["t"]) for r in rows if r["id"] == "A3") == 0.0
+    assert min(float(r["t_s"]) for r in rows if r["id"] == "A3") == 0.0
 
 
 @pytest.mark.parametrize("args, message", [

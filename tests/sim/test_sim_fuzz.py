@@ -12,8 +12,8 @@ import socket
 
 import pytest
 
-from mavlink_bridge.wire import mavlink as M
-from mavlink_bridge.wire import mission_item_message
+from salvo.missionitem import mavlink as M
+from salvo.missionitem import mission_item_message
 from sim.world import World
 from sim_helpers import free_base_port, home_item, speed_item, waypoint
 
@@ -191,7 +191,7 @@ def _run(scenario, n: int, seconds: float):
     assert stats.unknown_id > 0 and stats.foreign_target > 0 and stats.rejected_value > n // 10
     # the flight is exactly that of the unfuzzed run
     assert cur == ref_cur
-    for f in ("t", "x", "y", "heading", "speed", "alt"):
+    for f in ("t_s", "x_m", "y_m", "heading_rad", "speed_m_s", "alt_m"):
         a, b = getattr(ref, f), getattr(got, f)
         assert a.shape == b.shape and (a == b).all(), f
     return stats

@@ -41,7 +41,7 @@ def test_parallel_plan_is_byte_identical_to_the_serial_one(tmp_path, margin):
     docs = []
     for n in ("2", "1"):
         out = tmp_path / n
-        proc = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", str(PAPER), "-o",
+        proc = subprocess.run([sys.executable, "-m", "harness.cli", "plan", str(PAPER), "-o",
                                str(out), "--no-figures", "--margin", margin],
                               capture_output=True, text=True,
                               env={**os.environ, "SALVO_WORKERS": n}, timeout=600)

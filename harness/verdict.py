@@ -17,6 +17,8 @@ import shapely
 from shapely.geometry import Polygon
 
 from salvo.atomic import write_atomic
+from salvo.history import StateHistory
+from salvo.planfile import Plan
 
 
 @dataclass(frozen=True)
@@ -29,22 +31,15 @@ class Limits:
 
 
 @dataclass(frozen=True, eq=False)
-class Track:
-    """One aircraft's flown track, seconds from release, local ENU metres, math heading.
+class Track(StateHistory):
+    """One aircraft's flown track: its state history as the ground sees it (telemetry, seconds
+    from release, local ENU metres, course as the heading), and `truth`, the simulator's true
+    history on the same time base (for building entries), or None. Building entries count
+    from release to arrival: what an aircraft does after it crossed its edge is not part of
+    the plan."""
 
-    t_s, x_m, y_m, heading_rad: (N,) arrays in time order (telemetry as the ground sees it);
-    truth_t_s (M,), truth_xy_m (M, 2): true positions from the simulator (for building
-    entries), or None. Building entries count from release to arrival: what an aircraft
-    does after it crossed its edge is not part of the plan.
-    """
-
-    aircraft_id: str
-    t_s: np.ndarray
-    x_m: np.ndarray
-    y_m: np.ndarray
-    heading_rad: np.ndarray
-    truth_t_s: np.ndarray | None = None
-    truth_xy_m: np.ndarray | None = None
+    aircraft_id: str = ""
+    truth: StateHistory | None = None
 
 
 @dataclass(frozen=True)
@@ -122,18 +117,18 @@ def edge_crossing(track: Track, a_m, b_m) -> tuple[float, np.ndarray, float] | N
     return None
 
 
-def judge(plan: dict, tracks: dict[str, Track], footprints: list[Polygon], *,
+def judge(plan: Plan, tracks: dict[str, Track], footprints: list[Polygon], *,
           limits: Limits = Limits(), extra: dict | None = None) -> Verdict:
-    """Judge the tracks of every planned aircraft against plan.json (a dict)."""
+    """Judge the tracks of every planned aircraft against the plan."""
     arrivals, checks = [], []
     raw = shapely.union_all(footprints) if footprints else Polygon()
-    offset = float(plan["scenario"].get("building_offset_m", 0.0))
-    for ac in plan["aircraft"]:
-        ident = ac["id"]
-        planned = float(ac["arrival_time_s"])
+    offset = plan.building_offset_m
+    for ac in plan.aircraft:
+        ident = ac.id
+        planned = ac.arrival_time_s
         track = tracks.get(ident)
-        hit = None if track is None else edge_crossing(track, ac["target_edge"]["a_m"],
-                                                       ac["target_edge"]["b_m"])
+        hit = None if track is None else edge_crossing(track, ac.target_edge.a_m,
+                                                       ac.target_edge.b_m)
         entries, clearance = _building_use(track, raw, None if hit is None else hit[0])
         if hit is None:
             arrivals.append(Arrival(ident, False, None, planned, None, None, None, entries,
@@ -142,8 +137,8 @@ def judge(plan: dict, tracks: dict[str, Track], footprints: list[Polygon], *,
                                 f"{ident} never crossed its target edge"))
             continue
         t, point, heading = hit
-        pos_err = float(np.linalg.norm(point - np.asarray(ac["arrival_point_m"])))
-        head_err = abs(math.degrees(math.remainder(heading - ac["arrival_heading_rad"],
+        pos_err = float(np.linalg.norm(point - np.asarray(ac.arrival_point_m)))
+        head_err = abs(math.degrees(math.remainder(heading - ac.arrival_heading_rad,
                                                    2 * math.pi)))
         arrivals.append(Arrival(ident, True, t, planned, t - planned, pos_err, head_err,
                                 entries, clearance, _margin(clearance, offset)))
@@ -191,12 +186,12 @@ def _spread(arrivals) -> float | None:
 def _building_use(track: Track | None, raw, until_s: float | None) -> tuple[int, float | None]:
     """(entries into a raw footprint, smallest distance to one [m]) of the truth from release
     until `until_s` (the arrival; None = the whole track)."""
-    if track is None or track.truth_xy_m is None or raw.is_empty:
+    if track is None or track.truth is None or raw.is_empty:
         return 0, None
-    keep = track.truth_t_s >= 0.0
+    keep = track.truth.t_s >= 0.0
     if until_s is not None:
-        keep &= track.truth_t_s <= until_s
-    xy = track.truth_xy_m[keep]
+        keep &= track.truth.t_s <= until_s
+    xy = track.truth.xy_m[keep]
     if len(xy) < 2:
         return 0, None
     pts = shapely.points(xy)

@@ -23,13 +23,16 @@ import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from harness.verdict import Limits, Track, Verdict, judge
 from salvo.errors import SalvoError
 from salvo.geodesy import geodetic_to_enu
+from salvo.history import StateHistory
+from salvo.planfile import Plan
 from salvo.scenario import Scenario
-from salvo.verdict import Limits, Track, Verdict, judge
 
 
 class CheckError(SalvoError):
@@ -58,7 +61,9 @@ class RunConfig:
     is that far ahead in sim time (at least 3 sim seconds). A NAV_DELAY time that has already
     passed would hold a vehicle until the next day, as on ArduPilot. signing_key: MAVLink 2
     signing on both sides (32 bytes). link_loss: datagram loss probability on every link, each
-    way (a salvo.linkem relay per vehicle).
+    way (a harness.linkem relay per vehicle). log_dir: keep per aircraft the ground side's tlog
+    (`ID.tlog`, every frame the bridge received from and sent to that vehicle) and the
+    simulator's truth (`ID.truth.csv`) there; None keeps none.
     """
 
     mode: str = "mission"
@@ -70,6 +75,7 @@ class RunConfig:
     signing_key: bytes | None = None
     link_loss: float = 0.0
     timeout_s: float = 120.0
+    log_dir: str | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,21 +112,19 @@ def free_udp_ports(count: int) -> int:
     raise CheckError("no free block of UDP ports on loopback")
 
 
-def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditions(),
+def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions(),
         config: RunConfig = RunConfig(),
         progress: Callable[[float, dict], None] | None = None) -> FlownRun:
-    """Fly `plan_doc` (plan.json as a dict) in the simulator and judge it.
+    """Fly `plan` (the plan-file record) in the simulator and judge it.
 
     progress(t_from_release_s, {aircraft: distance_to_arrival_m}) is called while flying.
     """
     from mavlink_bridge.fleet import Fleet, parse_connect
     from mavlink_bridge.mission import DENSE, build_missions
-    from mavlink_bridge.planfile import parse_plan
     from sim.vehicle import WindSpec
     from sim.world import World
 
     wall0 = time.monotonic()
-    bridge_plan = parse_plan(plan_doc, source="plan")
     wind = WindSpec(east_m_s=conditions.wind_m_s * math.cos(conditions.wind_to_rad),
                     north_m_s=conditions.wind_m_s * math.sin(conditions.wind_to_rad),
                     gust_sigma_m_s=conditions.gust_sigma_m_s)
@@ -141,23 +145,24 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
                  _ground_urls(world, relays)]
         with Fleet(specs, heartbeat_timeout_s=10.0, signing_key=config.signing_key) as fleet:
             recorded = {aid: ch.record_positions() for aid, ch in fleet.channels.items()}
+            if config.log_dir is not None:  # renamed into place when the fleet closes
+                for aid, ch in fleet.channels.items():
+                    ch.start_tlog(Path(config.log_dir) / f"{aid}.tlog")
             late = max([0.0, *(float(s) for s in conditions.start_skew_s.values())])
             if config.mode == "mission":
                 world.set_speedup(PREPARE_SPEEDUP)
-                release = _upload_timed(world, fleet, bridge_plan, config, build_missions,
-                                        DENSE)
-                end = release + float(plan_doc["arrival_time_s"]) + config.margin_s + late
+                release = _upload_timed(world, fleet, plan, config, build_missions, DENSE)
+                end = release + plan.arrival_time_s + config.margin_s + late
                 _start(fleet, "AUTO", config.timeout_s)
                 world.set_speedup(config.speedup)
-                _watch(world, end, release, plan_doc, recorded, scenario, progress,
+                _watch(world, end, release, plan, recorded, scenario, progress,
                        config.timeout_s)
             elif config.mode == "stream":
                 release = float(math.ceil(world.sim_time
                                           + max(3.0, config.lead_wall_s * config.speedup)))
-                end = release + float(plan_doc["arrival_time_s"]) + config.margin_s + late
-                player = _play_streams(world, fleet, bridge_plan, scenario, release, end,
-                                       config)
-                _watch(world, end, release, plan_doc, recorded, scenario, progress,
+                end = release + plan.arrival_time_s + config.margin_s + late
+                player = _play_streams(world, fleet, plan, scenario, release, end, config)
+                _watch(world, end, release, plan, recorded, scenario, progress,
                        config.timeout_s)
                 player.join(timeout=5.0)
             else:
@@ -167,12 +172,25 @@ def fly(scenario: Scenario, plan_doc: dict, *, conditions: Conditions = Conditio
         world.stop()
         for relay in relays:
             relay.stop()
-    verdict = judge(plan_doc, tracks, list(scenario.footprints), limits=config.limits,
+        if config.log_dir is not None:
+            write_truth_logs(world, config.log_dir)
+    verdict = judge(plan, tracks, list(scenario.footprints), limits=config.limits,
                     extra={"mode": config.mode, "conditions": _conditions_dict(conditions)})
     return FlownRun(verdict, tracks, release, time.monotonic() - wall0)
 
 
-def _upload_timed(world, fleet, bridge_plan, config: RunConfig, build_missions, options) -> float:
+def write_truth_logs(world, log_dir: str | Path) -> list[Path]:
+    """The simulator's truth per aircraft as `ID.truth.csv` in `log_dir` (atomic)."""
+    from sim.world import truth_csv
+
+    paths = []
+    for v in world.vehicles:
+        paths.append(Path(log_dir) / f"{v.ident}.truth.csv")
+        truth_csv(paths[-1], [(v.ident, v.sysid, v.truth_rows())])
+    return paths
+
+
+def _upload_timed(world, fleet, plan: Plan, config: RunConfig, build_missions, options) -> float:
     """Upload missions released at a whole sim second far enough ahead; if the (verified,
     possibly retried) upload took so long that the release is about to pass, upload again
     with a release as far ahead as that upload took, and more. Returns the release [sim s]."""
@@ -181,7 +199,7 @@ def _upload_timed(world, fleet, bridge_plan, config: RunConfig, build_missions, 
         release = float(math.ceil(world.sim_time + max(3.0, lead_wall * world.speedup)))
         release_utc = dt.datetime.fromtimestamp(world.epoch_utc_s + release, dt.UTC)
         t0 = time.monotonic()
-        fleet.upload(build_missions(bridge_plan, release_utc=release_utc, **options))
+        fleet.upload(build_missions(plan, release_utc=release_utc, **options))
         took = time.monotonic() - t0
         if world.sim_time < release - config.lead_wall_s * world.speedup / 2:
             return release
@@ -191,11 +209,11 @@ def _upload_timed(world, fleet, bridge_plan, config: RunConfig, build_missions, 
 
 
 def _relays(vehicle_base: int, n: int, config: RunConfig) -> list:
-    """With `config.link_loss`, a seeded lossy relay (salvo.linkem) in front of every vehicle:
+    """With `config.link_loss`, a seeded lossy relay (harness.linkem) in front of every vehicle:
     vehicle i sends to the relay on vehicle_base + i, which forwards to a ground port."""
     if config.link_loss <= 0:
         return []
-    from salvo.linkem import Impairment, Relay
+    from harness.linkem import Impairment, Relay
 
     ground = free_udp_ports(n)
     return [Relay(("127.0.0.1", vehicle_base + i), ("127.0.0.1", ground + i),
@@ -212,7 +230,7 @@ def _ground_urls(world, relays) -> list[tuple[str, str]]:
             for (ident, _), relay in zip(urls, relays, strict=True)]
 
 
-def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float, end: float,
+def _play_streams(world, fleet, plan: Plan, scenario: Scenario, release: float, end: float,
                   config: RunConfig):
     """Stream mode: arm, GUIDED, and play every vehicle's setpoint stream on the sim clock
     from the release instant (the first setpoint releases a held vehicle)."""
@@ -221,13 +239,12 @@ def _play_streams(world, fleet, bridge_plan, scenario: Scenario, release: float,
     from mavlink_bridge.player import StreamPlayer
     from mavlink_bridge.stream import build_streams
 
-    streams = build_streams(bridge_plan, rate_hz=STREAM_RATE_HZ, kind=config.stream_kind)
+    streams = build_streams(plan, rate_hz=STREAM_RATE_HZ, kind=config.stream_kind)
     _start(fleet, "GUIDED", config.timeout_s)
     player = StreamPlayer(fleet, streams, origin=scenario.origin,
                           clock=lambda: world.sim_time, link_timeout_s=2.0,
                           preview_s=STREAM_PREVIEW_S)
-    _wait_sim(world, lambda: world.sim_time >= release - STREAM_PREVIEW_S
-              - 1.0 / STREAM_RATE_HZ, config.timeout_s)
+    _wait_sim(world, release - STREAM_PREVIEW_S - 1.0 / STREAM_RATE_HZ, config.timeout_s)
     thread = threading.Thread(target=player.play, kwargs={"start_at": release,
                                                           "until_s": end - release},
                               name="stream-player", daemon=True)
@@ -269,18 +286,20 @@ def _start(fleet, mode: str, timeout_s: float) -> None:
             time.sleep(0.1)
 
 
-def _wait_sim(world, ready: Callable[[], bool], timeout_s: float) -> None:
+def _wait_sim(world, until_s: float, timeout_s: float) -> None:
+    """Wait until the sim clock reaches until_s [s]; CheckError after timeout_s wall seconds."""
     deadline = time.monotonic() + timeout_s
-    while not ready():
+    while world.sim_time < until_s:
         if time.monotonic() > deadline:
-            raise CheckError(f"vehicles not ready after {timeout_s:.0f} s")
+            raise CheckError(f"sim time {world.sim_time:.2f} s, waited for {until_s:.2f} s: "
+                             f"not reached within {timeout_s:.0f} s wall time")
         time.sleep(0.01)
 
 
-def _watch(world, end_sim_s, release, plan_doc, recorded, scenario, progress, timeout_s):
+def _watch(world, end_sim_s, release, plan: Plan, recorded, scenario, progress, timeout_s):
     """Wait (wall clock bounded) until the sim reaches end_sim_s, reporting progress."""
     deadline = time.monotonic() + timeout_s
-    goals = {a["id"]: np.asarray(a["arrival_point_m"]) for a in plan_doc["aircraft"]}
+    goals = {a.id: np.asarray(a.arrival_point_m) for a in plan.aircraft}
     while world.sim_time < end_sim_s:
         if time.monotonic() > deadline:
             raise CheckError(f"sim reached only {world.sim_time:.1f} s of {end_sim_s:.1f} s "
@@ -311,8 +330,9 @@ def _tracks(recorded, world, release, end, scenario: Scenario) -> dict[str, Trac
         e, nn, _ = geodetic_to_enu(scenario.origin, lat, lon)
         course = np.arctan2([p.vn_m_s for p in pos], [p.ve_m_s for p in pos])
         truth = world.truth_log(idx)
-        keep = np.asarray(truth.t) <= end
-        tracks[a.id] = Track(a.id, t, np.asarray(e), np.asarray(nn), np.unwrap(course),
-                             np.asarray(truth.t)[keep] - release,
-                             np.column_stack([truth.x, truth.y])[keep])
+        keep = truth.t_s <= end
+        tracks[a.id] = Track(t, np.asarray(e), np.asarray(nn), np.unwrap(course),
+                             aircraft_id=a.id,
+                             truth=StateHistory(truth.t_s[keep] - release, truth.x_m[keep],
+                                                truth.y_m[keep], truth.heading_rad[keep]))
     return tracks
