@@ -14,8 +14,9 @@
 4. OCP 1 for every scheduled orbit, then each trajectory is assembled (orbit, then transit,
    t = 0 at the common release) from the re-integrated solutions.
 
-Aircraft are solved one after the other: CasADi solver calls do not run in parallel under the
-GIL here (measured: two threads are slower than one), and results never depend on order.
+CasADi solver calls do not run in parallel under the GIL (measured: two threads are slower
+than one), so the aircraft's first minimum-time transits, which are independent, are solved
+in forked worker processes (planner.ocp.parallel); results never depend on order or place.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner.ocp import collocation
+from planner.ocp.parallel import fork_map, workers
 from planner.ocp.problem import orbit_problem, transit_problem
 from planner.ocp.transit import Leg, orbit_leg, transit_leg
 from planner.planrecord import Plan
@@ -39,6 +42,8 @@ RATE_HZ = 10.0
 EXIT_SPEED_TOL_M_S = 0.3
 #: planned arrivals must agree to this [s]
 ARRIVAL_TOL_S = 1e-3
+#: solver structures built in worker processes but not in this one (see _min_time_legs)
+_PENDING: list = []
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +59,11 @@ class OptimalResult:
 
 def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalResult:
     """The optimal stage on top of a heuristic plan (stage "seed")."""
+    # A worker's solvers die with it: build here what the last optimisation's workers built,
+    # so that a process that plans again (a re-planning loop) forks workers with warm solvers.
+    for structure in _PENDING:
+        collocation.solver_for(structure)
+    _PENDING.clear()
     t_start = time.perf_counter()
     deadline = None if time_limit_s is None else t_start + time_limit_s
     sc = heuristic.scenario
@@ -63,7 +73,7 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
     if failures:
         return _failed([*fastest.values(), *(leg for _, leg in turning.values())], failures,
                        t_start)
-    transits, orbits, slots = {}, {}, {}
+    transits, orbits, slots, todo = {}, {}, {}, []
     for slot in schedule.slots:
         i = slot.aircraft_id
         if slot.status == "infeasible":
@@ -74,16 +84,32 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
         problem, quickest = turning.get(i, straight) if slot.orbit.count else straight
         fastest[i] = quickest
         problems[i] = problem
-        if slot.transit_time_s - quickest.solution.duration_s > 1e-9:
-            transits[i] = transit_leg(problem, transit_time_s=slot.transit_time_s,
-                                      warm=quickest.solution, **opts)
-        else:
-            transits[i] = quickest
+        todo.append(slot)
+
+    def slower(slot):
+        return slot.transit_time_s - fastest[slot.aircraft_id].solution.duration_s > 1e-9
+
+    def finish(slot):  # an aircraft's fixed-time transit (None: its quickest) and orbit
+        i = slot.aircraft_id
+        transit = orbit = None
+        if slower(slot):
+            transit = transit_leg(problems[i], transit_time_s=slot.transit_time_s,
+                                  warm=fastest[i].solution, **opts)
         if slot.orbit.count:
             ac = next(ap.aircraft for ap in heuristic.aircraft if ap.aircraft.id == i)
-            orbits[i], slot = _orbit(ac, slot, problem.start.speed_m_s, sc.limits, keepouts,
-                                     time_limit_s, deadline)
-            slots[i] = slot
+            orbit, slot = _orbit(ac, slot, problems[i].start.speed_m_s, sc.limits, keepouts,
+                                 time_limit_s, deadline)
+        return transit, orbit, slot
+
+    work = [slot for slot in todo if slower(slot) or slot.orbit.count]
+    done = dict(zip([slot.aircraft_id for slot in work], _in_workers(finish, work),
+                    strict=True))
+    for slot in todo:
+        i = slot.aircraft_id
+        transit, orbit, slot = done.get(i, (None, None, slot))
+        transits[i] = fastest[i] if transit is None else transit
+        if orbit is not None:
+            orbits[i], slots[i] = orbit, slot
     legs = [*transits.values(), *orbits.values()]
     failures += [leg.message() for leg in legs if not leg.ok]
     if failures:
@@ -156,6 +182,18 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     def stale(i):  # not tried yet, or with an exit speed the schedule no longer gives
         return i not in tried or abs(tried[i] - exit_of(i, wanted[i])) > EXIT_SPEED_TOL_M_S
 
+    def first_round(i):  # what the first round below does for aircraft i
+        if i in wanted:
+            solve_turning(i, wanted[i])
+        else:
+            solve_straight(i)
+        return problems.get(i), fastest.get(i), turning.get(i), tried.get(i)
+
+    ids = [ap.aircraft.id for ap in heuristic.aircraft]
+    for i, found in zip(ids, _in_workers(first_round, ids), strict=True):
+        for table, value in zip((problems, fastest, turning, tried), found, strict=True):
+            if value is not None:
+                table[i] = value
     for _ in range(3):
         for ap in heuristic.aircraft:
             i = ap.aircraft.id
@@ -173,6 +211,22 @@ def _min_time_legs(heuristic: Plan, opts: dict):
         if same and not any(stale(i) for i in now):
             break
     return problems, fastest, turning, schedule, []
+
+
+def _in_workers(fn, items) -> list:
+    """[fn(item) for item in items] in worker processes (planner.ocp.parallel); the solver
+    structures they built are noted in _PENDING."""
+
+    def job(item):
+        built = len(collocation.BUILT)
+        return fn(item), collocation.BUILT[built:]
+
+    out = []
+    for result, built in fork_map(job, items):
+        if workers() > 1 and len(items) > 1:
+            _PENDING.extend(s for s in built if s not in _PENDING)
+        out.append(result)
+    return out
 
 
 def _schedule(heuristic: Plan, fastest: dict, turning: dict, orbiting: set):
