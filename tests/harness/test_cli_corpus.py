@@ -24,7 +24,7 @@ CORPUS = {
         (["--bogus"], "unrecognized arguments: --bogus"),
     ]),
     "export": (["{plan}", "-o", "{tmp}"], [
-        (["--format", "kml"], "argument --format: invalid choice: 'kml'"),
+        (["--format", "shp"], "--format 'shp': unknown (expected one of waypoints, plan"),
         (["--format", "stream", "--rate", "0"], "argument --rate: must be > 0, got '0'"),
         (["--format", "stream", "--rate", "fast"], "argument --rate: expected a finite number"),
         (["--format", "plan", "--release", "tomorrow"],

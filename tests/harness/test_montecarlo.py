@@ -23,12 +23,18 @@ def record(paper_plan):
     return plan_record(paper_plan)
 
 
-def test_local_cluster_matches_local_processes(record, tmp_path):
+def test_local_cluster_matches_local_processes(paper_plan, record, tmp_path):
     """... and keeping the logs (local runs) changes no figure; each run has its own."""
-    from dataclasses import replace
+    import json
+    import subprocess
+    import sys
+    from dataclasses import asdict, replace
+    from pathlib import Path
 
-    from distributed import LocalCluster
     from pymavlink import mavutil
+
+    from planner.planjson import plan_to_dict
+    from salvo.planfile import dumps_plan_doc
 
     config = RunConfig(speedup=40.0)
     local = run_campaign(PAPER, record, runs=2, seed=5, ranges=RANGES,
@@ -39,10 +45,14 @@ def test_local_cluster_matches_local_processes(record, tmp_path):
         log = mavutil.mavlink_connection(str(tmp_path / run / "A2.tlog"))
         assert log.recv_match(type="GLOBAL_POSITION_INT") is not None
         log.close()
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
-        dask = run_campaign(PAPER, record, runs=2, seed=5, ranges=RANGES, config=config,
-                            cluster=cluster)
-    assert [r.index for r in dask.runs] == [0, 1]
-    assert local.to_dict() == dask.to_dict()
+    plan_json = tmp_path / "plan.json"
+    plan_json.write_text(dumps_plan_doc(plan_to_dict(paper_plan)))
+    child = subprocess.run(
+        [sys.executable, str(Path(__file__).with_name("dask_campaign.py")), str(PAPER),
+         str(plan_json), json.dumps(asdict(RANGES)), "5", "2", str(config.speedup)],
+        capture_output=True, text=True, timeout=600)
+    assert child.returncode == 0, child.stderr[-3000:]
+    dask = json.loads(child.stdout.strip().splitlines()[-1])
+    assert [r["index"] for r in dask["runs"]] == [0, 1]
+    assert json.loads(json.dumps(local.to_dict())) == dask
     assert all(r.infrastructure_error is None for r in local.runs)
