@@ -14,6 +14,7 @@ import numpy as np
 from planner.dubins import Seed
 from planner.path import circle_segment
 from planner.schedule import Slot
+from salvo.history import StateHistory
 from salvo.scenario import Aircraft
 
 ARRAYS = ("t_s", "x_m", "y_m", "heading_rad", "heading_rate_rad_s", "speed_m_s",
@@ -21,21 +22,18 @@ ARRAYS = ("t_s", "x_m", "y_m", "heading_rad", "heading_rate_rad_s", "speed_m_s",
 
 
 @dataclass(frozen=True, eq=False)
-class Trajectory:
-    """Arrays (N,) sampled at ≥ 10 Hz over orbit and transit; phase 0 = orbit, i ≥ 1 = the i-th
-    corridor triangle of the transit. source: "seed" or "optimal" (or "reintegrated": one
-    OCP's fine re-integration, t from that OCP's start, phase 0-based within it)."""
+class Trajectory(StateHistory):
+    """The state history (heading unwrapped) with the planner's extra arrays (N,), sampled at
+    ≥ 10 Hz over orbit and transit; phase 0 = orbit, i ≥ 1 = the i-th corridor triangle of
+    the transit. source: "seed" or "optimal" (or "reintegrated": one OCP's fine
+    re-integration, t from that OCP's start, phase 0-based within it)."""
 
-    source: str
-    t_s: np.ndarray
-    x_m: np.ndarray
-    y_m: np.ndarray
-    heading_rad: np.ndarray
     heading_rate_rad_s: np.ndarray
     speed_m_s: np.ndarray
     gamma_rad_s2: np.ndarray
     accel_m_s2: np.ndarray
     phase: np.ndarray
+    source: str
     stats: dict = field(default_factory=dict)
 
     @property
@@ -74,7 +72,7 @@ def seed_trajectory(aircraft: Aircraft, seed: Seed, slot: Slot, entry_s: np.ndar
     t_all = np.concatenate([p[0] for p in pieces])
     pose = np.vstack([p[1] for p in pieces])
     zeros = np.zeros(len(t_all))
-    return Trajectory("seed", t_all, pose[:, 0], pose[:, 1], np.unwrap(pose[:, 2]),
+    return Trajectory(t_all, pose[:, 0], pose[:, 1], np.unwrap(pose[:, 2]),
                       np.concatenate([p[2] for p in pieces]),
                       np.concatenate([p[3] for p in pieces]), zeros, zeros.copy(),
-                      np.concatenate([p[4] for p in pieces]).astype(np.int64))
+                      np.concatenate([p[4] for p in pieces]).astype(np.int64), "seed")

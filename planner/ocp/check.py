@@ -76,9 +76,9 @@ def reintegrate(sol: Collocation, *, step_s: float = STEP_S) -> tuple[Trajectory
         body = arr[:-1].T.reshape(-1)
         return np.concatenate([body, arr[-1, -1:]]) if arr.shape[1] else body
 
-    dense = Trajectory("reintegrated", flat(t), flat(traj[:, 0]), flat(traj[:, 1]),
-                       flat(traj[:, 2]), flat(traj[:, 3]), flat(traj[:, 4]), flat(gam),
-                       flat(acc), flat(phase))
+    dense = Trajectory(flat(t), flat(traj[:, 0]), flat(traj[:, 1]), flat(traj[:, 2]),
+                       flat(traj[:, 3]), flat(traj[:, 4]), flat(gam), flat(acc), flat(phase),
+                       "reintegrated")
     return dense, err
 
 

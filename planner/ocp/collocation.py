@@ -33,6 +33,7 @@ from planner.ocp.problem import (
     to_barycentric,
     to_cartesian,
 )
+from salvo.history import StateHistory
 
 NX, NU = 5, 2  # (q0, q1, θ, θ̇, v), (γ, a)
 _PHASE_PARAMS = 10  # P2 (2), E (2×2, row-major), E⁻¹ (2×2, row-major)
@@ -97,29 +98,17 @@ class Layout:
 
 
 @dataclass(frozen=True, eq=False)
-class Collocation:
-    """A solved (or failed) transcription, in physical units.
-
-    Arrays (P,) over every collocation point, phase after phase (a phase's last point and the
-    next phase's first point are both present, at the same time): t_s from the start of this
-    OCP, x_m, y_m, heading_rad, heading_rate_rad_s, speed_m_s, gamma_rad_s2, accel_m_s2 (the
-    control of the interval a point starts or is inside; the last point repeats the last) and
-    phase (0-based). alpha: (P, 3) weights (barycentric form only). tau_s: (K,) phase
-    durations; intervals: per phase. status: "ok", "infeasible", "max_iterations",
-    "time_limit" or "failed"; ipopt_status: IPOPT's own word.
+class Collocation(StateHistory):
+    """A solved (or failed) transcription, in physical units: the state history over every
+    collocation point (P,), phase after phase (a phase's last point and the next phase's first
+    point are both present, at the same time), t_s from the start of this OCP, heading
+    unwrapped; with heading_rate_rad_s, speed_m_s, gamma_rad_s2, accel_m_s2 (the control of
+    the interval a point starts or is inside; the last point repeats the last) and phase
+    (0-based). alpha: (P, 3) weights (barycentric form only). tau_s: (K,) phase durations;
+    intervals: per phase. status: "ok", "infeasible", "max_iterations", "time_limit" or
+    "failed"; ipopt_status: IPOPT's own word.
     """
 
-    structure: Structure
-    status: str
-    ipopt_status: str
-    iterations: int
-    solve_time_s: float
-    objective: float
-    tau_s: np.ndarray
-    t_s: np.ndarray
-    x_m: np.ndarray
-    y_m: np.ndarray
-    heading_rad: np.ndarray
     heading_rate_rad_s: np.ndarray
     speed_m_s: np.ndarray
     gamma_rad_s2: np.ndarray
@@ -127,6 +116,13 @@ class Collocation:
     phase: np.ndarray
     alpha: np.ndarray | None
     z: np.ndarray
+    structure: Structure
+    status: str
+    ipopt_status: str
+    iterations: int
+    solve_time_s: float
+    objective: float
+    tau_s: np.ndarray
 
     @property
     def ok(self) -> bool:
@@ -240,12 +236,13 @@ def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
         + problem.sign * phi
     accel = np.append(np.repeat(acc, 2), acc[-1])
     return Collocation(
-        Structure((n,), "orbit", time_limit_s=time_limit_s),
-        "ok" if word in _SUCCESS else _STATUS.get(word, "failed"), word,
-        int(stats.get("iter_count", -1)), elapsed, float(out["f"]), np.array([problem.time_s]),
         np.linspace(0.0, problem.time_s, m), problem.center_m[0] + r * np.cos(ang),
         problem.center_m[1] + r * np.sin(ang), s.heading_rad + problem.sign * phi,
-        problem.sign * v / r, v, problem.sign * accel / r, accel, np.zeros(m, np.int64), None, z)
+        problem.sign * v / r, v, problem.sign * accel / r, accel, np.zeros(m, np.int64), None, z,
+        structure=Structure((n,), "orbit", time_limit_s=time_limit_s),
+        status="ok" if word in _SUCCESS else _STATUS.get(word, "failed"), ipopt_status=word,
+        iterations=int(stats.get("iter_count", -1)), solve_time_s=elapsed,
+        objective=float(out["f"]), tau_s=np.array([problem.time_s]))
 
 
 @functools.lru_cache(maxsize=16)
@@ -601,7 +598,8 @@ def _unpack(structure, layout, triangles, z, status, word, iters, elapsed,
         cols["a"].append(full_u[:, 1])
         cols["ph"].append(np.full(2 * n + 1, k))
     cat = {k: np.concatenate(v) if v else None for k, v in cols.items()}
-    return Collocation(structure, status, word, iters, elapsed, objective, tau, cat["t"],
-                       cat["x"], cat["y"], cat["th"], cat["om"], cat["v"], cat["g"], cat["a"],
-                       cat["ph"].astype(np.int64),
-                       cat["alpha"] if structure.position == "barycentric" else None, z)
+    return Collocation(cat["t"], cat["x"], cat["y"], cat["th"], cat["om"], cat["v"], cat["g"],
+                       cat["a"], cat["ph"].astype(np.int64),
+                       cat["alpha"] if structure.position == "barycentric" else None, z,
+                       structure=structure, status=status, ipopt_status=word, iterations=iters,
+                       solve_time_s=elapsed, objective=objective, tau_s=tau)

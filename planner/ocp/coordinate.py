@@ -326,7 +326,7 @@ def _trajectory(orbit: Leg | None, transit: Leg, fastest: Leg, turns: int,
     if orbit is not None:
         stats["orbit_exit_rate_step_rad_s"] = abs(
             float(transit.dense.heading_rate_rad_s[0] - orbit.dense.heading_rate_rad_s[-1]))
-    return Trajectory("optimal", t, *samples, cols[8][idx].astype(np.int64), stats)
+    return Trajectory(t, *samples, cols[8][idx].astype(np.int64), "optimal", stats)
 
 
 def _stats(legs, elapsed: float) -> dict:

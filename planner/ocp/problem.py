@@ -19,6 +19,7 @@ from planner.corridor import Corridor, corridor_from_triangles
 from planner.dubins import Seed
 from planner.mesh import Mesh
 from planner.schedule import Orbit
+from salvo.history import StateHistory
 from salvo.scenario import Aircraft, Limits
 
 #: default clearance kept from walls and vertices at the collocation points [m]
@@ -41,14 +42,10 @@ class State:
 
 
 @dataclass(frozen=True, eq=False)
-class Guess:
-    """Initial guess: a sampled path (N,) — t_s [s], x_m, y_m [m], heading_rad (unwrapped),
-    heading_rate_rad_s, speed_m_s — and breaks_s (K+1,), the time it enters each phase."""
+class Guess(StateHistory):
+    """Initial guess: the state history (N,; heading unwrapped) with heading_rate_rad_s and
+    speed_m_s, and breaks_s (K+1,), the time it enters each phase [s]."""
 
-    t_s: np.ndarray
-    x_m: np.ndarray
-    y_m: np.ndarray
-    heading_rad: np.ndarray
     heading_rate_rad_s: np.ndarray
     speed_m_s: np.ndarray
     breaks_s: np.ndarray
