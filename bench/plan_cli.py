@@ -33,6 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from city_cases import write_cases  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+#: top-level folders a measured revision needs (those it has)
+PACKAGES = ("salvo", "harness", "planner", "mavlink_bridge", "sim", "scenarios")
 PAPER = ROOT / "scenarios" / "paper_strike.toml"
 TARGETS = {"paper_strike": 1.0, "paper_strike --seed-only": 0.4}
 #: code measured as "ours": None = the working tree (see --rev)
@@ -41,23 +43,31 @@ OURS: Path | None = None
 
 def checkout(rev: str) -> Path:
     """The packages of git revision rev, extracted into a temporary folder."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "salvo", "planner",
-                              "mavlink_bridge", "sim"], check=True, capture_output=True).stdout
+    tops = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", rev], check=True,
+                          capture_output=True, text=True).stdout.split()
+    packages = [p for p in PACKAGES if p in tops]  # harness/ and scenarios/ came later
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, *packages], check=True,
+                             capture_output=True).stdout
     where = Path(tempfile.mkdtemp(prefix="salvo-baseline-"))
     with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
         tar.extractall(where, filter="data")
     return where
 
 
+def cli_module(code: Path) -> str:
+    """The module of the `salvo` command in that code (salvo.cli before the layers)."""
+    return "harness.cli" if (code / "harness" / "cli.py").exists() else "salvo.cli"
+
+
 def run_plan(code: Path | None, scenario: Path, extra: list[str], out: Path) -> dict:
-    """One fresh `python -m salvo.cli plan` (of code, else the working tree): wall time [s],
-    exit code, sha256 and arrival time of plan.json."""
+    """One fresh `salvo plan` (`python -m` its CLI module, of code, else the working tree):
+    wall time [s], exit code, sha256 and arrival time of plan.json."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(
         [str(code if code is not None else ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "salvo.cli", "plan", str(scenario), "-o",
-                           str(out), *extra], capture_output=True, text=True, env=env,
+    proc = subprocess.run([sys.executable, "-m", cli_module(code or ROOT), "plan", str(scenario),
+                           "-o", str(out), *extra], capture_output=True, text=True, env=env,
                           cwd=code if code is not None else ROOT)
     wall = time.perf_counter() - t0
     doc = out / "plan.json"

@@ -12,6 +12,7 @@ import math
 import warnings
 
 import pytest
+from fuzz_tables import ENCODINGS, encoded, mutate_rows
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -28,7 +29,6 @@ CELLS = ["nan", "NaN", "inf", "-inf", "1e400", "-1e400", "1e39", "3.4028236e38",
          "99999999999999999999", "-1", "256", "65536", "2147483648", "3.5", "", " ", "abc",
          "0x10", "1_0", "\u0661", "True", "null", "1e-400", "-0", "+5", "\x00", "é", "90.5",
          "214.7483648", "-214.7483649"]
-ENCODINGS = ["utf-8", "utf-16", "latin-1", "utf-8-sig", "cp1252"]
 JSON_VALUES = st.recursive(
     st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats()
     | st.sampled_from([10**400, 2**31, -2**31 - 1, 65536, 256, -1, 0, 1, 16, 3])
@@ -82,37 +82,21 @@ def test_random_bytes(tmp_path, data):
                             files.read_waypoints)
 
 
+def _wpl_header(draw, lines, row):
+    lines[0] = [draw(st.sampled_from(["QGC WPL 100", "QGC WPL 110 ", "qgc wpl 110", "",
+                                      "QGC WPL", "\ufeffQGC WPL 110"]))]
+
+
+def _spaces(draw, lines, row):
+    lines[row] = [" ".join(lines[row])]
+
+
 @st.composite
 def mutated_waypoints(draw, text):
     lines = [line.split("\t") for line in text.splitlines()]
-    for _ in range(draw(st.integers(1, 4))):
-        row = draw(st.integers(0, len(lines) - 1))
-        op = draw(st.sampled_from(["cell", "cell", "cell", "drop_col", "add_col", "drop_line",
-                                   "dup_line", "header", "spaces", "text"]))
-        if op == "cell" and row > 0:
-            col = draw(st.integers(0, len(lines[row]) - 1)) if lines[row] else 0
-            cell = draw(st.sampled_from(CELLS) | st.text(max_size=6)
-                        | st.floats().map(repr) | st.integers().map(str))
-            if lines[row]:
-                lines[row][col] = cell
-        elif op == "drop_col" and lines[row]:
-            lines[row].pop(draw(st.integers(0, len(lines[row]) - 1)))
-        elif op == "add_col":
-            lines[row].append(draw(st.sampled_from(CELLS)))
-        elif op == "drop_line" and len(lines) > 1:
-            lines.pop(row)
-        elif op == "dup_line":
-            lines.insert(row, list(lines[row]))
-        elif op == "header":
-            lines[0] = [draw(st.sampled_from(["QGC WPL 100", "QGC WPL 110 ", "qgc wpl 110", "",
-                                              "QGC WPL", "\ufeffQGC WPL 110"]))]
-        elif op == "spaces":
-            lines[row] = [" ".join(lines[row])]
-        else:
-            lines[row] = [draw(st.text(max_size=30))]
-    body = "\n".join("\t".join(cols) for cols in lines) + draw(st.sampled_from(["\n", "",
-                                                                                "\r\n"]))
-    return body.encode(draw(st.sampled_from(ENCODINGS)), errors="replace")
+    mutate_rows(draw, lines, CELLS, data_from=1,
+                extra={"header": _wpl_header, "spaces": _spaces})
+    return encoded(draw, lines, "\t")
 
 
 @FUZZ

@@ -9,6 +9,7 @@ import math
 import warnings
 
 import pytest
+from fuzz_tables import encoded, mutate_rows
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -36,7 +37,6 @@ META = ["# salvo stream aircraft=A1 kind=position rate_hz=10.0",
         "# salvo stream aircraft=A1 kind=position rate_hz=10 rate_hz=5",
         "# salvo stream aircraft=A1 A2 kind=velocity rate_hz=10",
         "# salvo stream", "salvo stream aircraft=A1 kind=position rate_hz=10", ""]
-ENCODINGS = ["utf-8", "utf-16", "latin-1", "utf-8-sig", "cp1252"]
 
 
 @pytest.fixture(scope="module")
@@ -82,37 +82,26 @@ def test_random_bytes(tmp_path, data):
     _loads_or_fails_cleanly(tmp_path / "x.stream.csv", (META[0] + "\n").encode() + data)
 
 
+def _swap(draw, lines, row):
+    if row > 2:
+        lines[row - 1], lines[row] = lines[row], lines[row - 1]
+
+
+def _meta(draw, lines, row):
+    lines[0] = [draw(st.sampled_from(META) | st.text(max_size=40))]
+
+
+def _header(draw, lines, row):
+    lines[1] = draw(st.sampled_from([["t_s"], ["T_S", *files.STREAM_COLUMNS[1:]],
+                                     list(files.STREAM_COLUMNS[::-1]), [""]]))
+
+
 @st.composite
 def mutated_stream(draw, text):
     lines = [line.split(",") for line in text.splitlines()]
-    for _ in range(draw(st.integers(1, 4))):
-        row = draw(st.integers(0, len(lines) - 1))
-        op = draw(st.sampled_from(["cell", "cell", "cell", "drop_col", "add_col", "drop_line",
-                                   "dup_line", "swap_lines", "meta", "header", "text"]))
-        if op == "cell" and row > 1 and lines[row]:
-            col = draw(st.integers(0, len(lines[row]) - 1))
-            lines[row][col] = draw(st.sampled_from(CELLS) | st.text(max_size=6)
-                                   | st.floats().map(repr) | st.integers().map(str))
-        elif op == "drop_col" and lines[row]:
-            lines[row].pop(draw(st.integers(0, len(lines[row]) - 1)))
-        elif op == "add_col":
-            lines[row].append(draw(st.sampled_from(CELLS)))
-        elif op == "drop_line" and len(lines) > 1:
-            lines.pop(row)
-        elif op == "dup_line":
-            lines.insert(row, list(lines[row]))
-        elif op == "swap_lines" and row > 2:
-            lines[row - 1], lines[row] = lines[row], lines[row - 1]
-        elif op == "meta":
-            lines[0] = [draw(st.sampled_from(META) | st.text(max_size=40))]
-        elif op == "header":
-            lines[1] = draw(st.sampled_from([["t_s"], ["T_S", *files.STREAM_COLUMNS[1:]],
-                                             list(files.STREAM_COLUMNS[::-1]), [""]]))
-        else:
-            lines[row] = [draw(st.text(max_size=30))]
-    body = "\n".join(",".join(cols) for cols in lines) + draw(st.sampled_from(["\n", "",
-                                                                                "\r\n"]))
-    return body.encode(draw(st.sampled_from(ENCODINGS)), errors="replace")
+    mutate_rows(draw, lines, CELLS, data_from=2,
+                extra={"swap_lines": _swap, "meta": _meta, "header": _header})
+    return encoded(draw, lines, ",")
 
 
 @FUZZ
