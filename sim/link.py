@@ -18,48 +18,43 @@ protocol over the autopilot's table; MAVLink-FTP is refused with a NAK so MAVPro
 to PARAM_REQUEST_LIST. Streams follow sim time and can be changed with SET_MESSAGE_INTERVAL,
 REQUEST_DATA_STREAM or answered once with REQUEST_MESSAGE.
 
+The link is put together from modules by job: `sim.link_frames` (fast unsigned frames),
+`sim.link_telemetry` (message builders and streams), `sim.link_mission` (mission protocol);
+`VehicleLink` (this module) holds the transport, dispatch, commands, parameters and GUIDED
+setpoints.
+
 tlog: every packet in or out, prefixed by its big-endian sim-UTC microsecond stamp, as read by
 pymavlink's `mavlogdump.py`.
 """
 
 from __future__ import annotations
 
-import inspect
 import math
-import operator
 import socket
 import struct
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
-from salvo.missionitem import MissionItem, mavlink, mission_item_from_message
+from salvo.geodesy import geodetic_to_enu
+from salvo.missionitem import mavlink
 from salvo.signing import KEY_BYTES, SigningStats, install_checker, signing_timestamp
 from sim.autopilot import (
-    MAX_MISSION_ITEMS,
     R_ACCEPTED,
     R_DENIED,
     GuidedTarget,
-    Mode,
-    validate_item,
 )
+from sim.link_frames import _FastFrames
+from sim.link_mission import MISSION_RETRIES, MISSION_TIMEOUT_S, MissionProtocol, _Upload
+from sim.link_telemetry import SENSORS, TelemetryStreams, _Projector
 
 if TYPE_CHECKING:
     from sim.simvehicle import SimVehicle
 
 M = mavlink
-G = 9.80665
-#: Mission protocol: item timeout [s, wall] and retries before an upload is cancelled.
-MISSION_TIMEOUT_S = 1.5
-MISSION_RETRIES = 5
 #: Largest datagram the link sends [bytes].
 MAX_DATAGRAM = 1400
-#: Re-anchor the local lat/lon linearisation when this far from its anchor [m].
-ANCHOR_RADIUS_M = 100.0
 FTP_OP_NAK = 129
 FTP_OPEN_FILE_RO = 4
 FTP_ERR_FILE_NOT_FOUND = 10
@@ -95,107 +90,11 @@ DATA_STREAM_GROUPS = {
 }
 DATA_STREAM_GROUPS[M.MAV_DATA_STREAM_ALL] = tuple(
     {i for ids in DATA_STREAM_GROUPS.values() for i in ids})
-CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-                | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-                | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
-#: ArduPlane 4.5.0 official, as AUTOPILOT_VERSION encodes it.
-FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255
-SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-           | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-           | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS
-           | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-           | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-           | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-           | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-           | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK)
-NAV_DEPENDENT = M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK
 GLOBAL_INT_FRAMES = {M.MAV_FRAME_GLOBAL_INT: False, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: True,
                      M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: True}
-FLOAT_ITEM_GLOBAL_FRAMES = frozenset({M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                                      M.MAV_FRAME_GLOBAL_TERRAIN_ALT})
 #: Accepted unsigned while signing is required (ArduPilot's rule: the radio's own reports).
 UNSIGNED_ALLOWED = frozenset({M.MAVLINK_MSG_ID_RADIO_STATUS})
-TWO_PI = 2.0 * math.pi
-HALF_PI = math.pi / 2
 
-
-class _FastFrames:
-    """Unsigned MAVLink 2 frames of the telemetry messages without building a pymavlink
-    message object: the payload is packed with the pymavlink class's own `unpacker` (fields in
-    its wire order, array fields spread, trailing zeros trimmed), the header is packed in
-    `MAVLink_header`'s MAVLink 2 layout (no flags: unsigned) and the checksum comes from
-    pymavlink's `x25crc` with the class's CRC_EXTRA — byte for byte what `cls(*args).pack(mav)`
-    returns (tests/sim checks that). `encoders` holds one such encoder per class,
-    `(args, seq) -> frame`, with the class's layout bound in."""
-
-    #: Stream messages encoded this way.
-    CLASSES = (M.MAVLink_heartbeat_message, M.MAVLink_sys_status_message,
-               M.MAVLink_global_position_int_message, M.MAVLink_local_position_ned_message,
-               M.MAVLink_attitude_message, M.MAVLink_vfr_hud_message,
-               M.MAVLink_gps_raw_int_message, M.MAVLink_home_position_message,
-               M.MAVLink_extended_sys_state_message, M.MAVLink_system_time_message,
-               M.MAVLink_mission_current_message)
-
-    def __init__(self, src_system: int, src_component: int):
-        self.encoders = {cls: _frame_encoder(cls, src_system, src_component)
-                         for cls in self.CLASSES}
-
-    def frame(self, msg_cls, args: tuple, seq: int) -> bytes:
-        """The frame of msg_cls(*args) with sequence number seq."""
-        return self.encoders[msg_cls](args, seq)
-
-
-def _frame_encoder(msg_cls, src_system: int, src_component: int):
-    """`(args, seq) -> frame` of msg_cls(*args) from (src_system, src_component) (see
-    `_FastFrames`)."""
-    params = list(inspect.signature(msg_cls.__init__).parameters.values())[1:]
-    defaults = tuple(p.default for p in params if p.default is not inspect.Parameter.empty)
-    nparams = len(params)
-    wire = [0] * len(msg_cls.orders)
-    for i, w in enumerate(msg_cls.orders):
-        wire[w] = i
-    order = operator.itemgetter(*wire)
-    arrays = tuple(msg_cls.array_lengths[i] for i in wire)
-    spread = any(arrays)
-    pack, header, crc, u16 = msg_cls.unpacker.pack, _HEADER_V2_TAIL.pack, _CRC16, _U16.pack
-    extra = bytes([msg_cls.crc_extra])
-    id_lo, id_hi = msg_cls.id & 0xFFFF, msg_cls.id >> 16
-
-    def encode(args: tuple, seq: int) -> bytes:
-        if len(args) < nparams:
-            args += defaults[len(defaults) - (nparams - len(args)):]
-        values = order(args)
-        if spread:
-            values = [x for v, n in zip(values, arrays, strict=True)
-                      for x in (v[:n] if n else (v,))]
-        payload = pack(*values).rstrip(b"\0") or b"\0"
-        # the checksum runs over everything after the magic byte, then CRC_EXTRA
-        rest = header(len(payload), 0, 0, seq, src_system, src_component, id_lo,
-                      id_hi) + payload
-        return b"\xfd" + rest + u16(crc(extra, crc(rest, 0xFFFF)))
-
-    return encode
-
-
-def _x25crc(data: bytes, start: int) -> int:
-    """pymavlink's pure-Python X.25 checksum of data continued from `start` (as its
-    fastcrc)."""
-    crc = M.x25crc()
-    crc.crc = start
-    crc.accumulate(data)
-    return crc.crc
-
-
-#: MAVLink's X.25 checksum (data, running crc) as pymavlink computes it: its fastcrc
-#: function when present.
-_CRC16 = getattr(M, "mcrf4xx", None) or _x25crc
-_U16 = struct.Struct("<H")
-#: MAVLink 2 header as `MAVLink_header.pack` lays it out, after the magic byte 0xFD: length,
-#: incompat and compat flags, seq, system, component, msg id (24 bits).
-_HEADER_V2_TAIL = struct.Struct("<BBBBBBHB")
 
 
 @dataclass
@@ -231,47 +130,12 @@ class LinkStats:
         return self.unsigned + self.bad_signature + self.replayed + self.old_stream
 
 
-@dataclass
-class _Upload:
-    """A mission upload in progress (full or partial); items are staged, not live."""
-
-    mission_type: int
-    items: list
-    start: int
-    end: int
-    peer: tuple[int, int]
-    expected: int
-    last_wall: float
-    retries: int = 0
+#: Names tests and other modules read from here (the facade of the link modules).
+__all__ = ["DEFAULT_STREAMS", "MISSION_RETRIES", "MISSION_TIMEOUT_S", "SENSORS", "LinkStats",
+           "VehicleLink", "_FastFrames"]
 
 
-@dataclass
-class _Projector:
-    """Local ENU → lat/lon by a linearisation re-anchored near the vehicle (exact to well
-    below the degE7 resolution within ANCHOR_RADIUS_M), anchored with salvo.geodesy."""
-
-    origin: object
-    anchor: tuple[float, float] = (math.inf, math.inf)
-    coef: tuple = field(default=())
-
-    def latlon(self, e: float, n: float) -> tuple[float, float]:
-        ae, an = self.anchor
-        if abs(e - ae) > ANCHOR_RADIUS_M or abs(n - an) > ANCHOR_RADIUS_M:
-            self._anchor(e, n)
-            ae, an = self.anchor
-        lat0, lon0, dlat_de, dlat_dn, dlon_de, dlon_dn = self.coef
-        de, dn = e - ae, n - an
-        return lat0 + dlat_de * de + dlat_dn * dn, lon0 + dlon_de * de + dlon_dn * dn
-
-    def _anchor(self, e: float, n: float) -> None:
-        lat, lon, _ = enu_to_geodetic(self.origin, np.array([e, e + 1.0, e]),
-                                      np.array([n, n, n + 1.0]), 0.0)
-        self.anchor = (e, n)
-        self.coef = (float(lat[0]), float(lon[0]), float(lat[1] - lat[0]),
-                     float(lat[2] - lat[0]), float(lon[1] - lon[0]), float(lon[2] - lon[0]))
-
-
-class VehicleLink:
+class VehicleLink(TelemetryStreams, MissionProtocol):
     """MAVLink endpoint of one `SimVehicle` (see module docstring)."""
 
     def __init__(self, vehicle: SimVehicle, *, port: int, listen: bool,
@@ -500,183 +364,6 @@ class VehicleLink:
         self.stats.rejected_value += 1
         self._statustext(M.MAV_SEVERITY_WARNING, text)
 
-    # ----------------------------------------------------------------- outbound
-    def tick(self, t: float) -> None:
-        """At sim time t: forward autopilot events, send due streams, run upload timeouts."""
-        self._t = t
-        if self.ap.events:
-            events, self.ap.events = self.ap.events, []
-            for ev in events:
-                if ev[0] == "reached":
-                    self._send(M.MAVLink_mission_item_reached_message(ev[1]))
-                elif ev[0] == "current":
-                    self._emit(*self._mission_current())
-                elif ev[0] == "fence":  # a new breach or its end: FENCE_STATUS at once
-                    self._emit(*self._fence_status())
-                else:
-                    self._statustext(ev[1], ev[2])
-        if self._upload is not None:
-            self._upload_timeout()
-        if t >= self._next_due:  # one pass over the schedule sends every stream due now
-            nxt = math.inf
-            schedule, intervals, builders, emit = self._due, self.intervals, self._builders, \
-                self._emit
-            for mid, due in schedule.items():
-                if t >= due - 1e-9:
-                    emit(*builders[mid]())
-                    period = intervals[mid]
-                    due = due + period if due + period > t else t + period
-                    schedule[mid] = due
-                if due < nxt:
-                    nxt = due
-            self._next_due = nxt
-        if self._out and not self.batch:
-            self.flush()
-
-    def _set_interval(self, mid: int, interval_s: float | None) -> None:
-        """Stream `mid` every interval_s [s sim]; None stops it."""
-        if interval_s is None:
-            self.intervals.pop(mid, None)
-            self._due.pop(mid, None)
-        else:
-            self.intervals[mid] = interval_s
-            self._due[mid] = self._t
-        self._next_due = min(self._due.values(), default=math.inf)
-
-    def _boot_ms(self) -> int:
-        return int(self._t * 1000.0) & 0xFFFFFFFF
-
-    def _statustext(self, severity: int, text: str) -> None:
-        self._send(M.MAVLink_statustext_message(severity, text[:50].encode()))
-
-    def _heartbeat(self):
-        ap = self.ap
-        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if ap.mode == Mode.MANUAL:
-            base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-        else:
-            base |= (M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
-                     | M.MAV_MODE_FLAG_AUTO_ENABLED)
-        if ap.armed:
-            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        state = M.MAV_STATE_ACTIVE if ap.armed else M.MAV_STATE_STANDBY
-        if self.signing_key is not None:  # keep the signing clock near the wall clock
-            sg = self.tx.signing
-            sg.timestamp = max(sg.timestamp, signing_timestamp())
-        return M.MAVLink_heartbeat_message, (M.MAV_TYPE_FIXED_WING,
-                                             M.MAV_AUTOPILOT_ARDUPILOTMEGA, base, int(ap.mode),
-                                             state, 3)
-
-    def _sys_status(self):
-        health = SENSORS
-        if not self.ap.estimator_ok:
-            health &= ~NAV_DEPENDENT
-        if self.vehicle.last_fix is None:
-            health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
-        errors = min(self.stats.ignored, 65535)
-        present, enabled = SENSORS, SENSORS
-        fence = self.ap.fence
-        if not fence.zones.empty:  # AC_Fence::sys_status_present / _enabled / _failed
-            present |= M.MAV_SYS_STATUS_GEOFENCE
-            health |= 0 if fence.state.breached else M.MAV_SYS_STATUS_GEOFENCE
-            if fence.active and self.ap.params["FENCE_ACTION"] != 0.0:
-                enabled |= M.MAV_SYS_STATUS_GEOFENCE
-        return M.MAVLink_sys_status_message, (present, enabled, health, 200, 12600, -1, -1, 0,
-                                              errors, 0, 0, 0, 0)
-
-    def _fence_status(self):
-        """FENCE_STATUS as ArduPilot sends it: breached, count, type (BOUNDARY for polygons
-        and circles), time of the last breach [ms since boot]."""
-        st = self.ap.fence.state
-        return M.MAVLink_fence_status_message, (
-            int(st.breached), st.count,
-            M.FENCE_BREACH_BOUNDARY if st.breached else M.FENCE_BREACH_NONE,
-            int(st.breach_time_s * 1000) & 0xFFFFFFFF, M.FENCE_MITIGATE_NONE)
-
-    def _snapshot(self):
-        """(nav, lat, lon, alt_rel, yaw, climb, boot_ms, heading rate, airspeed) of this tick,
-        read once for all the position and attitude streams due at it."""
-        if self._snap_t != self._t:
-            v = self.vehicle
-            nav = v.nav()
-            lat, lon = self._projector.latlon(nav.x, nav.y)
-            body = v.body
-            _, _, _, rate, speed, alt = body.state
-            self._snap = (nav, lat, lon, alt, _yaw(nav.heading), body.climb_rate,
-                          self._boot_ms(), rate, speed)
-            self._snap_t = self._t
-        return self._snap
-
-    def _global_position(self):
-        nav, lat, lon, alt, yaw, climb, boot_ms, _, _ = self._snapshot()
-        hdg = int(math.degrees(yaw) * 100) % 36000
-        return M.MAVLink_global_position_int_message, (
-            boot_ms, round(lat * 1e7), round(lon * 1e7), round((self.origin.alt_m + alt) * 1000),
-            round(alt * 1000), _cm(nav.vy), _cm(nav.vx), _cm(-climb), hdg)
-
-    def _local_position(self):
-        nav, _, _, alt, _, climb, boot_ms, _, _ = self._snapshot()
-        return M.MAVLink_local_position_ned_message, (boot_ms, nav.y, nav.x, -alt, nav.vy,
-                                                      nav.vx, -climb)
-
-    def _attitude(self):
-        _, _, _, _, yaw, climb, boot_ms, rate, v = self._snapshot()
-        roll = -math.atan(v * rate / G)
-        yaw = yaw - TWO_PI if yaw > math.pi else yaw
-        pitch = math.atan2(climb, max(v, 0.1))
-        return M.MAVLink_attitude_message, (boot_ms, roll, pitch, yaw, 0.0, 0.0, -rate)
-
-    def _vfr_hud(self):
-        nav, _, _, alt, yaw, climb, _, _, v = self._snapshot()
-        hdg = int(round(math.degrees(yaw))) % 360
-        return M.MAVLink_vfr_hud_message, (v, nav.ground_speed, hdg, 50,
-                                           self.origin.alt_m + alt, climb)
-
-    def _gps_raw(self):
-        fix = self.vehicle.last_fix
-        alt = self.vehicle.body.state[5]
-        usec = int((self.epoch_utc_s + self._t) * 1e6)
-        if fix is None:
-            return M.MAVLink_gps_raw_int_message, (usec, M.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535,
-                                                   65535, 65535, 65535, 0)
-        lat, lon = self._projector.latlon(fix.x, fix.y)
-        cog = math.degrees(_yaw(math.atan2(fix.vy, fix.vx)))
-        eph = self._eph
-        return M.MAVLink_gps_raw_int_message, (
-            usec, M.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7), round(lon * 1e7),
-            round((self.origin.alt_m + alt) * 1000), eph, eph,
-            _cm(math.hypot(fix.vx, fix.vy)), int(cog * 100) % 36000, 12)
-
-    def _home_position(self):
-        hx, hy = home = self.ap.home
-        if home != self._home_key:  # the geodesy is costly and home rarely moves
-            lat, lon, alt = enu_to_geodetic(self.origin, hx, hy, 0.0)
-            self._home_geo = (deg_e7(lat), deg_e7(lon), int(round(float(alt) * 1000)))
-            self._home_key = home
-        lat7, lon7, alt_mm = self._home_geo
-        return M.MAVLink_home_position_message, (
-            lat7, lon7, alt_mm, hy, hx, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-            int((self.epoch_utc_s + self._t) * 1e6))
-
-    def _extended_sys_state(self):
-        return M.MAVLink_extended_sys_state_message, (M.MAV_VTOL_STATE_UNDEFINED,
-                                                      M.MAV_LANDED_STATE_IN_AIR)
-
-    def _system_time(self):
-        return M.MAVLink_system_time_message, (int((self.epoch_utc_s + self._t) * 1e6),
-                                               self._boot_ms())
-
-    def _mission_current(self):
-        ap = self.ap
-        total = len(ap.mission.items)
-        return M.MAVLink_mission_current_message, (ap.current, total, int(ap.mission_state), 0)
-
-    def _autopilot_version(self):
-        uid = self.sysid
-        return M.MAVLink_autopilot_version_message, (
-            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid,
-            [0] * 18)
-
     # ----------------------------------------------------------------- commands
     def _ack(self, msg, command: int, result: int, text: str | None = None) -> None:
         self._send(M.MAVLink_command_ack_message(command, result, 0, 0, msg.get_srcSystem(),
@@ -774,156 +461,6 @@ class VehicleLink:
                 self._set_interval(mid, None)
             else:
                 self._set_interval(mid, 1.0 / min(rate, 50))
-
-    # ----------------------------------------------------------------- mission protocol
-    def _mission_ack(self, peer: tuple[int, int], mission_type: int, result: int) -> None:
-        self._send(M.MAVLink_mission_ack_message(peer[0], peer[1], result, mission_type))
-
-    def _request_item(self) -> None:
-        up = self._upload
-        self._send(M.MAVLink_mission_request_int_message(up.peer[0], up.peer[1], up.expected,
-                                                         up.mission_type))
-        up.last_wall = time.monotonic()
-
-    def _on_mission_count(self, msg) -> None:
-        peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        mtype = getattr(msg, "mission_type", 0)
-        self._upload = None
-        if mtype not in (0, 1, 2):
-            self._reject(f"MISSION_COUNT mission_type {mtype} not 0..2")
-            self._mission_ack(peer, mtype, M.MAV_MISSION_UNSUPPORTED)
-            return
-        if msg.count > MAX_MISSION_ITEMS:
-            self._reject(f"MISSION_COUNT {msg.count} above {MAX_MISSION_ITEMS} items")
-            self._mission_ack(peer, mtype, M.MAV_MISSION_NO_SPACE)
-            return
-        if msg.count == 0:
-            self.ap.commit_mission(mtype, ())
-            self._mission_ack(peer, mtype, M.MAV_MISSION_ACCEPTED)
-            return
-        self._upload = _Upload(mtype, [None] * msg.count, 0, msg.count - 1, peer, 0, 0.0)
-        self._request_item()
-
-    def _on_partial_list(self, msg) -> None:
-        peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        mtype = getattr(msg, "mission_type", 0)
-        stored = list(self.ap.stored(mtype))
-        n = len(stored)
-        start = msg.start_index
-        end = n - 1 if msg.end_index == -1 else msg.end_index
-        if not (0 <= start < n and start <= end < n):
-            self._reject(f"partial write {msg.start_index}..{msg.end_index} outside 0..{n - 1}")
-            self._mission_ack(peer, mtype, M.MAV_MISSION_ERROR)
-            return
-        self._upload = _Upload(mtype, stored, start, end, peer, start, 0.0)
-        self._request_item()
-
-    def _on_mission_item(self, msg) -> None:
-        up = self._upload
-        if up is None or getattr(msg, "mission_type", 0) != up.mission_type:
-            return
-        if msg.seq != up.expected:
-            self._request_item()
-            return
-        item = self._item_from(msg)
-        if item is None:
-            return
-        result, reason = validate_item(item)
-        if result != M.MAV_MISSION_ACCEPTED:
-            self._upload = None
-            self._reject(reason)
-            self._mission_ack(up.peer, up.mission_type, result)
-            return
-        up.items[msg.seq] = item
-        up.expected += 1
-        up.retries = 0
-        if up.expected <= up.end:
-            self._request_item()
-            return
-        self._upload = None
-        self._mission_ack(up.peer, up.mission_type,
-                          self.ap.commit_mission(up.mission_type, tuple(up.items)))
-
-    def _item_from(self, msg) -> MissionItem | None:
-        """MISSION_ITEM_INT or MISSION_ITEM → MissionItem; None (counted) if out of range."""
-        if msg.get_type() == "MISSION_ITEM_INT":
-            return mission_item_from_message(msg)
-        x, y = msg.x, msg.y
-        if msg.frame in FLOAT_ITEM_GLOBAL_FRAMES:
-            if not (math.isfinite(x) and math.isfinite(y) and abs(x) <= 90 and abs(y) <= 180):
-                self._upload = None
-                self._reject(f"MISSION_ITEM {msg.seq}: position {x}, {y} out of range")
-                self._mission_ack((msg.get_srcSystem(), msg.get_srcComponent()),
-                                  getattr(msg, "mission_type", 0), M.MAV_MISSION_INVALID_PARAM5_X)
-                return None
-            x, y = deg_e7(x), deg_e7(y)
-        else:
-            x = int(x) if math.isfinite(x) else 0
-            y = int(y) if math.isfinite(y) else 0
-        return MissionItem(seq=msg.seq, frame=msg.frame, command=msg.command,
-                           current=msg.current, autocontinue=msg.autocontinue,
-                           param1=msg.param1, param2=msg.param2, param3=msg.param3,
-                           param4=msg.param4, x=x, y=y, z=msg.z,
-                           mission_type=getattr(msg, "mission_type", 0))
-
-    def _upload_timeout(self) -> None:
-        up = self._upload
-        if time.monotonic() - up.last_wall < MISSION_TIMEOUT_S:
-            return
-        if up.retries >= MISSION_RETRIES:
-            self._upload = None
-            self._statustext(M.MAV_SEVERITY_WARNING, "mission upload timed out; old mission kept")
-            self._mission_ack(up.peer, up.mission_type, M.MAV_MISSION_OPERATION_CANCELLED)
-            return
-        up.retries += 1
-        self._request_item()
-
-    def _on_request_list(self, msg) -> None:
-        mtype = getattr(msg, "mission_type", 0)
-        self._send(M.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(),
-                                                   len(self.ap.stored(mtype)), mtype))
-
-    def _on_mission_request(self, msg) -> None:
-        mtype = getattr(msg, "mission_type", 0)
-        items = self.ap.stored(mtype)
-        peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        if not 0 <= msg.seq < len(items):
-            self._reject(f"mission request {msg.seq} outside 0..{len(items) - 1}")
-            self._mission_ack(peer, mtype, M.MAV_MISSION_INVALID_SEQUENCE)
-            return
-        it = items[msg.seq]
-        cur = 1 if msg.seq == self.ap.current and mtype == 0 else 0
-        if msg.get_type() == "MISSION_REQUEST_INT":
-            out = M.MAVLink_mission_item_int_message(
-                peer[0], peer[1], it.seq, it.frame, it.command, cur, it.autocontinue,
-                it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, mtype)
-        else:
-            glob = it.frame in FLOAT_ITEM_GLOBAL_FRAMES
-            x, y = (it.x * 1e-7, it.y * 1e-7) if glob else (float(it.x), float(it.y))
-            out = M.MAVLink_mission_item_message(
-                peer[0], peer[1], it.seq, it.frame, it.command, cur, it.autocontinue,
-                it.param1, it.param2, it.param3, it.param4, x, y, it.z, mtype)
-        self._send(out)
-
-    def _on_clear_all(self, msg) -> None:
-        mtype = getattr(msg, "mission_type", 0)
-        types = (0, 1, 2) if mtype == M.MAV_MISSION_TYPE_ALL else (mtype,)
-        self._upload = None
-        for t in types:
-            self.ap.commit_mission(t, ())
-        self._mission_ack((msg.get_srcSystem(), msg.get_srcComponent()), mtype,
-                          M.MAV_MISSION_ACCEPTED)
-
-    def _on_mission_ack(self, msg) -> None:
-        up = self._upload
-        if up is not None and msg.type != M.MAV_MISSION_ACCEPTED:
-            self._upload = None  # the ground station gave up: keep the old mission
-
-    def _on_set_current(self, msg) -> None:
-        result, text = self.ap.set_current(float(msg.seq))
-        if result != R_ACCEPTED:
-            self._reject(text)
-        self._emit(*self._mission_current())
 
     # ----------------------------------------------------------------- parameters
     def _param_value(self, index: int):
@@ -1059,13 +596,3 @@ def _allow_unsigned(_mav, msg_id: int) -> bool:
     return msg_id in UNSIGNED_ALLOWED
 
 
-def _yaw(heading: float) -> float:
-    """salvo.geodesy.heading_to_yaw_rad for one float, without numpy (the same value: float %
-    and np.mod agree)."""
-    return (HALF_PI - heading) % TWO_PI
-
-
-def _cm(v: float) -> int:
-    """m/s → cm/s clipped to int16."""
-    c = round(v * 100)
-    return -32767 if c < -32767 else (32767 if c > 32767 else c)

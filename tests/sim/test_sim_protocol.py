@@ -13,7 +13,7 @@ import pytest
 from salvo.ardupilot_mission import stored_mission
 from salvo.missionitem import MissionItem
 from salvo.missionitem import mavlink as M
-from sim import link as simlink
+from sim import link_mission
 from sim.world import World
 from sim_helpers import Gcs, free_base_port, home_item, speed_item, wait_for, waypoint
 
@@ -110,7 +110,7 @@ def test_partial_write_clear_and_rejections(rig, scenario):
 
 def test_interrupted_upload_keeps_old_mission(rig, scenario, monkeypatch):
     world, gcs = rig
-    monkeypatch.setattr(simlink, "MISSION_TIMEOUT_S", 0.05)
+    monkeypatch.setattr(link_mission, "MISSION_TIMEOUT_S", 0.05)  # where the protocol reads it
     items = mission(scenario)
     assert gcs.upload(items) == M.MAV_MISSION_ACCEPTED
     gcs.mav.mission_count_send(1, 1, 4, 0)
