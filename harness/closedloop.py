@@ -76,6 +76,10 @@ class RunConfig:
     link_loss: float = 0.0
     timeout_s: float = 120.0
     log_dir: str | None = None
+    #: the simulator's autopilot model: "ideal" (salvo's idealised autopilot — NAV_DELAY hold
+    #: and timed track, which no real autopilot has; the default, which salvo's missions are
+    #: timed for) or "arduplane" (ArduPlane's semantics, `sim.ap_arduplane`)
+    autopilot: str = "ideal"
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,7 +141,7 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
                                 hold=True, wind=wind, gps_noise_m=conditions.gps_noise_m,
                                 base_port=vehicle_base,
                                 clock_offsets_s=dict(conditions.start_skew_s),
-                                signing_key=config.signing_key)
+                                signing_key=config.signing_key, autopilot=config.autopilot)
     relays = _relays(vehicle_base, n, config)
     world.start()
     try:

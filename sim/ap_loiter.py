@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 
 from salvo.missionitem import MissionItem
-from sim.ap_mission import NAV_LOITER_TIME, _Active
-from sim.ap_nav import TWO_PI, Circle
+from sim.ap_mission import NAV_LOITER_TIME, NAV_LOITER_TURNS, _Active
+from sim.ap_nav import TWO_PI, Circle, l1_loiter_accel
 from sim.estimator import NavState
 
 
@@ -93,3 +93,76 @@ class LoiterControl:
                 return
         self._enter_loiter_here()
 
+
+
+# ----------------------------------------------------------------- ArduPlane loiter
+def heading_lined_up(nav: NavState, circle: Circle, radius: float, target: tuple[float, float],
+                     swept_rad: float) -> bool:
+    """ArduPlane's exit test of a loiter (ModeLoiter::isHeadingLinedUp): the tangent of the
+    circle (radius [m], the flown one) where the vehicle is projected onto it points at the
+    next waypoint `target` (x, y [m]) — from that point when the target is outside the circle,
+    at the tangent angle that meets it first when inside — within 10° plus 10° for every
+    full turn in `swept_rad` [rad] since the turns were complete."""
+    rx, ry = nav.x - circle.cx, nav.y - circle.cy
+    d = math.hypot(rx, ry)
+    if radius <= 0.0 or d < 1e-6:
+        return True
+    px, py = circle.cx + radius * rx / d, circle.cy + radius * ry / d
+    tx, ty = target[0] - circle.cx, target[1] - circle.cy
+    td = math.hypot(tx, ty)
+    if td <= 0.0:
+        return True
+    lam = circle.direction
+    if td >= radius:
+        bearing = math.atan2(target[1] - py, target[0] - px)
+    else:
+        seg = 2.0 * math.asin((radius - td) / (2.0 * radius))
+        bearing = math.atan2(ty, tx) + lam * (0.5 * math.pi - seg)
+    tangent = math.atan2(ry, rx) + lam * 0.5 * math.pi
+    tolerance = math.radians(10.0) * (1 + math.floor(abs(swept_rad) / TWO_PI))
+    return abs(math.remainder(bearing - tangent, TWO_PI)) <= tolerance
+
+
+class ArduPlaneLoiter:
+    """Loiter completion as ArduPlane's (a mixin of `sim.autopilot.Autopilot`): the turns or
+    the time count from circle capture (AP_L1_Control's reached_loiter_target, see
+    `sim.ap_nav.l1_loiter_accel`) on the flown circle, the commanded radius × EAS2TAS² (ArduPlane
+    scales it to true airspeed; NAVL1_LIM_BANK 0), by the change of the bearing to the centre
+    (Plane::loiter_angle_update); then the vehicle leaves when `heading_lined_up` at the next
+    waypoint."""
+
+    def _ap_loiter_done(self, t: float, nav: NavState, a: _Active) -> bool:
+        c = a.circle
+        radius = c.radius * self.radius_scale
+        if not a.reached_circle:
+            p = self.params.values
+            _, on, _ = l1_loiter_accel(nav, c, period=p["NAVL1_PERIOD"],
+                                       damping=p["NAVL1_DAMPING"],
+                                       radius_scale=self.radius_scale, last_nu=self._l1_nu)
+            if not on:
+                return False
+            a.reached_circle = True
+            a.t_reached = t
+            a.last_phi = math.atan2(nav.y - c.cy, nav.x - c.cx)
+            a.swept = 1e-4  # ArduPlane counts one centidegree at capture
+            return False
+        phi = math.atan2(nav.y - c.cy, nav.x - c.cx)
+        a.swept += c.direction * math.remainder(phi - a.last_phi, TWO_PI)
+        a.last_phi = phi
+        if not a.lining_up:  # primary goal: the turns, or the time
+            item = self.mission.items[a.seq]
+            if a.kind == NAV_LOITER_TIME:
+                done = t - a.t_reached > (item.param1 if math.isfinite(item.param1) else 0.0)
+            else:
+                turns = math.floor(item.param1) if math.isfinite(item.param1) else 0
+                done = a.swept > turns * TWO_PI
+            if not done:
+                return False
+            a.lining_up = True  # secondary goal from now: heading lined up
+            a.swept = 0.0
+        nxt = self._next_position(a.seq)
+        if nxt is not None and not heading_lined_up(nav, c, radius, nxt, a.swept):
+            return False
+        self._text(6, "Loiter orbits complete" if a.kind == NAV_LOITER_TURNS
+                   else "Loiter time complete")
+        return True

@@ -136,7 +136,7 @@ class _Active:
     """Execution state of the current NAV item."""
 
     __slots__ = ("seq", "kind", "line", "circle", "radius", "reached_circle", "swept",
-                 "last_phi", "t_reached", "release_s", "hold")
+                 "last_phi", "t_reached", "release_s", "hold", "lining_up", "crosstrack")
 
     def __init__(self, seq: int, kind: int):
         self.seq = seq
@@ -150,6 +150,10 @@ class _Active:
         self.t_reached = 0.0
         self.release_s = math.inf
         self.hold: tuple[float, float, float] | None = None
+        #: ArduPlane model: a loiter's turns or time are done, it waits to line up
+        self.lining_up = False
+        #: ArduPlane model: the leg is tracked from its origin (else flown direct-to)
+        self.crosstrack = True
 
 
 class MissionStore:
@@ -213,7 +217,10 @@ class MissionExecutor:
     """Mission execution in AUTO (a mixin of `sim.autopilot.Autopilot`)."""
 
     def _delay_pending(self) -> bool:
-        """True when the next NAV item from the current one is a NAV_DELAY."""
+        """True when the next NAV item from the current one is a NAV_DELAY (never in the
+        ArduPlane model: its NAV_DELAY does not hold an armed vehicle)."""
+        if self.arduplane:
+            return False
         for item in self.mission.items[max(self.current, 1):]:
             if item.command == NAV_DELAY:
                 return True
@@ -229,6 +236,7 @@ class MissionExecutor:
         self._active = None
         self._track = None
         self._leg_origin = None
+        self._ap_next_crosstrack = False  # ArduPlane: no cross-track to the first target
         self.mission_state = MissionState.ACTIVE
         self.events.append(("current", self.current))
 
@@ -266,6 +274,10 @@ class MissionExecutor:
         if cmd == DO_JUMP:
             self._do_jump(seq, item)
             return False
+        if cmd == DO_CHANGE_SPEED and self.arduplane:
+            self._ap_change_speed(item.param1, item.param2)
+            self._complete(seq)
+            return False
         if cmd == DO_CHANGE_SPEED:
             kind = int(item.param1) if math.isfinite(item.param1) else 0
             if math.isfinite(item.param2) and kind in (0, 1):
@@ -288,10 +300,21 @@ class MissionExecutor:
         if math.isfinite(alt) and cmd != NAV_DELAY:
             self.alt_cmd = alt
         origin = self._leg_origin or (nav.x, nav.y)
+        if self.arduplane and cmd in POSITION_COMMANDS:
+            # Plane::set_next_WP: the first NAV target after entering AUTO is flown direct
+            # from where the vehicle is (no cross-track), later ones along the line from the
+            # previous target (a waypoint or a loiter's centre)
+            last = self._ap_last_target
+            a.crosstrack = self._ap_next_crosstrack and last is not None
+            origin = last if a.crosstrack else (nav.x, nav.y)
+            self._ap_next_crosstrack = True
+            self._ap_last_target = (x, y)
         if cmd in (NAV_WAYPOINT, NAV_TAKEOFF, CMD.MAV_CMD_NAV_LAND):
             a.line = Line(origin[0], origin[1], x, y)
             p2 = item.param2
             a.radius = p2 if math.isfinite(p2) and p2 > 0 else self.params["WP_RADIUS"]
+            if self.arduplane and not (math.isfinite(p2) and p2 > 0):
+                a.radius = self._ap_turn_distance(seq, a.line, nav)
         elif cmd in (NAV_LOITER_TURNS, NAV_LOITER_TIME, NAV_LOITER_UNLIM):
             r, lam = self._loiter_radius(self._item_radius(item))
             a.circle = Circle(x, y, r, lam)
@@ -301,7 +324,7 @@ class MissionExecutor:
             a.release_s = delay_release_time(item, now_s=t, started_s=t,
                                              epoch_utc_s=self.epoch_utc_s)
             self._enter_loiter_here()
-            if self.held:
+            if self.held and not self.arduplane:
                 a.hold = self._hold_preview(seq, nav)
         self._active = a
         self.events.append(("current", seq))
@@ -311,6 +334,12 @@ class MissionExecutor:
         a = self._active
         if a is None:
             return False  # held before a NAV item
+        if a.kind == NAV_DELAY and self.arduplane:
+            # ModeAuto::verify_nav_delay: done whenever armed; the timer only when disarmed
+            if self.armed or t >= a.release_s:
+                self._release()
+                return True
+            return False
         if a.kind == NAV_DELAY:
             if t >= a.release_s:
                 self._release()
@@ -329,7 +358,8 @@ class MissionExecutor:
             lx, ly = ln.bx - ln.ax, ln.by - ln.ay
             return lx * dx + ly * dy < 0.0 and (lx * lx + ly * ly) > 0.01
         if a.kind in (NAV_LOITER_TURNS, NAV_LOITER_TIME):
-            return self._loiter_done(t, nav, a)
+            return self._ap_loiter_done(t, nav, a) if self.arduplane \
+                else self._loiter_done(t, nav, a)
         return False  # LOITER_UNLIM, RTL
 
     def _complete(self, seq: int) -> None:

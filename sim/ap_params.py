@@ -140,3 +140,49 @@ def default_params(limits: Limits, *, sysid: int, cruise_m_s: float) -> Params:
                                      "deg/s/s", read_only=True),
         "SIM_ACCEL_MAX": ParamSpec(limits.accel_max_m_s2, 0, 1e3, "m/s/s", read_only=True),
     })
+
+
+
+# ----------------------------------------------------------------- autopilot models
+#: The autopilot models `Autopilot(model=...)` flies: "ideal" — salvo's idealised autopilot
+#: (a NAV_DELAY holds the vehicle, and after its release the mission is flown as one timed
+#: track that keeps the mission's schedule: no real autopilot does this); "arduplane" —
+#: ArduPlane's semantics (`sim.ap_arduplane`).
+AUTOPILOT_MODELS = ("ideal", "arduplane")
+#: ArduPlane SITL's plane (ArduPilot Tools/autotest/models/plane.parm, as flown for the
+#: recordings in tests/data/arduplane_sitl) and ArduPlane's own defaults where plane.parm
+#: sets none (WP_LOITER_RAD 60 m, NAVL1_DAMPING 0.75, MIN_GROUNDSPEED 0): m, m/s, s, deg.
+ARDUPLANE_SITL_PARAMS = {
+    "AIRSPEED_CRUISE": 22.0, "AIRSPEED_MIN": 10.0, "AIRSPEED_MAX": 30.0,
+    "WP_RADIUS": 90.0, "WP_LOITER_RAD": 60.0, "RTL_RADIUS": 0.0,
+    "NAVL1_PERIOD": 15.0, "NAVL1_DAMPING": 0.75, "ROLL_LIMIT_DEG": 65.0,
+    "MIN_GROUNDSPEED": 0.0,
+}
+
+
+def arduplane_params(limits: Limits, *, sysid: int) -> Params:
+    """Parameter table of the ArduPlane model: ArduPlane's names and SITL plane values
+    (ARDUPLANE_SITL_PARAMS); `limits` are the airframe's (`sim.ap_arduplane.airframe_limits`),
+    reported read-only as SIM_*."""
+    p = ARDUPLANE_SITL_PARAMS
+    return Params({
+        "SYSID_THISMAV": ParamSpec(sysid, 1, 255, "", read_only=True),
+        "AIRSPEED_CRUISE": ParamSpec(p["AIRSPEED_CRUISE"], 5.0, 100.0, "m/s"),
+        "AIRSPEED_MIN": ParamSpec(p["AIRSPEED_MIN"], 5.0, 100.0, "m/s"),
+        "AIRSPEED_MAX": ParamSpec(p["AIRSPEED_MAX"], 5.0, 100.0, "m/s"),
+        "MIN_GROUNDSPEED": ParamSpec(p["MIN_GROUNDSPEED"], 0.0, 100.0, "m/s"),
+        "WP_RADIUS": ParamSpec(p["WP_RADIUS"], 1.0, 32767.0, "m"),
+        "WP_LOITER_RAD": ParamSpec(p["WP_LOITER_RAD"], -32767.0, 32767.0, "m"),
+        "RTL_RADIUS": ParamSpec(p["RTL_RADIUS"], -32767.0, 32767.0, "m"),
+        "NAVL1_PERIOD": ParamSpec(p["NAVL1_PERIOD"], 1.0, 60.0, "s"),
+        "NAVL1_DAMPING": ParamSpec(p["NAVL1_DAMPING"], 0.6, 1.0, ""),
+        "ROLL_LIMIT_DEG": ParamSpec(p["ROLL_LIMIT_DEG"], 1.0, 90.0, "deg"),
+        "FENCE_ENABLE": ParamSpec(0.0, 0.0, 1.0, ""),
+        "FENCE_TYPE": ParamSpec(4.0, 0.0, 15.0, ""),
+        "FENCE_ACTION": ParamSpec(1.0, 0.0, 1.0, ""),
+        "SIM_HDG_RATE_MAX": ParamSpec(math.degrees(limits.heading_rate_max_rad_s), 0, 1e3,
+                                      "deg/s", read_only=True),
+        "SIM_HDG_ACC_MAX": ParamSpec(math.degrees(limits.gamma_max_rad_s2), 0, 1e4,
+                                     "deg/s/s", read_only=True),
+        "SIM_ACCEL_MAX": ParamSpec(limits.accel_max_m_s2, 0, 1e3, "m/s/s", read_only=True),
+    })

@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import math
 
-from sim.ap_params import _GUIDED, R_ACCEPTED, R_DENIED, Mode
+from salvo.missionitem import mavlink
+from sim.ap_params import _GUIDED, R_ACCEPTED, R_DENIED, R_FAILED, Mode
 from sim.estimator import NavState
+
+CMD_UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 
 #: Speed loop gain: a = K_SPEED·(v_demand − v) [1/s].
 K_SPEED = 2.0
@@ -21,6 +24,12 @@ class SpeedControl:
 
     def change_speed(self, kind: float, speed: float) -> tuple[int, str | None]:
         """DO_CHANGE_SPEED as a command: type 0 airspeed, 1 ground speed [m/s]."""
+        if self.arduplane:
+            if self._ap_change_speed(kind, speed):
+                return R_ACCEPTED, None
+            return R_FAILED, (f"DO_CHANGE_SPEED type {kind:g} speed {speed:g} ignored (airspeed "
+                              f"outside [{self.params['AIRSPEED_MIN']:g}, "
+                              f"{self.params['AIRSPEED_MAX']:g}] m/s, or type not 0/1)")
         if not math.isfinite(kind) or int(kind) not in (0, 1, 2, 3):
             return R_DENIED, f"DO_CHANGE_SPEED speed type {kind} not 0..3"
         if int(kind) >= 2:
@@ -71,3 +80,98 @@ class SpeedControl:
         p = self.params.values
         return max(p["AIRSPEED_MIN"], min(p["AIRSPEED_MAX"], math.hypot(ax, ay)))
 
+
+
+# ----------------------------------------------------------------- ArduPlane speed (TECS-like)
+#: ArduPlane SITL's EAS→TAS ratio as flown (tests/data/arduplane_sitl): VFR_HUD ground speed ÷
+#: airspeed in calm air was 1.0682, 1.0712, 1.0747 at 684, 714, 744 m AMSL (medians over runs
+#: A and B); a linear fit in altitude [m AMSL] (SITL's atmosphere is warmer than ISA).
+SITL_EAS2TAS_714M = 1.0712
+SITL_EAS2TAS_PER_M = 1.083e-4
+#: Time constant of the first-order true-airspeed response to the TECS airspeed demand [s]
+#: (the recorded decelerations after DO_CHANGE_SPEED: about 6 m/s in 10-14 s).
+TECS_SPEED_TAU_S = 4.0
+#: Lag of ArduPlane's measured airspeed behind the true one [s, first order] (sensor filter).
+AIRSPEED_ESTIMATE_TAU_S = 1.0
+
+
+def sitl_eas2tas(alt_amsl_m: float) -> float:
+    """ArduPlane SITL's EAS2TAS at an altitude [m AMSL] (the fit above)."""
+    return SITL_EAS2TAS_714M + SITL_EAS2TAS_PER_M * (alt_amsl_m - 714.0)
+
+
+class ArduPlaneSpeed:
+    """Speed as ArduPlane's (a mixin of `sim.autopilot.Autopilot`; Plane::do_change_speed and
+    the TECS airspeed demand): DO_CHANGE_SPEED type 0 (airspeed) sets the target only inside
+    [AIRSPEED_MIN, AIRSPEED_MAX] (else ignored), -2 returns to AIRSPEED_CRUISE; type 1 (ground
+    speed) sets MIN_GROUNDSPEED, a floor; nothing keeps a schedule. The demand is the target
+    equivalent airspeed, raised by the ground-speed undershoot below MIN_GROUNDSPEED, within
+    the airspeed limits, flown as true airspeed (× EAS2TAS) through a first-order response."""
+
+    def _ap_change_speed(self, kind: float, speed: float) -> bool:
+        """Apply DO_CHANGE_SPEED (item or command); False when ArduPlane ignores it."""
+        kind = int(kind) if math.isfinite(kind) else -1
+        if not math.isfinite(speed):
+            return False
+        p = self.params
+        if kind == 0:
+            if speed == -2.0:
+                self._speed_override = False
+                self.speed_target = p["AIRSPEED_CRUISE"]
+                return True
+            if p["AIRSPEED_MIN"] <= speed <= p["AIRSPEED_MAX"]:
+                self._speed_override = True
+                self.speed_target = speed
+                self._text(6, f"Set airspeed {int(speed)} m/s")
+                return True
+            return False
+        if kind == 1:
+            self._text(6, f"Set groundspeed {int(speed)}")
+            p.values["MIN_GROUNDSPEED"] = float(speed)  # as aparm.min_groundspeed.set
+            return True
+        return False
+
+    def guided_change_speed(self, kind: float, speed: float) -> tuple[int, str | None]:
+        """MAV_CMD_GUIDED_CHANGE_SPEED (ArduPlane model, GUIDED only): type 0 airspeed
+        [m/s] within AIRSPEED_MIN..MAX becomes the target; the ideal model does not know it."""
+        if not self.arduplane:
+            return CMD_UNSUPPORTED, None  # as any command the ideal model does not know
+        if self.mode != _GUIDED:
+            return R_FAILED, f"GUIDED_CHANGE_SPEED refused in mode {self.mode.name}"
+        p = self.params
+        if not (math.isfinite(kind) and int(kind) == 0 and math.isfinite(speed)
+                and p["AIRSPEED_MIN"] <= speed <= p["AIRSPEED_MAX"]):
+            return R_FAILED, (f"GUIDED_CHANGE_SPEED type {kind:g} speed {speed:g} refused "
+                              f"(airspeed type 0 within [{p['AIRSPEED_MIN']:g}, "
+                              f"{p['AIRSPEED_MAX']:g}] m/s)")
+        self._speed_override = True
+        self.speed_target = float(speed)
+        return R_ACCEPTED, None
+
+    def _ap_true_airspeed_demand(self, nav: NavState, airspeed: float, dt: float) -> float:
+        """True airspeed demand [m/s] at true airspeed `airspeed` [m/s] (measured with the lag
+        AIRSPEED_ESTIMATE_TAU_S, updated for a step of dt [s]): the TECS target
+        (EAS) plus ArduPlane's ground-speed undershoot offset, within AIRSPEED_MIN..MAX, ×
+        EAS2TAS. With MIN_GROUNDSPEED set, the offset is how far the measured airspeed plus
+        the undershoot (MIN_GROUNDSPEED − forward ground speed, as EAS) lies above the target,
+        rounded to whole m/s, and kept while it falls by less than 1.2 m/s (Plane's
+        hysteresis; so an offset, once reached, can stay)."""
+        p = self.params.values
+        target = self.speed_target if self._speed_override else p["AIRSPEED_CRUISE"]
+        k = self.eas2tas
+        measured = self._eas_measured
+        measured = airspeed / k if measured is None else \
+            measured + (airspeed / k - measured) * min(dt / AIRSPEED_ESTIMATE_TAU_S, 1.0)
+        self._eas_measured = measured
+        floor = p["MIN_GROUNDSPEED"]
+        if floor > 0.0:
+            forward = nav.vx * math.cos(nav.heading) + nav.vy * math.sin(nav.heading)
+            above = measured + (floor - forward) / k - target
+            offset = float(int(above + 0.5)) if above > 0.0 else 0.0
+            last = self._gs_offset
+            if offset < last and last - offset < 1.2:
+                offset = last
+            self._gs_offset = offset
+            target += offset
+        lo, hi = p["AIRSPEED_MIN"], p["AIRSPEED_MAX"]
+        return k * (lo if target < lo else (hi if target > hi else target))

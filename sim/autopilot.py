@@ -44,11 +44,17 @@ autopilot does. Other missions keep the L1/vector-field guidance above.
 The autopilot talks to the link through return codes (MAV_RESULT / MAV_MISSION_RESULT values)
 and `events` (tuples the link turns into MISSION_ITEM_REACHED, MISSION_CURRENT, STATUSTEXT).
 
+Two models (`model`, `sim.ap_params.AUTOPILOT_MODELS`): "ideal", described above — salvo's
+idealised autopilot (NAV_DELAY hold, timed track), which no real autopilot is, the default
+for now; and "arduplane", ArduPlane's semantics (`sim.ap_arduplane`): NAV_DELAY done when
+armed, no schedule, ArduPlane's DO_CHANGE_SPEED, L1 legs and loiters, GUIDED to a point.
+
 The autopilot is put together from modules by job: parameters and modes `sim.ap_params`,
 mission store and executor `sim.ap_mission`, lateral guidance primitives (L1, orbit vector
 field, course loop) `sim.ap_nav`, loiter circles and completion `sim.ap_loiter`, GUIDED
 `sim.ap_guided`, speed targets and the speed loop `sim.ap_speed`, and the idealised timed track
-`sim.ap_track`. `Autopilot` (this module) holds the state, the commands and the step.
+`sim.ap_track`, the ArduPlane model's airframe and step `sim.ap_arduplane`. `Autopilot` (this
+module) holds the state, the commands and the step.
 """
 
 from __future__ import annotations
@@ -58,6 +64,7 @@ import time
 from collections.abc import Callable
 
 from salvo.scenario import Limits, Origin
+from sim.ap_arduplane import ArduPlaneControl
 from sim.ap_guided import (
     GUIDED_PATH_POINTS,
     GUIDED_TIMEOUT_S,
@@ -67,7 +74,7 @@ from sim.ap_guided import (
     GuidedTarget,
     guided_reference,
 )
-from sim.ap_loiter import LoiterControl
+from sim.ap_loiter import ArduPlaneLoiter, LoiterControl
 from sim.ap_mission import (
     EMPTY_MISSION,
     MAX_MISSION_ITEMS,
@@ -90,6 +97,7 @@ from sim.ap_params import (
     _CIRCLE,
     _GUIDED,
     _MANUAL,
+    AUTOPILOT_MODELS,
     R_ACCEPTED,
     R_DENIED,
     R_FAILED,
@@ -97,22 +105,23 @@ from sim.ap_params import (
     Mode,
     Params,
     ParamSpec,
+    arduplane_params,
     default_params,
 )
-from sim.ap_speed import K_SPEED, SpeedControl
+from sim.ap_speed import K_SPEED, ArduPlaneSpeed, SpeedControl, sitl_eas2tas
 from sim.ap_track import TimedTrack, TimedTrackControl, build_track
 from sim.estimator import NavState
 from sim.fence import FenceMonitor
 
 #: Names other modules and tests import from here (the facade of the autopilot modules).
-__all__ = ["Autopilot", "Circle", "EMPTY_MISSION", "GUIDED_TIMEOUT_S", "GuidedTarget", "Line",
-           "MAX_MISSION_ITEMS", "Mission", "MissionState", "Mode", "ParamSpec", "Params",
-           "R_ACCEPTED", "R_DENIED", "R_FAILED", "TimedTrack", "build_track",
-           "delay_release_time", "localise", "validate_item"]
+__all__ = ["AUTOPILOT_MODELS", "Autopilot", "Circle", "EMPTY_MISSION", "GUIDED_TIMEOUT_S",
+           "GuidedTarget", "Line", "MAX_MISSION_ITEMS", "Mission", "MissionState", "Mode",
+           "ParamSpec", "Params", "R_ACCEPTED", "R_DENIED", "R_FAILED", "TimedTrack",
+           "build_track", "delay_release_time", "localise", "validate_item"]
 
 
 class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, SpeedControl,
-                TimedTrackControl):
+                TimedTrackControl, ArduPlaneControl, ArduPlaneLoiter, ArduPlaneSpeed):
     """Modes, arming, mission executor and guidance of one simulated ArduPlane.
 
     `step(t, dt, nav, airspeed, rate)` returns (γ [rad/s²], a [m/s²]) for the next dt;
@@ -123,10 +132,25 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
     def __init__(self, *, limits: Limits, origin: Origin, sysid: int,
                  home: tuple[float, float], altitude_m: float, cruise_m_s: float,
                  hold: bool, epoch_utc_s: float,
-                 wall_clock: Callable[[], float] = time.monotonic):
+                 wall_clock: Callable[[], float] = time.monotonic, model: str = "ideal"):
         self.limits = limits
         self.origin = origin
-        self.params = default_params(limits, sysid=sysid, cruise_m_s=cruise_m_s)
+        if model not in AUTOPILOT_MODELS:
+            raise ValueError(f"autopilot model {model!r} unknown (models: "
+                             f"{', '.join(AUTOPILOT_MODELS)})")
+        #: "ideal" (salvo's idealised autopilot: NAV_DELAY hold and timed track) or
+        #: "arduplane" (ArduPlane's semantics, `sim.ap_arduplane`)
+        self.model = model
+        self.arduplane = model == "arduplane"
+        #: ArduPlane model: EAS→TAS ratio at the vehicle's altitude, and the factor EAS2TAS²
+        #: ArduPlane scales its loiter radii and WP_RADIUS by (1 for the ideal model)
+        self.eas2tas = sitl_eas2tas(origin.alt_m + altitude_m) if self.arduplane else 1.0
+        self.radius_scale = self.eas2tas ** 2
+        if self.arduplane:
+            self.params = arduplane_params(limits, sysid=sysid)
+            cruise_m_s = self.params["AIRSPEED_CRUISE"]
+        else:
+            self.params = default_params(limits, sysid=sysid, cruise_m_s=cruise_m_s)
         self.home = home
         self.alt_cmd = altitude_m
         self.epoch_utc_s = epoch_utc_s
@@ -155,6 +179,18 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
         self._guided_refs: list[GuidedReference] = []
         self._guided_path = GuidedPath()
         self._guided_release_s = math.inf
+        #: ArduPlane model: the circle about the GUIDED position target
+        self._guided_circle: Circle | None = None
+        #: ArduPlane model: the L1 controller's last ν [rad] (it keeps its turn direction)
+        self._l1_nu = 0.0
+        #: ArduPlane model: whether the next NAV target is tracked from the previous one
+        #: (Plane's auto_state.next_wp_crosstrack), and that previous target (x, y [m])
+        self._ap_next_crosstrack = False
+        self._ap_last_target: tuple[float, float] | None = None
+        #: ArduPlane model: the ground-speed undershoot's airspeed offset [m/s, whole]
+        self._gs_offset = 0.0
+        #: ArduPlane model: the measured (lagging) equivalent airspeed [m/s], None at first
+        self._eas_measured: float | None = None
         self._last_nav: NavState | None = None
         self._t = 0.0
         self._rate = 0.0
@@ -316,6 +352,16 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
         vehicle (replay of a setpoint stream starts at its first setpoint)."""
         if self.mode != Mode.GUIDED:
             return f"setpoint ignored in mode {self.mode.name} (needs GUIDED {int(Mode.GUIDED)})"
+        if self.arduplane:
+            # ArduPlane GUIDED flies to a position target and loiters there; velocities are
+            # not tracked
+            if not target.has_position:
+                return "setpoint without a position ignored (ArduPlane GUIDED flies to one)"
+            self._guided, self._guided_ref = target, None
+            if self.held:
+                self._guided_release_s = min(self._guided_release_s, self._t)
+                self._release()
+            return None
         if target.has_velocity:
             refs = self._guided_refs
             prev = refs[-1] if self._guided is not None and self._guided_ref is not None \
@@ -393,6 +439,8 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
                 self._release()
             if self.held:
                 return 0.0, 0.0
+        if self.arduplane:
+            return self._ap_step(dt, nav, airspeed, rate, auto)
         track = self._track
         if auto and track is not None and self._track_s < track.length:
             omega, ground = self._track_guidance(nav, airspeed)

@@ -42,6 +42,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hold", action="store_true",
                         help="freeze each vehicle at its start pose until its mission "
                              "releases it (NAV_DELAY or MISSION_START)")
+    parser.add_argument("--autopilot", choices=("ideal", "arduplane"), default="ideal",
+                        help="the simulated vehicles' autopilot: ideal (default) — salvo's "
+                             "idealised autopilot, which no real autopilot is: NAV_DELAY holds the "
+                             "vehicle and the mission after its release is flown as a timed track "
+                             "that keeps the mission's schedule; arduplane — ArduPlane's semantics "
+                             "(NAV_DELAY passes when armed, no schedule kept, L1, LOITER_TURNS and "
+                             "DO_CHANGE_SPEED as ArduPlane) on SITL's plane airframe")
     opt.add_disturbance_options(parser, random_direction=False)
     parser.add_argument("--gust-tau", type=opt.positive, default=2.0, metavar="S",
                         help="gust correlation time [s] (default 2)")
@@ -106,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
                    gps_noise_m=args.gps_noise.si(scale), gps_latency_s=args.gps_latency,
                    heading_noise_rad=math.radians(args.heading_noise), vehicles=args.vehicles,
                    base_port=args.base_port, listen=args.listen, physics_hz=args.physics_hz,
-                   tlog_dir=args.tlog_dir, signing_key=key)
+                   tlog_dir=args.tlog_dir, signing_key=key, autopilot=args.autopilot)
     try:
         world = (World.from_scenario(scenario, **options) if args.processes == 1
                  else ProcessWorld(scenario, processes=args.processes, **options))
@@ -116,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
     for ident, sysid, url, sdk_url in world.connection_strings():
         print(f"{ident} sysid {sysid}: {url}  (MAVSDK {sdk_url})", flush=True)
     print(f"sim epoch UTC {world.epoch_utc_s:.0f} s; speedup {speedup:g}; "
-          f"hold {'on' if args.hold else 'off'}; signing {'on' if key else 'off'}", flush=True)
+          f"hold {'on' if args.hold else 'off'}; signing {'on' if key else 'off'}; "
+          f"autopilot {args.autopilot}", flush=True)
     signal.signal(signal.SIGTERM, lambda *_: world.request_stop())
     try:
         world.run(duration_s=args.duration)

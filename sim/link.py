@@ -399,6 +399,8 @@ class VehicleLink(TelemetryStreams, MissionProtocol):
             result, text = ap.mission_start(p[0], p[1])
         elif command == M.MAV_CMD_DO_CHANGE_SPEED:
             result, text = ap.change_speed(p[0], p[1])
+        elif command == M.MAV_CMD_GUIDED_CHANGE_SPEED:
+            result, text = ap.guided_change_speed(p[0], p[1])
         elif command == M.MAV_CMD_DO_SET_MISSION_CURRENT:
             result, text = ap.set_current(p[0])
         elif command == M.MAV_CMD_REQUEST_MESSAGE:

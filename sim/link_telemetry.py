@@ -200,7 +200,9 @@ class TelemetryStreams:
     def _vfr_hud(self):
         nav, _, _, alt, yaw, climb, _, _, v = self._snapshot()
         hdg = int(round(math.degrees(yaw))) % 360
-        return M.MAVLink_vfr_hud_message, (v, nav.ground_speed, hdg, 50,
+        # airspeed as an autopilot reports it: equivalent airspeed (the ArduPlane model's
+        # truth is true airspeed; the ideal model's ratio is exactly 1)
+        return M.MAVLink_vfr_hud_message, (v / self.ap.eas2tas, nav.ground_speed, hdg, 50,
                                            self.origin.alt_m + alt, climb)
 
     def _gps_raw(self):

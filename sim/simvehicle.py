@@ -11,6 +11,7 @@ import numpy as np
 
 from salvo.history import StateHistory
 from salvo.scenario import Aircraft, Scenario
+from sim.ap_arduplane import airframe_limits
 from sim.autopilot import Autopilot
 from sim.estimator import NavEstimator, NavState
 from sim.vehicle import Compass, Gps, Unicycle, Wind, WindSpec
@@ -37,7 +38,11 @@ class TruthLog(StateHistory):
 
 @dataclass(frozen=True)
 class SimOptions:
-    """Disturbance and sensor options shared by all vehicles (SI units)."""
+    """Disturbance and sensor options shared by all vehicles (SI units), and the autopilot
+    model they fly: "ideal" (salvo's idealised autopilot — a NAV_DELAY holds the vehicle and
+    the mission after its release is flown as a timed track that keeps the mission's
+    schedule, which no real autopilot does) or "arduplane" (ArduPlane's semantics on SITL's
+    plane airframe, `sim.ap_arduplane`)."""
 
     seed: int = 0
     hold: bool = False
@@ -47,6 +52,7 @@ class SimOptions:
     gps_latency_s: float = 0.1
     gps_rate_hz: float = 5.0
     heading_noise_rad: float = 0.01
+    autopilot: str = "ideal"
 
 
 class SimVehicle:
@@ -63,7 +69,10 @@ class SimVehicle:
         o = options
         x, y = aircraft.start_m
         self.start = (x, y, aircraft.start_heading_rad)
-        self.body = Unicycle(scenario.limits, x=x, y=y, heading=aircraft.start_heading_rad,
+        limits = scenario.limits
+        if o.autopilot == "arduplane":  # the airframe is SITL's plane, not the plan's limits
+            limits = airframe_limits(scenario.origin.alt_m + aircraft.altitude_m)
+        self.body = Unicycle(limits, x=x, y=y, heading=aircraft.start_heading_rad,
                              speed=aircraft.start_speed_m_s, altitude=aircraft.altitude_m)
         rw, rg, rc = self._generators(0)
         self.wind = Wind(o.wind, rw)
@@ -74,10 +83,10 @@ class SimVehicle:
                                       gps_vel_noise_m_s=o.gps_vel_noise_m_s,
                                       heading_noise_rad=o.heading_noise_rad,
                                       latency_s=o.gps_latency_s)
-        self.autopilot = Autopilot(limits=scenario.limits, origin=scenario.origin, sysid=sysid,
+        self.autopilot = Autopilot(limits=limits, origin=scenario.origin, sysid=sysid,
                                    home=(x, y), altitude_m=aircraft.altitude_m,
                                    cruise_m_s=aircraft.start_speed_m_s, hold=o.hold,
-                                   epoch_utc_s=epoch_utc_s)
+                                   epoch_utc_s=epoch_utc_s, model=o.autopilot)
         self.t = 0.0
         self.gps_period = 1.0 / o.gps_rate_hz
         self._next_gps = 0.0

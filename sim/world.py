@@ -45,6 +45,7 @@ from pathlib import Path
 
 from salvo.errors import SalvoError
 from salvo.scenario import Scenario
+from sim.ap_params import AUTOPILOT_MODELS
 from sim.link import VehicleLink
 from sim.simvehicle import TRUTH_FIELDS, SimOptions, SimVehicle, TruthLog
 from sim.vehicle import WindSpec
@@ -100,7 +101,7 @@ class World:
                       epoch_utc_s: float | None = None,
                       signing_key: bytes | None = None,
                       clock_offsets_s: dict[str, float] | None = None,
-                      only: Sequence[int] | None = None) -> World:
+                      only: Sequence[int] | None = None, autopilot: str = "ideal") -> World:
         """Vehicles at the scenario start poses (or `vehicles` copies of them, cycling).
 
         Vehicle i gets sysid i+1 and UDP port base_port+i: it sends there (a ground station
@@ -112,6 +113,9 @@ class World:
         `clock_offsets_s` {aircraft id: s}: that vehicle's UTC clock is behind by s seconds
         (its UTC is epoch + sim time − s), so its NAV_DELAY release and everything timed from
         it are s late; its telemetry time stamps (SYSTEM_TIME) follow its own clock.
+        `autopilot`: the autopilot model, "ideal" (salvo's idealised autopilot: NAV_DELAY
+        hold and timed track, which no real autopilot has) or "arduplane" (ArduPlane's
+        semantics; see `SimOptions`).
         `only`: simulate just these vehicle indices of the n (each exactly as in the whole
         world: id, sysid, port and seeds), as one worker of a `ProcessWorld` does.
         """
@@ -119,6 +123,8 @@ class World:
                                         or len(signing_key) != 32):
             size = f" of {len(signing_key)}" if isinstance(signing_key, bytes | bytearray) else ""
             raise SimError(f"signing_key must be 32 bytes, not {type(signing_key).__name__}{size}")
+        if autopilot not in AUTOPILOT_MODELS:
+            raise SimError(f"autopilot {autopilot!r} unknown (have {', '.join(AUTOPILOT_MODELS)})")
         _check("speedup", speedup, 0.0, math.inf)
         _check("physics_hz", physics_hz, 50.0, 2000.0)
         _check("gps_rate_hz", gps_rate_hz, 1.0, physics_hz)
@@ -139,7 +145,7 @@ class World:
         epoch = float(math.floor(time.time())) if epoch_utc_s is None else float(epoch_utc_s)
         opts = SimOptions(seed=seed, hold=hold, wind=wind or WindSpec(), gps_noise_m=gps_noise_m,
                           gps_latency_s=gps_latency_s, gps_rate_hz=gps_rate_hz,
-                          heading_noise_rad=heading_noise_rad)
+                          heading_noise_rad=heading_noise_rad, autopilot=autopilot)
         picked = range(n) if only is None else sorted(set(only))
         if not picked or not 0 <= picked[0] <= picked[-1] < n:
             raise SimError(f"vehicle indices {list(picked)} outside 0..{n - 1}")
