@@ -14,7 +14,12 @@ working one and every repeat runs both back to back (order alternating), so a sh
 machine slows both alike: each figure is then reported with the baseline's and the median of
 the per-repeat ratios.
 
+With `--autopilot MODEL` the working tree's vehicles fly that autopilot model ("ideal", the
+default, or "arduplane"); a baseline flies its own default (so `--autopilot arduplane
+--baseline HEAD` is the ArduPlane model's speed against today's autopilot in the same run).
+
 Usage: python bench/sim_speed.py [--repeats N] [--sim-seconds S] [--baseline REV]
+       [--autopilot MODEL]
 """
 
 from __future__ import annotations
@@ -137,13 +142,15 @@ def baseline_world(rev: str) -> type[World]:
 
 
 def _compare(measure: Callable[[type[World]], float], repeats: int,
-             base_cls: type[World] | None) -> tuple[list[float], list[float]]:
-    """`measure` for the working World and (order alternating) the baseline's, per repeat."""
+             base_cls: type[World] | None,
+             work: type[World] = World) -> tuple[list[float], list[float]]:
+    """`measure` for the working World (`work`) and (order alternating) the baseline's, per
+    repeat."""
     ours, theirs = [], []
     for k in range(repeats):
         if base_cls is not None and k % 2:
             theirs.append(measure(base_cls))
-        ours.append(measure(World))
+        ours.append(measure(work))
         if base_cls is not None and not k % 2:
             theirs.append(measure(base_cls))
     return ours, theirs
@@ -160,23 +167,39 @@ def _report(label: str, unit: str, ours: list[float], theirs: list[float], rev: 
     print(line)
 
 
+def with_autopilot(model: str) -> type[World]:
+    """World whose vehicles fly autopilot `model` (the working tree's World for "ideal")."""
+    if model == "ideal":
+        return World
+
+    class ModelWorld(World):
+        @classmethod
+        def from_scenario(cls, scenario, **options):
+            return super().from_scenario(scenario, autopilot=model, **options)
+
+    return ModelWorld
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--sim-seconds", type=float, default=120.0)
     ap.add_argument("--base-port", type=int, default=27400)
     ap.add_argument("--baseline", metavar="REV", help="also run git revision REV's sim/")
+    ap.add_argument("--autopilot", choices=("ideal", "arduplane"), default="ideal",
+                    help="autopilot model of the working tree's vehicles (default ideal)")
     args = ap.parse_args()
+    work = with_autopilot(args.autopilot)
     rev = args.baseline
     base_cls = baseline_world(rev) if rev else None
     port, secs = args.base_port, args.sim_seconds
 
-    msgs = accelerated(World, 3, port, 10.0)[1]
-    fast = _compare(lambda cls: accelerated(cls, 3, port, secs)[0], args.repeats, base_cls)
+    msgs = accelerated(work, 3, port, 10.0)[1]
+    fast = _compare(lambda cls: accelerated(cls, 3, port, secs)[0], args.repeats, base_cls, work)
     _report(f"3 vehicles, {PHYSICS_HZ:.0f} Hz physics, 10 Hz telemetry ({msgs:.0f} msgs per "
             "sim s), AFAP", "x real time", *fast, rev)
     quiet = _compare(lambda cls: accelerated(cls, 3, port, secs, telemetry=False)[0],
-                     args.repeats, base_cls)
+                     args.repeats, base_cls, work)
     per_step = [[1e6 / (x * PHYSICS_HZ * 3) for x in runs] for runs in fast]
     per_quiet = [[1e6 / (x * PHYSICS_HZ * 3) for x in runs] for runs in quiet]
     _report("  per vehicle and physics step, with telemetry", " µs", *per_step, rev)
@@ -186,9 +209,9 @@ def main() -> None:
     print(f"3 vehicles in 2 processes (ProcessWorld), AFAP: median "
           f"{statistics.median(split):.0f}x real time (runs: "
           f"{', '.join(f'{x:.0f}' for x in split)}); {ratio:.2f} times one process")
-    big = _compare(lambda cls: accelerated(cls, 50, port, 10.0)[0], args.repeats, base_cls)
+    big = _compare(lambda cls: accelerated(cls, 50, port, 10.0)[0], args.repeats, base_cls, work)
     _report("50 vehicles, telemetry out, AFAP", "x real time", *big, rev, fmt=".2f")
-    for cls, name in [(World, "working tree")] + ([(base_cls, rev)] if base_cls else []):
+    for cls, name in [(work, "working tree")] + ([(base_cls, rev)] if base_cls else []):
         cpu, lag = realtime_cpu(cls, 50, port, 10.0)
         print(f"50 vehicles paced at 1x for 10 s ({name}): CPU share {cpu:.0%} of one core, "
               f"end lag {lag * 1000:.0f} ms")
