@@ -48,6 +48,8 @@ ROLL_TAU_S = 0.3
 #: peak reached for a fraction of a second), but in the hard turns of the six recorded AUTO
 #: starts it averaged 44–47°; 47 fits their positions over the first 10 s and the crossing
 #: times best (grid over 40–65° and τ 0.3–2 s). The turn is limited to the smaller of the two.
+#: (Run A's A3 reaches its holding point with the loiter centre almost behind it, a knife
+#: edge: from 55° up the model enters that loiter turning the other way, 4.7–5.4 s late.)
 AIRFRAME_BANK_MAX_DEG = 47.0
 #: Airframe heading acceleration [rad/s²] and acceleration [m/s²] limits.
 AIRFRAME_GAMMA_MAX_RAD_S2 = 1.5

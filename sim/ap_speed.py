@@ -83,11 +83,19 @@ class SpeedControl:
 
 
 # ----------------------------------------------------------------- ArduPlane speed (TECS-like)
-#: ArduPlane SITL's EAS→TAS ratio as flown (tests/data/arduplane_sitl): VFR_HUD ground speed ÷
-#: airspeed in calm air was 1.0682, 1.0712, 1.0747 at 684, 714, 744 m AMSL (medians over runs
-#: A and B); a linear fit in altitude [m AMSL] (SITL's atmosphere is warmer than ISA).
+#: True airspeed SITL's plane flies per metre per second of airspeed it reports and targets
+#: (tests/data/arduplane_sitl): VFR_HUD ground speed ÷ airspeed in calm air was 1.0682, 1.0712,
+#: 1.0747 at 684, 714, 744 m AMSL (medians over runs A and B); a linear fit in altitude [m AMSL].
+#: It is above ArduPilot's own EAS2TAS there (`baro_eas2tas`, 1.060 at 714 m): SITL's airspeed
+#: sensor reads about 1 % below the equivalent airspeed.
 SITL_EAS2TAS_714M = 1.0712
 SITL_EAS2TAS_PER_M = 1.083e-4
+#: ArduPilot's atmosphere constants (AP_Baro::get_EAS2TAS): sea-level density [kg/m³], gas
+#: constant [J/(kg·K)], lapse rate [K/m]; SITL's ground temperature [°C].
+SSL_AIR_DENSITY = 1.225
+ISA_GAS_CONSTANT = 287.26
+ISA_LAPSE_RATE = 0.0065
+SITL_GROUND_TEMP_C = 25.0
 #: Time constant of the first-order true-airspeed response to the TECS airspeed demand [s]
 #: (the recorded decelerations after DO_CHANGE_SPEED: about 6 m/s in 10-14 s).
 TECS_SPEED_TAU_S = 4.0
@@ -96,8 +104,18 @@ AIRSPEED_ESTIMATE_TAU_S = 1.0
 
 
 def sitl_eas2tas(alt_amsl_m: float) -> float:
-    """ArduPlane SITL's EAS2TAS at an altitude [m AMSL] (the fit above)."""
+    """True ÷ reported airspeed SITL's plane flies at an altitude [m AMSL] (the fit above)."""
     return SITL_EAS2TAS_714M + SITL_EAS2TAS_PER_M * (alt_amsl_m - 714.0)
+
+
+def baro_eas2tas(alt_amsl_m: float, field_elevation_m: float) -> float:
+    """ArduPilot's EAS2TAS (AP_Baro::get_EAS2TAS) at an altitude [m AMSL] over a field
+    [m AMSL]: sea-level density ÷ the density of the standard-atmosphere pressure there at
+    SITL's ground temperature less the lapse from the field — what ArduPlane scales its loiter
+    radii and WP_RADIUS by (squared). 1.0602 at 714 m over 584 m."""
+    pressure = 101325.0 * (1.0 - 2.25577e-5 * alt_amsl_m) ** 5.25588
+    temp_k = SITL_GROUND_TEMP_C + 273.15 - ISA_LAPSE_RATE * (alt_amsl_m - field_elevation_m)
+    return math.sqrt(SSL_AIR_DENSITY * ISA_GAS_CONSTANT * temp_k / pressure)
 
 
 class ArduPlaneSpeed:

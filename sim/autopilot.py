@@ -108,7 +108,7 @@ from sim.ap_params import (
     arduplane_params,
     default_params,
 )
-from sim.ap_speed import K_SPEED, ArduPlaneSpeed, SpeedControl, sitl_eas2tas
+from sim.ap_speed import K_SPEED, ArduPlaneSpeed, SpeedControl, baro_eas2tas, sitl_eas2tas
 from sim.ap_track import TimedTrack, TimedTrackControl, build_track
 from sim.estimator import NavState
 from sim.fence import FenceMonitor
@@ -142,10 +142,12 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
         #: "arduplane" (ArduPlane's semantics, `sim.ap_arduplane`)
         self.model = model
         self.arduplane = model == "arduplane"
-        #: ArduPlane model: EAS→TAS ratio at the vehicle's altitude, and the factor EAS2TAS²
-        #: ArduPlane scales its loiter radii and WP_RADIUS by (1 for the ideal model)
+        #: ArduPlane model: true ÷ reported airspeed as SITL flies it at the vehicle's
+        #: altitude, and the factor ArduPlane scales its loiter radii and WP_RADIUS by, its
+        #: EAS2TAS² (1 and 1 for the ideal model)
         self.eas2tas = sitl_eas2tas(origin.alt_m + altitude_m) if self.arduplane else 1.0
-        self.radius_scale = self.eas2tas ** 2
+        self.radius_scale = baro_eas2tas(origin.alt_m + altitude_m, origin.alt_m) ** 2 \
+            if self.arduplane else 1.0
         if self.arduplane:
             self.params = arduplane_params(limits, sysid=sysid)
             cruise_m_s = self.params["AIRSPEED_CRUISE"]

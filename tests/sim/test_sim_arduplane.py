@@ -39,13 +39,6 @@ SWEPT_TOLERANCE_DEG = 20.0
 AIRSPEED_TOLERANCE_M_S = 0.3
 
 AIRCRAFT = [(run, ident) for run in "AB" for ident in ("A1", "A2", "A3")]
-#: Where the model does not reproduce the recording, and why (measured: see the reasons).
-KNOWN_GAPS = {
-    ("B", "A3"): "SITL flew run B's slower loiters at 117.8 m radius (121.6 m at 22 m/s); the "
-                 "model flies 121.2 m, two turns 2.5 s longer: crossing 2.7 s late",
-}
-
-
 @pytest.fixture(scope="module")
 def replays():
     return {run: replay(run) for run in "AB"}
@@ -55,13 +48,7 @@ def _edge(ident: str):
     return next(ac.edge_m for ac in sitl_scenario().aircraft if ac.id == ident)
 
 
-def _marks(run: str, ident: str, *, gap_keys=KNOWN_GAPS):
-    gap = gap_keys.get((run, ident))
-    return [pytest.mark.xfail(strict=True, reason=gap)] if gap else []
-
-
-@pytest.mark.parametrize("run, ident", [pytest.param(r, i, marks=_marks(r, i), id=f"{r}-{i}")
-                                        for r, i in AIRCRAFT])
+@pytest.mark.parametrize("run, ident", [pytest.param(r, i, id=f"{r}-{i}") for r, i in AIRCRAFT])
 def test_edge_crossing_within_two_seconds(replays, run, ident):
     rec, sim = recorded(run, ident), replays[run][ident]
     t_rec = edge_crossing_s(rec.track, _edge(ident))
@@ -112,8 +99,9 @@ def _centre(run: str, ident: str, seq: int) -> tuple[float, float]:
 @pytest.mark.parametrize("run, ident, seq", [pytest.param(*k, id=f"{k[0]}-{k[1]}-{k[2]}")
                                              for k in _loiters()])
 def test_loiter_flown_wide_as_recorded(replays, run, ident, seq):
-    """LOITER_TURNS at 105 m is flown at about 120 m (ArduPlane scales loiter radii by
-    EAS2TAS²): the circle fitted to the settled loiter is within 4 m of the recorded one."""
+    """LOITER_TURNS at 105 m is flown at about 118–122 m (ArduPlane scales loiter radii by
+    its EAS2TAS²): the circle fitted to the settled loiter is within 4 m of the recorded one
+    (the model flies 118 m at any speed; SITL flew run A's 22 m/s loiters 3–3.5 m wider)."""
     rec, sim = recorded(run, ident), replays[run][ident]
     r_rec = loiter_radius_m(rec.track, done_s(rec.reached, seq - 2) + 15.0,
                             done_s(rec.reached, seq) - 2.0)
