@@ -10,8 +10,12 @@ through it normal to the leg (always pass-through). Loiter items complete as `si
 says. NAV_DELAY waits param1 seconds, or with param1 = -1 until UTC hour:min:sec (param2..4) of
 the sim clock (-1 would ignore the hour or minute, but ArduPlane stores them as uint8, so a
 mission's -1 arrives as 255 and means hour 255, about ten days ahead, as on ArduPlane).
-After the last item the vehicle loiters at the last position. MISSION_ITEM_REACHED is
-emitted for every item, including DO items and the last.
+After the last item the vehicle loiters at the last position (the ArduPlane model: RTL, as
+ArduPlane). MISSION_ITEM_REACHED is emitted for every item, including DO items and the last.
+The ArduPlane model (`sim.ap_arduplane`) differs where ArduPlane does: NAV_DELAY is done
+when armed, DO_CHANGE_SPEED as ArduPlane's, a waypoint without its own radius is accepted at
+the turn distance, the first NAV target after entering AUTO is flown direct-to, loiters are
+counted and left as `sim.ap_loiter.ArduPlaneLoiter`.
 """
 
 from __future__ import annotations
@@ -370,6 +374,9 @@ class MissionExecutor:
         else:
             self.mission_state = MissionState.COMPLETE
             self._enter_end_loiter()
+            if self.arduplane:  # Plane::exit_mission_callback
+                self._text(6, "Mission complete, changing mode to RTL")
+                self.set_mode(int(Mode.RTL))
 
     def _advance(self, t: float, nav: NavState) -> None:
         a = self._active

@@ -86,6 +86,14 @@ def test_nav_delay_passes_in_flight(replays, run):
         assert moved > 60.0
 
 
+@pytest.mark.parametrize("run", "AB")
+def test_mission_end_is_rtl_as_recorded(replays, run):
+    for ident in ("A1", "A2", "A3"):
+        for text in ((t for _, t in recorded(run, ident).text), (t for _, t in
+                                                                  replays[run][ident].text)):
+            assert "Mission complete, changing mode to RTL" in list(text)
+
+
 def _loiters():
     return [(run, ident, seq) for run, ident in AIRCRAFT for seq in loiter_items(run, ident)]
 
