@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import copy
+import os
+import shutil
+import tempfile
 import tomllib
 
 import pytest
@@ -28,6 +31,17 @@ def paper_plan(paper_scenario):
 def paper_dict():
     """The reference scenario as a mutable TOML table."""
     return copy.deepcopy(tomllib.loads(PAPER.read_text()))
+
+
+def pytest_configure(config):
+    """The solvers the tests build go to a folder of this run (its subprocesses too), not to
+    the user's cache."""
+    config._salvo_solver_cache = tempfile.mkdtemp(prefix="salvo-test-solvers-")
+    os.environ["SALVO_SOLVER_CACHE"] = config._salvo_solver_cache
+
+
+def pytest_unconfigure(config):
+    shutil.rmtree(getattr(config, "_salvo_solver_cache", ""), ignore_errors=True)
 
 
 def pytest_collection_modifyitems(config, items):

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from planner.ocp import solvercache
 from planner.ocp.problem import (
     CartesianSpace,
     OrbitProblem,
@@ -270,7 +271,7 @@ def _orbit_solver(n: int, time_limit_s: float | None) -> ca.Function:
 
 # --- building -----------------------------------------------------------------------------
 
-#: every transit structure whose solver this process built, in order
+#: every transit structure whose solver this process made ready (built or loaded), in order
 BUILT: list[Structure] = []
 
 
@@ -281,7 +282,15 @@ def solver_for(structure: Structure) -> tuple[ca.Function, Layout]:
 
 @functools.lru_cache(maxsize=64)
 def _solver(structure: Structure) -> tuple[ca.Function, Layout]:
-    """Build (once per structure) the NLP and its IPOPT solver.
+    """The NLP and its IPOPT solver, once per structure in a process: from the solver cache
+    on disk (planner.ocp.solvercache) when a process built it before, else built here."""
+    solver, layout = solvercache.cached(structure, lambda: _build(structure), Layout)
+    BUILT.append(structure)
+    return solver, layout
+
+
+def _build(structure: Structure) -> tuple[ca.Function, Layout]:
+    """Build the NLP and its IPOPT solver.
 
     The dynamics and defects of every interval of every phase are formed in one go, over
     (NX, M) matrices of all M intervals' points, and then cut into per-phase row blocks in the
@@ -377,7 +386,6 @@ def _solver(structure: Structure) -> tuple[ca.Function, Layout]:
                     g_rows, np.concatenate(rows["defect"]))
     solver = ca.nlpsol("ocp", "ipopt", {"x": z, "p": p, "f": cost, "g": ca.vertcat(*g)},
                        _options(structure.time_limit_s, structure.warm_start))
-    BUILT.append(structure)
     return solver, layout
 
 
