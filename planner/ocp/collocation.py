@@ -9,7 +9,7 @@ controls (γ, a) constant on each interval (zero-order hold, as an autopilot fli
 and their bounds at the nodes hold everywhere in between — only the position carries a
 discretisation error (checked by planner.ocp.check). Position q is the barycentric pair
 (α0, α1) of the phase's triangle (α2 = 1 − α0 − α1), or Cartesian (x, y) for the comparison
-formulation (bench/ocp_compare.py). The orbit has its own small NLP (see solve_orbit).
+formulation (bench/ocp_compare.py). The orbit has its own small NLP (planner/ocp/orbit_nlp.py).
 
 One solver is built per `Structure` (phase/node layout, position form) and cached: the
 geometry, the objective weights and every boundary condition are parameters or bounds, so the
@@ -29,7 +29,6 @@ import numpy as np
 from planner.ocp import solvercache
 from planner.ocp.problem import (
     CartesianSpace,
-    OrbitProblem,
     TransitProblem,
     to_barycentric,
     to_cartesian,
@@ -200,75 +199,6 @@ def solve_transit(problem: TransitProblem, *, transit_time_s: float | None = Non
     return _run(solver, structure, layout, problem.triangles_m, z0, p, lbx, ubx, lbg, ubg)
 
 
-def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
-                time_limit_s: float | None = None) -> Collocation:
-    """Solve OCP 1: fixed time, back to the start pose, on the circle; min ∫ a² dt plus the
-    cruise-speed term of the fixed-time transit (`CRUISE_WEIGHT`, about the orbit's mean speed).
-
-    The path constraint (x − xc)² + (y − yc)² = r² holds by construction: the position is the
-    angle φ travelled along the circle, φ̇ = v / r, so the states are (φ, v) and the control a;
-    then θ = θ0 ± φ, θ̇ = ±v / r, γ = ±a / r. With a constant per interval, v is linear and φ
-    quadratic: Hermite–Simpson integrates the orbit exactly."""
-    n = intervals_per_circle * problem.count
-    solver = _orbit_solver(n, time_limit_s)
-    lim, s, r = problem.limits, problem.start, problem.radius_m
-    m = 2 * n + 1
-    v_hi = min(lim.v_max_m_s, lim.heading_rate_max_rad_s * r)
-    a_hi = min(lim.accel_max_m_s2, lim.gamma_max_rad_s2 * r)
-    lbx = np.concatenate([np.full(m, -np.inf), np.full(m, lim.v_min_m_s), np.full(n, -a_hi)])
-    ubx = np.concatenate([np.full(m, np.inf), np.full(m, v_hi), np.full(n, a_hi)])
-    lbx[0] = ubx[0] = 0.0
-    lbx[m - 1] = ubx[m - 1] = 2 * math.pi * problem.count
-    lbx[m] = ubx[m] = s.speed_m_s
-    lbx[2 * m - 1] = ubx[2 * m - 1] = (s.speed_m_s if problem.exit_speed_m_s is None
-                                       else problem.exit_speed_m_s)
-    v_avg = 2 * math.pi * r * problem.count / problem.time_s
-    z0 = np.concatenate([np.linspace(0.0, 2 * math.pi * problem.count, m), np.full(m, v_avg),
-                         np.zeros(n)])
-    t0 = time.perf_counter()
-    c_speed = CRUISE_WEIGHT * (lim.accel_max_m_s2 / (lim.v_max_m_s - lim.v_min_m_s)) ** 2
-    out = solver(x0=z0, p=[problem.time_s, r, c_speed, v_avg], lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
-    elapsed = time.perf_counter() - t0
-    stats = solver.stats()
-    word = stats.get("return_status", "unknown")
-    z = np.asarray(out["x"]).ravel()
-    phi, v, acc = z[:m], z[m:2 * m], z[2 * m:]
-    ang = math.atan2(s.y_m - problem.center_m[1], s.x_m - problem.center_m[0]) \
-        + problem.sign * phi
-    accel = np.append(np.repeat(acc, 2), acc[-1])
-    return Collocation(
-        np.linspace(0.0, problem.time_s, m), problem.center_m[0] + r * np.cos(ang),
-        problem.center_m[1] + r * np.sin(ang), s.heading_rad + problem.sign * phi,
-        problem.sign * v / r, v, problem.sign * accel / r, accel, np.zeros(m, np.int64), None, z,
-        structure=Structure((n,), "orbit", time_limit_s=time_limit_s),
-        status="ok" if word in _SUCCESS else _STATUS.get(word, "failed"), ipopt_status=word,
-        iterations=int(stats.get("iter_count", -1)), solve_time_s=elapsed,
-        objective=float(out["f"]), tau_s=np.array([problem.time_s]))
-
-
-@functools.lru_cache(maxsize=16)
-def _orbit_solver(n: int, time_limit_s: float | None) -> ca.Function:
-    """Orbit NLP: z = [φ (2n+1), v (2n+1), a (n)], p = [T, r, cruise weight, cruise speed];
-    HS defects; cost h Σ a² + the cruise term (Simpson)."""
-    m = 2 * n + 1
-    z = ca.SX.sym("z", 2 * m + n)
-    p = ca.SX.sym("p", 4)
-    h = p[0] / n
-    phi, v, a = z[:m], z[m:2 * m], z[2 * m:]
-    i0, im, i1 = (list(range(j, 2 * n + j, 2)) for j in (0, 1, 2))
-    dphi = v / p[1]
-    g = ca.vertcat(
-        phi[im] - (phi[i0] + phi[i1]) / 2 - h / 8 * (dphi[i0] - dphi[i1]),
-        phi[i1] - phi[i0] - h / 6 * (dphi[i0] + 4 * dphi[im] + dphi[i1]),
-        v[im] - (v[i0] + v[i1]) / 2,
-        v[i1] - v[i0] - h * a)
-    dv = v - p[3]
-    cruise = ca.sumsqr(dv[i0]) + 4 * ca.sumsqr(dv[im]) + ca.sumsqr(dv[i1])
-    cost = h * ca.sumsqr(a) + h / 6 * p[2] * cruise
-    return ca.nlpsol("orbit", "ipopt", {"x": z, "p": p, "f": cost, "g": g},
-                     _options(time_limit_s))
-
-
 # --- building -----------------------------------------------------------------------------
 
 #: every transit structure whose solver this process made ready (built or loaded), in order
@@ -385,7 +315,7 @@ def _build(structure: Structure) -> tuple[ca.Function, Layout]:
                     np.concatenate(rows["edge"]) if rows["edge"] else np.zeros(0, int),
                     g_rows, np.concatenate(rows["defect"]))
     solver = ca.nlpsol("ocp", "ipopt", {"x": z, "p": p, "f": cost, "g": ca.vertcat(*g)},
-                       _options(structure.time_limit_s, structure.warm_start))
+                       ipopt_options(structure.time_limit_s, structure.warm_start))
     return solver, layout
 
 
@@ -396,7 +326,12 @@ def _build(structure: Structure) -> tuple[ca.Function, Layout]:
 WARM_IPOPT = {"mu_init": 1e-4}
 
 
-def _options(time_limit_s: float | None, warm_start: bool = False) -> dict:
+def status_of(ipopt_word: str) -> str:
+    """Our status word ("ok", "infeasible", ...) for IPOPT's return status."""
+    return "ok" if ipopt_word in _SUCCESS else _STATUS.get(ipopt_word, "failed")
+
+
+def ipopt_options(time_limit_s: float | None, warm_start: bool = False) -> dict:
     """IPOPT through nlpsol with SX expansion; quiet; wall-time limit per solve. The monotone
     barrier update converged in fewer iterations than the adaptive one on these problems
     (paper_strike: 0.48 s against 0.76 s for the whole plan)."""
@@ -576,7 +511,7 @@ def _run(solver, structure: Structure, layout: Layout, triangles, z0, p, lbx, ub
     stats = solver.stats()
     word = stats.get("return_status", "unknown")
     z = np.asarray(out["x"]).ravel()
-    status = "ok" if word in _SUCCESS else _STATUS.get(word, "failed")
+    status = status_of(word)
     return _unpack(structure, layout, triangles, z, status, word,
                    int(stats.get("iter_count", -1)), elapsed, float(out["f"]))
 

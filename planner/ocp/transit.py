@@ -24,7 +24,8 @@ import numpy as np
 from shapely.geometry.base import BaseGeometry
 
 from planner.ocp.check import POSITION_TOL_M, Report, check
-from planner.ocp.collocation import INTERVAL_S, Collocation, solve_orbit, solve_transit
+from planner.ocp.collocation import INTERVAL_S, Collocation, solve_transit
+from planner.ocp.orbit_nlp import solve_orbit
 from planner.ocp.problem import OrbitProblem, TransitProblem
 from planner.trajectory import Trajectory
 

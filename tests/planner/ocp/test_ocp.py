@@ -11,7 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner.ocp.check import POSITION_TOL_M, check
-from planner.ocp.collocation import solve_orbit, solve_transit
+from planner.ocp.collocation import solve_transit
+from planner.ocp.orbit_nlp import solve_orbit
 from planner.ocp.problem import (
     ARRIVAL_SPAN,
     OrbitProblem,
