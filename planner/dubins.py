@@ -32,7 +32,8 @@ class Seed:
     """A path of lines and arcs (|curvature| ≤ 1/turn_radius_m) from start pose to final pose.
 
     length_m: path length [m]; time_s: flight time at v_max [s]; min_clearance_m: smallest
-    distance to any offset keep-out [m]; apexes_m: (A, 2) funnel apexes that got a circle.
+    distance to any offset keep-out [m]; apexes_m: (A, 2) funnel apexes that got a circle;
+    source: "corridor" (built here) or "search" (planner.search).
     """
 
     aircraft_id: str
@@ -42,6 +43,7 @@ class Seed:
     time_s: float
     min_clearance_m: float
     apexes_m: np.ndarray
+    source: str = "corridor"
 
     def sample(self, spacing_m: float = SAMPLE_SPACING_M) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) poses [x, y, heading_unwrapped] ≤ spacing_m apart and their arc length (N,)."""

@@ -1,6 +1,13 @@
 """Plan stage: the whole pipeline for a scenario, and the versioned plan.json it writes.
 
-scenario → mesh → corridor → funnel → Dubins seed → schedule → trajectory → plan.
+scenario → mesh → corridor → funnel → Dubins seed (or the curvature-constrained search) →
+schedule → trajectory → plan.
+
+Seed choice per aircraft: the corridor + funnel seed (the paper's); the search of
+planner.search replaces it when there is none, or when the search's path is shorter than the
+corridor seed / SEARCH_GAIN (the search runs only when a lower bound on any flyable path —
+Dubins length, then the grid distance around obstacles — leaves room for such a gain). Either
+way the seed's polyline becomes the triangle chain the optimal stage solves over.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from planner.funnel import string_pull
 from planner.mesh import Mesh, triangulate
 from planner.planrecord import AircraftPlan, Plan
 from planner.schedule import first_turn_of, make_schedule
+from planner.search import FreeGrid, find_path, free_grid, lower_bound_m
 from planner.trajectory import seed_trajectory
 from salvo.errors import ScenarioError
 from salvo.scenario import Aircraft, Scenario
@@ -24,6 +32,8 @@ from salvo.scenario import Aircraft, Scenario
 #: A* portal-width penalties in turn radii (0 = the paper's plain length metric), in tiers: a
 #: tier is searched only when the ones before it gave no flyable seed.
 WIDTH_WEIGHTS = ((0.0, 1.0), (2.0,))
+#: the search's path replaces a corridor seed longer than this factor times it
+SEARCH_GAIN = 1.15
 
 
 class _Stopwatch:
@@ -46,22 +56,30 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:
 
     margin: timing margin (see planner.schedule.make_schedule), kept by the optimal stage.
 
-    Raises ScenarioError naming the aircraft when it has no corridor to its target edge, or
-    none wide enough for its turn limits.
+    Raises one ScenarioError naming every aircraft that has no flyable path, and where each
+    is stuck.
     """
     lap = _Stopwatch()
     with lap("mesh"):
         mesh = triangulate(scenario)
         goals = {a.id: mesh.locate(a.arrival_point_m, a.final_heading_rad + math.pi)
                  for a in scenario.aircraft}
-    seeds, corridors, entries = {}, {}, {}
+    seeds, corridors, entries, stuck = {}, {}, {}, []
+    grid: list[FreeGrid] = []  # built on first need, shared by the aircraft
     for i, a in enumerate(scenario.aircraft):
         found = _flyable_seed(scenario, mesh, a, goals, lap)
+        if goals[a.id] >= 0:
+            with lap("search"):
+                found = _searched_seed(scenario, mesh, a, found, grid)
         if isinstance(found, str):
-            raise ScenarioError(scenario.path, f"aircraft[{i}]", f"{a.id}: {found}")
+            stuck.append((i, a, found))
+            continue
         seeds[a.id] = found
         with lap("corridor"):
             corridors[a.id], entries[a.id] = _crossed_corridor(mesh, a, found)
+    if stuck:
+        raise ScenarioError(scenario.path, ", ".join(f"aircraft[{i}]" for i, _, _ in stuck),
+                            "; ".join(f"{a.id}: {why}" for _, a, why in stuck))
     with lap("schedule"):
         schedule = make_schedule(scenario, {k: s.length_m for k, s in seeds.items()},
                                  first_turn={k: first_turn_of(s) for k, s in seeds.items()},
@@ -72,6 +90,31 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:
                          seed_trajectory(a, seeds[a.id], schedule.slot(a.id), entries[a.id]))
             for a in scenario.aircraft)
     return Plan(scenario, mesh, "seed", schedule, plans, "ok", lap.totals)
+
+
+def _searched_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, found: Seed | str,
+                   grid: list) -> Seed | str:
+    """The search's seed where it is needed and wins (module docstring), else `found`; a
+    string says why neither exists."""
+    radius = scenario.limits.min_turn_radius_m
+    start, arrival = (*a.start_m, a.start_heading_rad), (*a.arrival_point_m, a.final_heading_rad)
+    corridor = found if isinstance(found, Seed) else None
+    if corridor is not None and corridor.length_m <= SEARCH_GAIN * lower_bound_m(
+            None, start, arrival, radius):
+        return found
+    if not grid:
+        grid.append(free_grid(mesh.free_space, scenario.keepout_union))
+    if corridor is not None and corridor.length_m <= SEARCH_GAIN * lower_bound_m(
+            grid[0], start, arrival, radius):
+        return found
+    result = find_path(grid[0], a.id, start, arrival, radius_m=radius,
+                       v_max_m_s=scenario.limits.v_max_m_s,
+                       edge_name=f"target edge {a.target_edge}")
+    if result.seed is None:
+        return found if corridor is not None else result.why
+    if corridor is None or result.seed.length_m < corridor.length_m / SEARCH_GAIN:
+        return result.seed
+    return found
 
 
 def _crossed_corridor(mesh: Mesh, a: Aircraft, seed: Seed) -> tuple[Corridor, np.ndarray]:

@@ -385,9 +385,9 @@ def _seed(aircraft_id, segs, final, arrival, grid: FreeGrid, radius_m, v_max_m_s
     length = float(sum(g.length_m for g in out))
     keep = grid.keepouts
     clearance = float(shapely.distance(line, keep)) if not keep.is_empty else math.inf
-    return SearchResult(aircraft_id, Seed(aircraft_id, tuple(out), radius_m, length,
-                                          length / v_max_m_s, clearance, np.zeros((0, 2))),
-                        expansions=expansions)
+    seed = Seed(aircraft_id, tuple(out), radius_m, length, length / v_max_m_s, clearance,
+                np.zeros((0, 2)), "search")
+    return SearchResult(aircraft_id, seed, expansions=expansions)
 
 
 def _failure(aircraft_id, search: _Search, radius_m, edge_name, arrival) -> SearchResult:

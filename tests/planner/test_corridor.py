@@ -22,16 +22,32 @@ def test_walled_off_target_has_no_corridor():
         plan_heuristic(sc)
 
 
-def test_too_narrow_street_names_the_aircraft():
-    # a 4 m slot is the only way in; the turn radius is 12.7 m and the approach must turn
+def narrow_slot_scenario():
+    """A 4 m slot is the only way north; the turn radius is 12.7 m."""
     walls = [[[-100, 40], [58, 40], [58, 60], [-100, 60]],
              [[62, 40], [300, 40], [300, 60], [62, 60]]]
-    sc = parse_scenario(open_scenario(target=[[200, 150], [190, 130], [210, 130]],
-                                      keepouts=walls,
-                                      aircraft=[craft("B7", (0, 0), 180, 1, final=180.0 - 70)]),
-                        path="narrow.toml")
-    with pytest.raises(ScenarioError, match=r"aircraft\[0\]: B7: no flyable corridor"):
-        plan_heuristic(sc)
+    return parse_scenario(open_scenario(target=[[200, 150], [190, 130], [210, 130]],
+                                        keepouts=walls,
+                                        aircraft=[craft("B7", (0, 0), 180, 1,
+                                                        final=180.0 - 70)]),
+                          path="narrow.toml")
+
+
+def test_too_narrow_corridor_names_the_aircraft():
+    # the funnel bends at the slot's corners and the turn circles there do not fit; the
+    # curvature-constrained search flies the slot straight (tests/planner/test_search.py)
+    import contextlib
+
+    from planner.mesh import triangulate
+    from planner.plan import _flyable_seed
+
+    sc = narrow_slot_scenario()
+    mesh = triangulate(sc)
+    a = sc.aircraft[0]
+    goals = {a.id: mesh.locate(a.arrival_point_m, a.final_heading_rad + math.pi)}
+    found = _flyable_seed(sc, mesh, a, goals, lambda stage: contextlib.nullcontext())
+    assert found == ("no flyable corridor to target edge 1: every corridor found is too tight "
+                     "for turn radius 12.73 m")
 
 
 def test_corridors_end_at_their_own_edges(paper_plan):

@@ -46,7 +46,7 @@ def test_plans_on_random_maps_are_flyable_and_simultaneous(table):
         sc = parse_scenario(table)
         plan = plan_heuristic(sc)
     except ScenarioError as exc:
-        assume("corridor" not in str(exc))  # an honest "no corridor" is an allowed answer
+        assume("corridor" not in str(exc) and "no path" not in str(exc))  # honest answers
         raise
     r = sc.limits.min_turn_radius_m
     arrival = plan.arrival_time_s

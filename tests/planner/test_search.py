@@ -1,5 +1,5 @@
-"""Curvature-constrained search: flyable paths where the corridor seed has none, and an
-honest 'no path' that says where the aircraft is stuck."""
+"""Curvature-constrained search: flyable paths where the corridor seed has none or detours,
+and an honest 'no path' that names every aircraft and where it is stuck."""
 
 import contextlib
 import math
@@ -11,8 +11,9 @@ from shapely.geometry import LineString, box
 from factories import craft, open_scenario
 from planner.dubins_words import dubins_paths
 from planner.mesh import triangulate
-from planner.plan import _flyable_seed
+from planner.plan import _flyable_seed, plan_heuristic
 from planner.search import find_path, free_grid
+from salvo.errors import ScenarioError
 from salvo.scenario import parse_scenario
 
 R = 9.0 / math.radians(45.0)  # the small-UAS turn radius, 11.46 m
@@ -89,6 +90,8 @@ def test_hook_turn_under_the_target_where_the_corridor_has_none():
     poses, _ = found.seed.sample(0.5)
     assert poses[:, 1].min() < -6 - R  # under the target, then up onto its south edge
     assert found.seed.length_m < 1.2 * 160.0
+    plan = plan_heuristic(sc)
+    assert plan.aircraft[0].seed.segments == found.seed.segments
 
 
 def test_straight_run_down_a_street_narrower_than_two_radii():
@@ -107,6 +110,35 @@ def test_straight_run_down_a_street_narrower_than_two_radii():
     assert abs(math.sin(poses[inside, 2][0])) < 0.05
 
 
+def test_straight_run_through_a_slot_where_the_corridor_seed_has_none():
+    from test_corridor import narrow_slot_scenario
+
+    sc = narrow_slot_scenario()
+    a = sc.aircraft[0]
+    r = sc.limits.min_turn_radius_m
+    assert "too tight" in _corridor_seed(sc, a)
+    plan = plan_heuristic(sc)
+    seed = plan.aircraft[0].seed
+    assert seed.turn_radius_m == r
+    poses, _ = seed.sample(0.1)
+    inside = (poses[:, 1] > 40) & (poses[:, 1] < 60)
+    assert inside.any() and np.abs(poses[inside, 0] - 60).max() < 2.0  # in the 4 m slot
+    _assert_flyable(sc, a, seed, r)
+
+
+def test_shorter_search_path_replaces_a_detouring_corridor_seed():
+    sc = _scenario([], [((-120, 40), 0, 0), ((-120, -40), 0, 3)])
+    a = sc.aircraft[0]
+    corridor = _corridor_seed(sc, a)
+    found = _search(sc, a)
+    assert found.seed.length_m < corridor.length_m / 1.15
+    plan = plan_heuristic(sc)
+    assert plan.aircraft[0].seed.segments == found.seed.segments
+    assert [ap.seed.source for ap in plan.aircraft] == ["search", "corridor"]
+    _assert_flyable(sc, a, plan.aircraft[0].seed)
+    assert plan.aircraft[1].seed.length_m == _corridor_seed(sc, sc.aircraft[1]).length_m
+
+
 def test_dead_end_court_is_no_path_naming_the_aircraft_and_the_pocket():
     sc = _scenario(COURT, [((0, 20), 90, 0)], target=[[80, -60], [92, -60], [92, -48],
                                                       [80, -48]])
@@ -114,6 +146,24 @@ def test_dead_end_court_is_no_path_naming_the_aircraft_and_the_pocket():
     assert found.seed is None
     assert found.why == f"no path of turn radius {R:.2f} m leaves the pocket at (0, 20)"
     assert box(-7, -10, 7, 57).contains(box(*found.stuck_m, *found.stuck_m))
+    with pytest.raises(ScenarioError, match=r"^city.toml: aircraft\[0\]: A1: no path of turn "
+                                            r"radius 11.46 m leaves the pocket at \(0, 20\)$"):
+        plan_heuristic(sc)
+
+
+def test_every_aircraft_without_a_path_is_named_in_one_error():
+    court2 = [[[x + 100, y] for x, y in k] for k in COURT]
+    sc = _scenario(COURT + court2, [((0, 20), 90, 0), ((-100, -100), 0, 1),
+                                    ((100, 30), 90, 2)],
+                   target=[[40, -100], [52, -100], [52, -88], [40, -88]])
+    with pytest.raises(ScenarioError) as info:
+        plan_heuristic(sc)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith("city.toml: aircraft[0], aircraft[2]: A1: no path of turn radius "
+                              "11.46 m leaves the pocket at (0, 20); A3: no path of turn "
+                              "radius 11.46 m leaves the pocket at (100, 30)")
+    assert "A2" not in message
 
 
 def test_search_is_deterministic():
