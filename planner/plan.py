@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from contextlib import contextmanager
 
 import numpy as np
@@ -23,7 +24,7 @@ from planner.dubins import Seed, build_seed
 from planner.funnel import string_pull
 from planner.mesh import Mesh, triangulate
 from planner.planrecord import AircraftPlan, Plan
-from planner.schedule import first_turn_of, make_schedule
+from planner.schedule import first_turn_of, make_schedule, orbit_side
 from planner.search import FreeGrid, find_path, free_grid, lower_bound_m
 from planner.trajectory import seed_trajectory
 from salvo.errors import ScenarioError
@@ -51,10 +52,14 @@ class _Stopwatch:
             self.totals[stage] = self.totals.get(stage, 0.0) + time.perf_counter() - t0
 
 
-def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:
+def plan_heuristic(scenario: Scenario, *, margin: float = 0.0,
+                   prefer: Mapping[str, str] | None = None) -> Plan:
     """The paper's heuristic stage for every aircraft: a flyable seed, orbits, one arrival.
 
     margin: timing margin (see planner.schedule.make_schedule), kept by the optimal stage.
+    prefer: aircraft id → "search" (take the search's path whenever it finds one), "ccw" or
+    "cw" (the search's path starting with a turn that way), or "corridor" (the corridor seed
+    whenever there is one): the optimal stage's recovery (see `plan`).
 
     Raises one ScenarioError naming every aircraft that has no flyable path, and where each
     is stuck.
@@ -68,9 +73,12 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:
     grid: list[FreeGrid] = []  # built on first need, shared by the aircraft
     for i, a in enumerate(scenario.aircraft):
         found = _flyable_seed(scenario, mesh, a, goals, lap)
-        if goals[a.id] >= 0:
+        choice = (prefer or {}).get(a.id)
+        if goals[a.id] >= 0 and not (choice == "corridor" and isinstance(found, Seed)):
             with lap("search"):
-                found = _searched_seed(scenario, mesh, a, found, grid)
+                found = _searched_seed(scenario, mesh, a, found, grid,
+                                       force=choice in ("search", "ccw", "cw"),
+                                       first_turn={"ccw": 1, "cw": -1}.get(choice, 0))
         if isinstance(found, str):
             stuck.append((i, a, found))
             continue
@@ -93,26 +101,27 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:
 
 
 def _searched_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, found: Seed | str,
-                   grid: list) -> Seed | str:
-    """The search's seed where it is needed and wins (module docstring), else `found`; a
-    string says why neither exists."""
+                   grid: list, *, force: bool = False, first_turn: int = 0) -> Seed | str:
+    """The search's seed where it is needed and wins (module docstring; force: wherever it
+    finds one), else `found`; a string says why neither exists."""
     radius = scenario.limits.min_turn_radius_m
     start, arrival = (*a.start_m, a.start_heading_rad), (*a.arrival_point_m, a.final_heading_rad)
     corridor = found if isinstance(found, Seed) else None
-    if corridor is not None and corridor.length_m <= SEARCH_GAIN * lower_bound_m(
+    gain = 0.0 if force else SEARCH_GAIN
+    if corridor is not None and corridor.length_m <= gain * lower_bound_m(
             None, start, arrival, radius):
         return found
     if not grid:
         grid.append(free_grid(mesh.free_space, scenario.keepout_union))
-    if corridor is not None and corridor.length_m <= SEARCH_GAIN * lower_bound_m(
+    if corridor is not None and corridor.length_m <= gain * lower_bound_m(
             grid[0], start, arrival, radius):
         return found
     result = find_path(grid[0], a.id, start, arrival, radius_m=radius,
                        v_max_m_s=scenario.limits.v_max_m_s,
-                       edge_name=f"target edge {a.target_edge}")
+                       edge_name=f"target edge {a.target_edge}", first_turn=first_turn)
     if result.seed is None:
         return found if corridor is not None else result.why
-    if corridor is None or result.seed.length_m < corridor.length_m / SEARCH_GAIN:
+    if corridor is None or force or result.seed.length_m < corridor.length_m / SEARCH_GAIN:
         return result.seed
     return found
 
@@ -173,8 +182,14 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
     time for the lead; a closed-loop check wants a few per cent so the lead can hold its
     schedule against wind).
 
+    Recovery (planner.ocp also lets an aircraft hold an orbit where its straight start does
+    not solve): the aircraft the optimal stage failed on are re-seeded and the stage runs
+    again, at most twice — first, where the side the aircraft can orbit on is not the side its
+    seed first turns to, with the search's path starting on the orbit's side (it leaves the
+    orbit still turning that way); then with its other seed (the search's path for a corridor
+    seed, the corridor seed for a search path), another triangle chain.
     fallback="seed" returns the heuristic plan, with the failure in `status`, when optimal
-    control fails; otherwise the failure raises PlanningError.
+    control still fails; otherwise the failure raises PlanningError.
     """
     heuristic = plan_heuristic(scenario, margin=margin)
     if not optimal:
@@ -188,7 +203,36 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
     result = ocp.optimize(heuristic, time_limit_s=time_limit_s)
     if result.status == "ok":
         return result.plan
+    current, tried = heuristic, {}
+    for _ in range(2):
+        failed = {line.split(":")[0] for line in result.failures}
+        prefer = {**tried, **_reseeding(scenario, current, failed, tried)}
+        if prefer == tried:
+            break
+        tried = prefer
+        current = plan_heuristic(scenario, margin=margin, prefer=prefer)
+        result = ocp.optimize(current, time_limit_s=time_limit_s)
+        if result.status == "ok":
+            return result.plan
     return _fallback(heuristic, "; ".join(result.failures) or result.status, fallback)
+
+
+def _reseeding(scenario: Scenario, plan_: Plan, failed: set, tried: dict) -> dict:
+    """The next seed choice (plan_heuristic's `prefer`) for each failed aircraft (see plan)."""
+    out = {}
+    for ap in plan_.aircraft:
+        i = ap.aircraft.id
+        if i not in failed:
+            continue
+        side, _ = orbit_side(scenario, ap.aircraft, scenario.limits.min_turn_radius_m,
+                             first_turn_of(ap.seed))
+        if side != "none" and side != first_turn_of(ap.seed) and i not in tried:
+            out[i] = side
+        elif ap.seed.source == "search" and i not in tried:
+            out[i] = "corridor"
+        elif ap.seed.source == "corridor" and i not in tried:
+            out[i] = "search"
+    return out
 
 
 class PlanningError(ScenarioError):

@@ -196,11 +196,14 @@ def _goal_pose(arrival_pose, radius_m: float) -> tuple[float, float, float]:
 
 def find_path(grid: FreeGrid, aircraft_id: str, start_pose, arrival_pose, *, radius_m: float,
               v_max_m_s: float, clearance_m: float = CLEARANCE_M, headings: int = HEADINGS,
-              passes=PASSES, edge_name: str = "its target edge") -> SearchResult:
+              passes=PASSES, edge_name: str = "its target edge", first_turn: int = 0
+              ) -> SearchResult:
     """Shortest flyable path the search finds from start_pose to arrival_pose (x [m], y [m],
     heading [rad]), ending on a straight of one turn radius, as a Seed; or why there is none.
     passes: (state cell [m], expansion budget) per pass, tried in order until one finds a
-    path (coarse cells are fast; fine cells find the tight places)."""
+    path (coarse cells are fast; fine cells find the tight places). first_turn: +1 (left) or
+    −1 (right): the path starts with an arc that way (an aircraft leaving an orbit still
+    turns its way); 0: any."""
     xf, yf, hf = (float(v) for v in arrival_pose)
     goal = _goal_pose(arrival_pose, radius_m)
     final = Segment(goal[:2], hf, radius_m, 0.0)
@@ -209,12 +212,14 @@ def find_path(grid: FreeGrid, aircraft_id: str, start_pose, arrival_pose, *, rad
     if not grid.free.covers(LineString(pts)):
         return SearchResult(aircraft_id, None, f"the straight final approach of "
                             f"{radius_m:.2f} m to {edge_name} is blocked", (goal[0], goal[1]))
-    search = _Search(grid, start_pose, goal, radius_m, _Checker(grid, clearance_m), headings)
+    search = _Search(grid, start_pose, goal, radius_m, _Checker(grid, clearance_m), headings,
+                     first_turn)
     for cell_m, budget in passes:
         found = search.run(cell_m, budget)
         if found is not None:
             chain, tail = found
-            segs = _shortcut(chain, tail, goal, search.step, search.check, radius_m)
+            segs = _shortcut(chain, tail, goal, search.step, search.check, radius_m,
+                             first_turn)
             return _seed(aircraft_id, segs, final, (xf, yf), grid, radius_m, v_max_m_s,
                          search.expansions)
     return _failure(aircraft_id, search, radius_m, edge_name, (xf, yf))
@@ -223,10 +228,12 @@ def find_path(grid: FreeGrid, aircraft_id: str, start_pose, arrival_pose, *, rad
 class _Search:
     """Hybrid A* state for one aircraft: moves, heuristic, and what the last pass reached."""
 
-    def __init__(self, grid: FreeGrid, start_pose, goal, radius_m, check, headings):
+    def __init__(self, grid: FreeGrid, start_pose, goal, radius_m, check, headings,
+                 first_turn=0):
         self.grid, self.goal, self.radius, self.check = grid, goal, radius_m, check
         self.start = tuple(float(v) for v in start_pose)
         self.headings = headings
+        self.first_turn = first_turn
         self.dh = 2 * math.pi / headings
         self.step = radius_m * self.dh
         self.moves = _moves(grid.cell_m, radius_m, headings, self.start[2])
@@ -272,7 +279,7 @@ class _Search:
             h = h0 + k * dh
             self.nearest = min(self.nearest, (math.hypot(goal[0] - x, goal[1] - y), (x, y)))
             self.reach = max(self.reach, math.hypot(x - x0, y - y0))
-            if math.hypot(goal[0] - x, goal[1] - y) <= rng:
+            if math.hypot(goal[0] - x, goal[1] - y) <= rng and (i or not self.first_turn):
                 hg = self.grid_h(x, y) - 1e-6
                 for length, segs in dubins_paths((x, y, h), goal, radius):
                     if g + length + radius >= best_cost:
@@ -283,7 +290,7 @@ class _Search:
             dx, dy, ex, ey, dk = self.moves[k % headings]
             ok = self.check.points_ok(x + dx, y + dy).reshape(3, -1).all(axis=1).tolist()
             for m in range(3):
-                if not ok[m]:
+                if not ok[m] or (i == 0 and self.first_turn and dk[m] != self.first_turn):
                     continue
                 cx, cy, ck = x + ex[m], y + ey[m], k + dk[m]
                 ng = g + step
@@ -325,9 +332,11 @@ def _moves(cell_m: float, radius_m: float, headings: int, h0: float):
     return out
 
 
-def _shortcut(poses, tail, goal, step, check: _Checker, radius_m: float) -> list[Segment]:
+def _shortcut(poses, tail, goal, step, check: _Checker, radius_m: float,
+              first_turn: int = 0) -> list[Segment]:
     """The found path (poses a move apart, then the analytic tail to the goal pose) with
-    every stretch replaced by the longest-reaching Dubins word that is shorter and clear."""
+    every stretch replaced by the longest-reaching Dubins word that is shorter and clear (and,
+    from the start, begins turning `first_turn`'s way when that is set)."""
     targets = [*poses, goal]
     arc = [j * step for j in range(len(poses))]
     arc.append(arc[-1] + sum(g.length_m for g in tail))
@@ -341,6 +350,8 @@ def _shortcut(poses, tail, goal, step, check: _Checker, radius_m: float) -> list
             for length, words in dubins_paths(here, targets[j], radius_m):
                 if length >= arc[j] - arc[i] - 1e-9:
                     break
+                if i == 0 and first_turn and words[0].curvature_1_m * first_turn <= 0:
+                    continue
                 if check.segments_ok(words):
                     segs += words
                     i, taken = j, True

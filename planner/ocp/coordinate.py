@@ -33,7 +33,7 @@ from planner.ocp.parallel import fork_map, workers
 from planner.ocp.problem import orbit_problem, transit_problem
 from planner.ocp.transit import Leg, orbit_leg, transit_leg
 from planner.planrecord import Plan
-from planner.schedule import Slot, first_turn_of, make_schedule
+from planner.schedule import Orbit, Slot, first_turn_of, make_schedule, orbit_side
 from planner.trajectory import Trajectory
 
 #: output sampling of the optimal trajectories [Hz]
@@ -148,10 +148,15 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     not solve (a narrow street leaves no room to unwind the turn under the γ limit), the
     aircraft keeps the straight start: its trajectory then has a heading-rate step at the orbit
     exit, reported as `orbit_exit_rate_step_rad_s`.
+
+    Recovery: where the straight start does not solve (from θ̇ = 0 the first turn of the
+    seed is too wide under the γ limit for a wall near the start) and the aircraft has no
+    orbit, it holds one orbit at v_max on the side it first turns to, if that circle fits
+    (`held`): its transit starts turning, and the common arrival moves late enough for it.
     """
     sc = heuristic.scenario
     by_id = {ap.aircraft.id: ap for ap in heuristic.aircraft}
-    problems, fastest, turning, tried = {}, {}, {}, {}
+    problems, fastest, turning, tried, held = {}, {}, {}, {}, {}
     margin = heuristic.schedule.margin
 
     def exit_of(i, orbit):
@@ -161,6 +166,12 @@ def _min_time_legs(heuristic: Plan, opts: dict):
         problems[i] = transit_problem(by_id[i].aircraft, by_id[i].corridor, by_id[i].seed,
                                       sc.limits, mesh=heuristic.mesh)
         fastest[i] = transit_leg(problems[i], **opts)
+        if not fastest[i].ok and i not in wanted and i not in held:
+            orbit = _holding_orbit(sc, by_id[i])
+            if orbit is not None:
+                solve_turning(i, orbit)
+                if i in turning:
+                    held[i] = orbit
 
     def solve_turning(i, orbit):
         ap = by_id[i]
@@ -187,11 +198,12 @@ def _min_time_legs(heuristic: Plan, opts: dict):
             solve_turning(i, wanted[i])
         else:
             solve_straight(i)
-        return problems.get(i), fastest.get(i), turning.get(i), tried.get(i)
+        return problems.get(i), fastest.get(i), turning.get(i), tried.get(i), held.get(i)
 
     ids = [ap.aircraft.id for ap in heuristic.aircraft]
     for i, found in zip(ids, _in_workers(first_round, ids), strict=True):
-        for table, value in zip((problems, fastest, turning, tried), found, strict=True):
+        for table, value in zip((problems, fastest, turning, tried, held), found,
+                                strict=True):
             if value is not None:
                 table[i] = value
     for _ in range(3):
@@ -201,10 +213,12 @@ def _min_time_legs(heuristic: Plan, opts: dict):
                 solve_turning(i, wanted[i])
             elif i not in wanted and i not in fastest:
                 solve_straight(i)
-        failures = [leg.message() for leg in fastest.values() if not leg.ok]
+        failures = [leg.message() for i, leg in fastest.items() if not leg.ok and i not in held]
         if failures:
             return problems, fastest, turning, None, failures
-        schedule = _schedule(heuristic, fastest, turning, set(wanted))
+        for i in held:
+            fastest.pop(i, None)  # its straight start does not solve: it holds an orbit
+        schedule = _schedule(heuristic, fastest, turning, set(wanted) | set(held), held)
         now = {s.aircraft_id: s.orbit for s in schedule.slots if s.orbit.count}
         same = set(now) == set(wanted)
         wanted = now
@@ -229,15 +243,22 @@ def _in_workers(fn, items) -> list:
     return out
 
 
-def _schedule(heuristic: Plan, fastest: dict, turning: dict, orbiting: set):
+def _schedule(heuristic: Plan, fastest: dict, turning: dict, orbiting: set,
+              held: dict | None = None):
     """The schedule from the minimum times: the turning-start time for an aircraft expected
-    to orbit, the straight-start time otherwise (whichever exists)."""
+    to orbit, the straight-start time otherwise (whichever exists). Aircraft that must hold
+    (`held`: id → Orbit) get at least one orbit: the arrival is no earlier than their
+    transit plus one circle at v_max."""
     sc = heuristic.scenario
     legs = {i: (turning[i][1] if i in turning and (i in orbiting or i not in fastest)
                 else fastest[i]) for i in {*fastest, *turning}}
+    margin = heuristic.schedule.margin
+    arrival = max((legs[i].solution.duration_s * (1 + margin) + o.time_s + 1e-6
+                   for i, o in (held or {}).items()), default=None)
     return make_schedule(sc, {i: _length(leg) for i, leg in legs.items()},
                          min_transit_time_s={i: leg.solution.duration_s
                                              for i, leg in legs.items()},
+                         arrival_time_s=arrival,
                          first_turn={ap.aircraft.id: first_turn_of(ap.seed)
                                      for ap in heuristic.aircraft},
                          margin=heuristic.schedule.margin)
@@ -285,6 +306,17 @@ def _orbit(aircraft, slot: Slot, exit_speed_m_s: float, limits, keepouts, time_l
         if leg.ok or more.speed_m_s > limits.v_max_m_s:
             return leg, dataclasses.replace(slot, orbit=orbit)
         orbit = more
+
+
+def _holding_orbit(scenario, ap) -> Orbit | None:
+    """One circle at v_max through the start pose on the side the seed first turns to (the
+    other if only that fits); None when neither fits."""
+    radius = scenario.limits.min_turn_radius_m
+    direction, centre = orbit_side(scenario, ap.aircraft, radius, first_turn_of(ap.seed))
+    if direction == "none":
+        return None
+    v = scenario.limits.v_max_m_s
+    return Orbit(1, 2 * math.pi * radius / v, centre, radius, direction, v)
 
 
 def _length(leg: Leg) -> float:

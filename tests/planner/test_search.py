@@ -190,3 +190,17 @@ def test_dubins_words_reach_their_goal_and_match_closed_forms():
     assert dubins_paths((0, 0, 0), (50, 0, 0), R)[0][0] == pytest.approx(50.0)
     # a U-turn onto the parallel track 2R to the left: half a circle
     assert dubins_paths((0, 0, 0), (0, 2 * R, math.pi), R)[0][0] == pytest.approx(math.pi * R)
+
+
+@pytest.mark.parametrize("turn", [1, -1])
+def test_path_can_start_turning_a_given_way(turn):
+    # an aircraft leaving an orbit still turns its way: the path's first arc follows it
+    sc = _scenario([], [((-120, 40), 0, 0), ((-120, -40), 0, 3)])
+    a = sc.aircraft[0]
+    mesh = triangulate(sc)
+    grid = free_grid(mesh.free_space, sc.keepout_union)
+    found = find_path(grid, a.id, (*a.start_m, a.start_heading_rad),
+                      (*a.arrival_point_m, a.final_heading_rad), radius_m=R, v_max_m_s=9.0,
+                      first_turn=turn)
+    assert found.seed.segments[0].curvature_1_m * turn > 0
+    _assert_flyable(sc, a, found.seed)

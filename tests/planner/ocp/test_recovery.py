@@ -1,0 +1,87 @@
+"""Optimal-stage recovery where a seed exists. The cases are drawn by bench/city_corpus.py
+(seed 13: corpus_00 and corpus_12, copied as generated) and failed before with 'IPOPT
+Infeasible_Problem_Detected': from straight flight (θ̇ = 0) the seed's first turn is too
+wide under the γ limit for the buildings near the start."""
+
+import math
+
+import pytest
+
+from factories import ROOT
+from planner.ocp.problem import transit_problem
+from planner.ocp.transit import transit_leg
+from planner.plan import _reseeding, plan, plan_heuristic
+from salvo.scenario import parse_scenario
+
+
+def _case(name, target, aircraft):
+    return parse_scenario({
+        "name": name, "units": "m", "building_offset": 3.0, "min_portal_width": 0.5,
+        "origin": {"lat_deg": 60.1716, "lon_deg": 24.9445, "alt_m": 10.0},
+        "domain": {"polygon": [[-350.0, -350.0], [350.0, -350.0], [350.0, 350.0],
+                               [-350.0, 350.0]]},
+        "limits": {"v_min": 3.0, "v_max": 9.0, "heading_rate_max_deg_s": 45.0,
+                   "gamma_max_deg_s2": 10.0, "accel_max": 1.5},
+        "target": {"polygon": target},
+        "keepouts": {"geojson": "scenarios/data/helsinki-center-buildings.geojson"},
+        "aircraft": [{"id": f"A{k + 1}", "start": s, "heading_deg": h, "speed": 9.0,
+                      "altitude": 40.0 + 10 * k, "target_edge": e,
+                      "final_heading_deg": "inward"} for k, (s, h, e) in enumerate(aircraft)],
+    }, path=f"{name}.toml", base_dir=ROOT)
+
+
+def corpus_00():
+    return _case("corpus_00", [[-241.6, 215.41], [-258.89, 212.29], [-255.77, 195.0],
+                               [-238.48, 198.12]],
+                 [([-192.6, 73.2], 179.2, 0), ([-224.6, 346.6], 198.1, 2)])
+
+
+def corpus_12():
+    return _case("corpus_12", [[23.94, 224.83], [13.44, 233.49], [4.78, 222.99],
+                               [15.28, 214.33]],
+                 [([163.5, 215.9], 291.4, 1), ([-98.7, 13.9], 149.5, 0),
+                  ([-19.1, 42.0], 8.5, 3), ([246.9, 234.4], 178.1, 2)])
+
+
+def test_lead_that_cannot_turn_from_straight_flight_holds_an_orbit():
+    sc = corpus_00()
+    heuristic = plan_heuristic(sc)
+    a1 = heuristic.aircraft[0]
+    assert heuristic.schedule.lead_id == "A1" and a1.slot.orbit.count == 0
+    straight = transit_problem(a1.aircraft, a1.corridor, a1.seed, sc.limits,
+                               mesh=heuristic.mesh)
+    assert not transit_leg(straight, keepouts=sc.keepout_union).ok
+    result = plan(sc)
+    assert result.stage == "optimal" and result.status == "ok"
+    held = result.aircraft[0]
+    assert held.slot.orbit.count == 1
+    assert held.slot.orbit.speed_m_s == pytest.approx(sc.limits.v_max_m_s)
+    arrivals = [ap.trajectory.t_s[-1] for ap in result.aircraft]
+    assert max(arrivals) - min(arrivals) < 1e-3
+    for ap in result.aircraft:
+        assert abs(ap.trajectory.heading_rate_rad_s).max() <= \
+            sc.limits.heading_rate_max_rad_s + 1e-6
+
+
+def test_reseeding_starts_on_the_orbit_side_then_tries_the_other_seed():
+    sc = corpus_12()
+    heuristic = plan_heuristic(sc)
+    by_id = {ap.aircraft.id: ap for ap in heuristic.aircraft}
+    # A3 can orbit only clockwise (3 m from a wall on its left) but its seed turns left first;
+    # A4 already turns its orbit's way on a search path
+    assert by_id["A3"].seed.source == "corridor" and by_id["A4"].seed.source == "search"
+    prefer = _reseeding(sc, heuristic, {"A3", "A4"}, {})
+    assert prefer == {"A3": "cw", "A4": "corridor"}
+    again = plan_heuristic(sc, prefer=prefer)
+    a3 = next(ap for ap in again.aircraft if ap.aircraft.id == "A3")
+    assert a3.seed.source == "search" and a3.seed.segments[0].curvature_1_m < 0
+    a4 = next(ap for ap in again.aircraft if ap.aircraft.id == "A4")
+    assert a4.seed.source == "corridor"
+    assert _reseeding(sc, again, {"A3", "A4"}, prefer) == {}  # nothing left to try
+    assert math.isclose(a3.seed.turn_radius_m, sc.limits.min_turn_radius_m)
+
+
+@pytest.mark.slow
+def test_corpus_12_plans_after_recovery():
+    result = plan(corpus_12())
+    assert result.stage == "optimal" and result.status == "ok"
