@@ -52,7 +52,9 @@ COARSE = 5
 #: heuristic weight (> 1: weighted A*, paths within this factor of the lattice's best)
 WEIGHT = 1.1
 #: search passes: (state cell [m], expansions before the pass gives up)
-PASSES = ((2.0, 20_000), (1.0, 80_000))
+PASSES = ((3.0, 60_000), (2.0, 100_000), (1.0, 80_000))
+#: expansions of the backward flood from the goal pose (a boxed-in approach runs out first)
+FLOOD_BUDGET = 30_000
 #: analytic expansions are tried within this many turn radii of the goal pose
 ANALYTIC_RANGE_R = 12.0
 #: the 16-connected grid (king and knight moves) overestimates a straight length by at most
@@ -212,9 +214,22 @@ def find_path(grid: FreeGrid, aircraft_id: str, start_pose, arrival_pose, *, rad
     if not grid.free.covers(LineString(pts)):
         return SearchResult(aircraft_id, None, f"the straight final approach of "
                             f"{radius_m:.2f} m to {edge_name} is blocked", (goal[0], goal[1]))
-    search = _Search(grid, start_pose, goal, radius_m, _Checker(grid, clearance_m), headings,
-                     first_turn)
-    for cell_m, budget in passes:
+    check = _Checker(grid, clearance_m)
+    search = _Search(grid, start_pose, goal, radius_m, check, headings, first_turn)
+    for n, (cell_m, budget) in enumerate(passes):
+        if n < 2 and not search.exhausted:
+            # can anything reach the goal pose at all? Fly the approach backwards (a path
+            # reversed is a path of the same curvature); if that flood is boxed in, nothing
+            # from outside gets there. A short flood first, the full one before the long
+            # passes.
+            back = _Search(grid, (goal[0], goal[1], goal[2] + math.pi), goal, radius_m, check,
+                           headings)
+            back.run(passes[-1][0], FLOOD_BUDGET // (10 if n == 0 else 1), flood=True)
+            if back.exhausted:
+                return SearchResult(aircraft_id, None, f"no path of turn radius "
+                                    f"{radius_m:.2f} m enters the final approach to "
+                                    f"{edge_name} at {_place(goal)}", (goal[0], goal[1]),
+                                    search.expansions + back.expansions)
         found = search.run(cell_m, budget)
         if found is not None:
             chain, tail = found
@@ -237,11 +252,17 @@ class _Search:
         self.dh = 2 * math.pi / headings
         self.step = radius_m * self.dh
         self.moves = _moves(grid.cell_m, radius_m, headings, self.start[2])
-        self.hgrid = grid.distances_to(goal[:2])
+        self._hgrid = None
         self.expansions = 0
         self.nearest: tuple = (math.inf, self.start[:2])
         self.reach = 0.0
         self.exhausted = False
+
+    @property
+    def hgrid(self) -> np.ndarray:
+        if self._hgrid is None:
+            self._hgrid = self.grid.distances_to(self.goal[:2])
+        return self._hgrid
 
     def grid_h(self, x, y) -> float:
         cw, (hc, wc) = self.grid.cell_m * COARSE, self.hgrid.shape
@@ -254,14 +275,16 @@ class _Search:
         return max(dubins_length((x, y, h), self.goal, self.radius), hg) if hg < math.inf \
             else hg
 
-    def run(self, cell_m: float, budget: int):
+    def run(self, cell_m: float, budget: int, *, flood: bool = False):
         """One weighted-A* pass with state cells of cell_m [m]: (poses of the path, analytic
-        tail segments) or None."""
+        tail segments) or None. flood: no goal, no heuristic — only whether the reachable
+        poses run out within the budget (`exhausted`)."""
         x0, y0, h0 = self.start
         goal, radius, headings, dh, step = self.goal, self.radius, self.headings, self.dh, \
             self.step
         nodes = [(x0, y0, 0, 0.0, -1)]  # x, y, heading steps k (h = h0 + k·dh), g, parent
-        h_start = self.h_of(x0, y0, h0)
+        h_of = (lambda x, y, h: 0.0) if flood else self.h_of
+        h_start = h_of(x0, y0, h0)
         heap = [(WEIGHT * (h_start + radius), h_start, 0)]
         best_g = {(round(x0 / cell_m), round(y0 / cell_m), 0): 0.0}
         best_cost, best_tail, best_node = math.inf, None, -1
@@ -279,7 +302,8 @@ class _Search:
             h = h0 + k * dh
             self.nearest = min(self.nearest, (math.hypot(goal[0] - x, goal[1] - y), (x, y)))
             self.reach = max(self.reach, math.hypot(x - x0, y - y0))
-            if math.hypot(goal[0] - x, goal[1] - y) <= rng and (i or not self.first_turn):
+            if not flood and math.hypot(goal[0] - x, goal[1] - y) <= rng and (
+                    i or not self.first_turn):
                 hg = self.grid_h(x, y) - 1e-6
                 for length, segs in dubins_paths((x, y, h), goal, radius):
                     if g + length + radius >= best_cost:
@@ -297,7 +321,7 @@ class _Search:
                 ckey = (round(cx / cell_m), round(cy / cell_m), ck % headings)
                 if ng >= best_g.get(ckey, math.inf) - 1e-9:
                     continue
-                hc = self.h_of(cx, cy, h0 + ck * dh)
+                hc = h_of(cx, cy, h0 + ck * dh)
                 if hc == math.inf:
                     continue
                 best_g[ckey] = ng
@@ -401,16 +425,21 @@ def _seed(aircraft_id, segs, final, arrival, grid: FreeGrid, radius_m, v_max_m_s
     return SearchResult(aircraft_id, seed, expansions=expansions)
 
 
+def _place(p) -> str:
+    """(x, y) [m] as whole metres, no '-0'."""
+    return f"({round(p[0])}, {round(p[1])})"
+
+
 def _failure(aircraft_id, search: _Search, radius_m, edge_name, arrival) -> SearchResult:
     r = f"{radius_m:.2f}"
     start = search.start[:2]
     if search.reach < 4 * radius_m:
         return SearchResult(aircraft_id, None, f"no path of turn radius {r} m leaves the "
-                            f"pocket at ({start[0]:.0f}, {start[1]:.0f})", start,
+                            f"pocket at {_place(start)}", start,
                             search.expansions)
     p = search.nearest[1]
     d = math.dist(p, arrival)
     gave_up = "" if search.exhausted else f" (search stopped after {search.expansions} poses)"
     return SearchResult(aircraft_id, None, f"no path of turn radius {r} m reaches {edge_name}"
-                        f": it gets no nearer than {d:.0f} m, at ({p[0]:.0f}, {p[1]:.0f})"
+                        f": it gets no nearer than {d:.0f} m, at {_place(p)}"
                         f"{gave_up}", p, search.expansions)

@@ -204,3 +204,15 @@ def test_path_can_start_turning_a_given_way(turn):
                       first_turn=turn)
     assert found.seed.segments[0].curvature_1_m * turn > 0
     _assert_flyable(sc, a, found.seed)
+
+
+def test_boxed_in_final_approach_is_no_path_naming_the_approach():
+    # a wall 16 m below the target's south edge (13 m of free space after the offset): the
+    # approach pose 11.46 m below the edge cannot be reached on a turn of radius 11.46 m
+    wall = [[[-60, -55], [60, -55], [60, -16], [-60, -16]]]
+    sc = _scenario(wall, [((0, 60), 90, 0)], target=[[-6, 0], [6, 0], [6, 12], [-6, 12]])
+    found = _search(sc, sc.aircraft[0])
+    assert found.seed is None
+    assert found.why == (f"no path of turn radius {R:.2f} m enters the final approach to its "
+                         f"target edge at (0, -11)")
+    assert found.stuck_m == pytest.approx((0.0, -R))
