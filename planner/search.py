@@ -23,8 +23,15 @@ all have a bound ≥ `clearance_m` + half a cell: the swept path, not only its e
 `clearance_m`. The final straight into the target edge is checked exactly with shapely, and so
 is the whole returned seed. Heuristic: max(Dubins length ignoring obstacles, a 16-connected
 grid distance around obstacles scaled to stay below the true length) + R; both are lower
-bounds, and `lower_bound_m` offers them to the caller to skip searches that cannot win.
-Deterministic: ties break by f, h, then creation order.
+bounds, and `lower_bound_m` offers them to the caller to skip searches that cannot win. The
+heuristic is weighted by `WEIGHT` (paths within that factor of the lattice's best; the
+shortcuts take most of it back) and the search runs in `PASSES` of finer visited-table cells
+until one finds a path (coarse cells are fast and reach long detours; fine ones the tight
+places). Deterministic: ties break by f, h, then creation order.
+
+No path: when the start's reachable poses run out near it ("leaves the pocket at (x, y)");
+when the goal pose flown backwards (a reversed path has the same curvature) runs out
+("enters the final approach … at (x, y)"); else the nearest place the search reached.
 """
 
 from __future__ import annotations
