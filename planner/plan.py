@@ -16,6 +16,7 @@ import math
 import time
 from collections.abc import Mapping
 from contextlib import contextmanager
+from dataclasses import replace
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from planner.schedule import first_turn_of, make_schedule, orbit_side
 from planner.search import FreeGrid, find_path, free_grid, lower_bound_m
 from planner.trajectory import seed_trajectory
 from salvo.errors import ScenarioError
-from salvo.scenario import Aircraft, Scenario
+from salvo.scenario import Aircraft, Scenario, assign_edge, auto_edges
 
 #: A* portal-width penalties in turn radii (0 = the paper's plain length metric), in tiers: a
 #: tier is searched only when the ones before it gave no flyable seed.
@@ -67,10 +68,13 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0,
     lap = _Stopwatch()
     with lap("mesh"):
         mesh = triangulate(scenario)
-        goals = {a.id: mesh.locate(a.arrival_point_m, a.final_heading_rad + math.pi)
-                 for a in scenario.aircraft}
-    seeds, corridors, entries, stuck = {}, {}, {}, []
     grid: list[FreeGrid] = []  # built on first need, shared by the aircraft
+    if any(a.edge_auto for a in scenario.aircraft):
+        with lap("edges"):
+            scenario = _assign_edges(scenario, mesh, grid, lap)
+    goals = {a.id: mesh.locate(a.arrival_point_m, a.final_heading_rad + math.pi)
+             for a in scenario.aircraft}
+    seeds, corridors, entries, stuck = {}, {}, {}, []
     for i, a in enumerate(scenario.aircraft):
         found = _flyable_seed(scenario, mesh, a, goals, lap)
         choice = (prefer or {}).get(a.id)
@@ -98,6 +102,46 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0,
                          seed_trajectory(a, seeds[a.id], schedule.slot(a.id), entries[a.id]))
             for a in scenario.aircraft)
     return Plan(scenario, mesh, "seed", schedule, plans, "ok", lap.totals)
+
+
+def _assign_edges(scenario: Scenario, mesh: Mesh, grid: list, lap) -> Scenario:
+    """The scenario with an edge for every aircraft with target_edge = "auto": each tries
+    every free edge (its seed, corridor or search, with only the fixed aircraft's gates
+    barred); the assignment minimises the longest seed time (bottleneck: the common arrival
+    waits for it), then the sum (scipy linear_sum_assignment). No seed: cost never chosen
+    while another assignment exists."""
+    free = auto_edges(scenario)
+    auto = [a for a in scenario.aircraft if a.edge_auto]
+    fixed = {a.id: mesh.locate(a.arrival_point_m, a.final_heading_rad + math.pi)
+             for a in scenario.aircraft if not a.edge_auto}
+    cost = np.full((len(auto), len(free)), math.inf)
+    for r, a in enumerate(auto):
+        for c, k in enumerate(free):
+            b = assign_edge(a, scenario.target, k)
+            goals = {**fixed, b.id: mesh.locate(b.arrival_point_m, b.final_heading_rad + math.pi)}
+            found = _flyable_seed(scenario, mesh, b, goals, lap)
+            if goals[b.id] >= 0:
+                found = _searched_seed(scenario, mesh, b, found, grid)
+            if isinstance(found, Seed):
+                cost[r, c] = found.time_s
+    pick = _bottleneck_assignment(cost)
+    chosen = {a.id: assign_edge(a, scenario.target, free[pick[r]]) for r, a in enumerate(auto)}
+    return replace(scenario, aircraft=tuple(chosen.get(a.id, a) for a in scenario.aircraft))
+
+
+def _bottleneck_assignment(cost: np.ndarray) -> list[int]:
+    """Column per row of cost (R, C), R ≤ C, inf = not allowed: the smallest largest cost,
+    then the smallest sum under it."""
+    from scipy.optimize import linear_sum_assignment
+
+    big = 1e9
+    finite = np.where(np.isfinite(cost), cost, big)
+    for limit in sorted(set(cost[np.isfinite(cost)].ravel().tolist())):
+        masked = np.where(finite <= limit, finite, big)
+        rows, cols = linear_sum_assignment(masked)
+        if (masked[rows, cols] < big).all():
+            return cols.tolist()
+    return linear_sum_assignment(finite)[1].tolist()
 
 
 def _searched_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, found: Seed | str,
@@ -241,7 +285,5 @@ class PlanningError(ScenarioError):
 
 def _fallback(heuristic: Plan, why: str, fallback: str) -> Plan:
     if fallback == "seed":
-        from dataclasses import replace
-
         return replace(heuristic, status=f"optimal stage failed, seed plan kept: {why}")
     raise PlanningError(heuristic.scenario.path, "optimal stage", why)

@@ -78,6 +78,9 @@ class Aircraft:
     edge_m: tuple[tuple[float, float], tuple[float, float]]
     arrival_point_m: tuple[float, float]
     final_heading_rad: float
+    #: target_edge = "auto" in the file: the planner assigns the edge (`target_edge` is then a
+    #: provisional free edge), arriving along its inward normal
+    edge_auto: bool = False
 
 
 @dataclass(frozen=True)
@@ -404,30 +407,36 @@ def _read_aircraft(r: _Reader, spec: Any, s: float, domain: Polygon, target: Pol
                                        f"{_fmt(limits.v_max_m_s / s)}]")
         altitude = r.number(a["altitude"], f"{f}.altitude") * s
         edge = a["target_edge"]
-        if isinstance(edge, bool) or not isinstance(edge, int):
-            raise r.fail(f"{f}.target_edge", f"expected an integer edge index, got {_show(edge)}")
-        if not 0 <= edge < n_edges:
-            raise r.fail(f"{f}.target_edge", f"{edge} out of range: the target has edges "
-                                             f"0..{n_edges - 1}")
-        if edge in seen_edges:
-            raise r.fail(f"{f}.target_edge", f"edge {edge} already assigned to "
-                                             f"{seen_edges[edge]!r}: one aircraft per edge")
-        seen_edges[edge] = ident
-        e = _edge(target, edge)
-        mid = ((e[0][0] + e[1][0]) / 2, (e[0][1] + e[1][1]) / 2)
-        inward = inward_heading(target, edge)
         fh = a["final_heading_deg"]
-        if fh == "inward":
-            final = inward
-        elif isinstance(fh, str):
-            raise r.fail(f"{f}.final_heading_deg", f"expected degrees or \"inward\", got "
-                                                   f"{_show(fh)}")
+        if edge == "auto":
+            if fh != "inward":
+                raise r.fail(f"{f}.final_heading_deg", f"must be \"inward\" with target_edge "
+                                                       f"= \"auto\", got {_show(fh)}")
         else:
-            final = math.radians(r.number(fh, f"{f}.final_heading_deg"))
-            if math.cos(final - inward) <= 1e-6:
-                raise r.fail(f"{f}.final_heading_deg",
-                             f"{_fmt(fh)} does not point into the target across edge {edge} "
-                             f"(inward normal {math.degrees(inward) % 360:.1f})")
+            if isinstance(edge, bool) or not isinstance(edge, int):
+                raise r.fail(f"{f}.target_edge", f"expected an integer edge index or "
+                                                 f"\"auto\", got {_show(edge)}")
+            if not 0 <= edge < n_edges:
+                raise r.fail(f"{f}.target_edge", f"{edge} out of range: the target has edges "
+                                                 f"0..{n_edges - 1}")
+            if edge in seen_edges:
+                raise r.fail(f"{f}.target_edge", f"edge {edge} already assigned to "
+                                                 f"{seen_edges[edge]!r}: one aircraft per edge")
+            seen_edges[edge] = ident
+            e = _edge(target, edge)
+            mid = ((e[0][0] + e[1][0]) / 2, (e[0][1] + e[1][1]) / 2)
+            inward = inward_heading(target, edge)
+            if fh == "inward":
+                final = inward
+            elif isinstance(fh, str):
+                raise r.fail(f"{f}.final_heading_deg", f"expected degrees or \"inward\", got "
+                                                       f"{_show(fh)}")
+            else:
+                final = math.radians(r.number(fh, f"{f}.final_heading_deg"))
+                if math.cos(final - inward) <= 1e-6:
+                    raise r.fail(f"{f}.final_heading_deg",
+                                 f"{_fmt(fh)} does not point into the target across edge "
+                                 f"{edge} (inward normal {math.degrees(inward) % 360:.1f})")
         p = Point(start)
         if not domain.contains(p):
             raise r.fail(f"{f}.start", f"({_fmt(start[0] / s)}, {_fmt(start[1] / s)}) is "
@@ -440,20 +449,58 @@ def _read_aircraft(r: _Reader, spec: Any, s: float, domain: Polygon, target: Pol
         if target.intersects(p):
             raise r.fail(f"{f}.start", f"({_fmt(start[0] / s)}, {_fmt(start[1] / s)}) is "
                                        "inside the target")
-        edge_line = LineString(e)
-        if keepouts.intersects(Point(mid).buffer(1e-6)):
-            raise r.fail(f"{f}.target_edge", f"arrival point ({_fmt(mid[0] / s)}, "
-                                             f"{_fmt(mid[1] / s)}) on edge {edge} is inside a "
-                                             "keep-out (building + offset)")
-        if not domain.contains(edge_line):
-            raise r.fail(f"{f}.target_edge", f"edge {edge} is outside the domain")
-        out.append(Aircraft(ident, start, heading, speed, altitude, edge, e, mid, final))
+        if edge == "auto":
+            out.append((f, Aircraft(ident, start, heading, speed, altitude, -1, ((0.0, 0.0),
+                                    (0.0, 0.0)), (0.0, 0.0), 0.0, edge_auto=True)))
+        else:
+            if keepouts.intersects(Point(mid).buffer(1e-6)):
+                raise r.fail(f"{f}.target_edge", f"arrival point ({_fmt(mid[0] / s)}, "
+                                                 f"{_fmt(mid[1] / s)}) on edge {edge} is inside "
+                                                 "a keep-out (building + offset)")
+            if not domain.contains(LineString(e)):
+                raise r.fail(f"{f}.target_edge", f"edge {edge} is outside the domain")
+            out.append((f, Aircraft(ident, start, heading, speed, altitude, edge, e, mid,
+                                    final)))
         if not _orbit_fits(start, heading, limits.min_turn_radius_m, domain, keepouts, target):
             warns.append(f"{r.path}: {f}.start: no orbit circle of radius "
                          f"{limits.min_turn_radius_m / s:.1f} {('ft' if s == FT else 'm')} "
                          f"through ({_fmt(start[0] / s)}, {_fmt(start[1] / s)}) fits in free "
                          f"space; {ident} cannot hold there")
-    return tuple(out), warns
+    free = [k for k in range(n_edges) if k not in seen_edges
+            and _edge_usable(target, k, domain, keepouts)]
+    autos = [(f, a) for f, a in out if a.edge_auto]
+    if len(autos) > len(free):
+        f, a = autos[len(free)]
+        raise r.fail(f"{f}.target_edge", f"\"auto\": no free edge left for {a.id} (the "
+                                         "others are assigned, or their arrival points are "
+                                         "inside a keep-out or outside the domain)")
+    provisional = iter(free)
+    return tuple(assign_edge(a, target, next(provisional)) if a.edge_auto else a
+                 for _, a in out), warns
+
+
+def auto_edges(scenario: Scenario) -> list[int]:
+    """The target edges an aircraft with target_edge = "auto" may get: not taken by a fixed
+    aircraft, arrival point clear of the keep-outs, edge inside the domain."""
+    taken = {a.target_edge for a in scenario.aircraft if not a.edge_auto}
+    return [k for k in range(len(scenario.target.exterior.coords) - 1) if k not in taken
+            and _edge_usable(scenario.target, k, scenario.domain, scenario.keepout_union)]
+
+
+def _edge_usable(target: Polygon, k: int, domain: Polygon, keepouts: BaseGeometry) -> bool:
+    e = _edge(target, k)
+    mid = ((e[0][0] + e[1][0]) / 2, (e[0][1] + e[1][1]) / 2)
+    return not keepouts.intersects(Point(mid).buffer(1e-6)) and domain.contains(LineString(e))
+
+
+def assign_edge(aircraft: Aircraft, target: Polygon, edge: int) -> Aircraft:
+    """`aircraft` arriving at the middle of target edge `edge` along its inward normal."""
+    import dataclasses
+
+    e = _edge(target, edge)
+    mid = ((e[0][0] + e[1][0]) / 2, (e[0][1] + e[1][1]) / 2)
+    return dataclasses.replace(aircraft, target_edge=edge, edge_m=e, arrival_point_m=mid,
+                               final_heading_rad=inward_heading(target, edge))
 
 
 def orbit_centers(start: tuple[float, float], heading: float,

@@ -147,3 +147,23 @@ def test_bundled_examples_by_name(tmp_path, monkeypatch):
     with pytest.raises(ScenarioError, match=r"cannot read: No such file") as err:
         load_scenario("sub/nowhere.toml")
     assert "bundled" not in str(err.value)
+
+
+def test_auto_target_edges_get_provisional_free_edges(paper_dict):
+    for a in paper_dict["aircraft"][1:]:
+        a["target_edge"] = "auto"
+        a["final_heading_deg"] = "inward"
+    fixed = paper_dict["aircraft"][0]["target_edge"]
+    sc = parse_scenario(paper_dict)
+    edges = [a.target_edge for a in sc.aircraft]
+    assert [a.edge_auto for a in sc.aircraft] == [False, True, True]
+    assert edges[0] == fixed and sorted(edges) == [0, 1, 2]
+
+
+def test_auto_target_edge_needs_the_inward_heading(paper_dict):
+    paper_dict["aircraft"][1]["target_edge"] = "auto"
+    paper_dict["aircraft"][1]["final_heading_deg"] = 30.0
+    message = (r"^<scenario>: aircraft\[1\].final_heading_deg: must be \"inward\" with "
+               r"target_edge = \"auto\", got 30.0$")
+    with pytest.raises(ScenarioError, match=message):
+        parse_scenario(paper_dict)
