@@ -60,7 +60,8 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0,
     margin: timing margin (see planner.schedule.make_schedule), kept by the optimal stage.
     prefer: aircraft id → "search" (take the search's path whenever it finds one), "ccw" or
     "cw" (the search's path starting with a turn that way), or "corridor" (the corridor seed
-    whenever there is one): the optimal stage's recovery (see `plan`).
+    whenever there is one): the optimal stage's recovery (see `plan`). Aircraft with
+    target_edge = "auto" get their edges first (`_assign_edges`); the plan's scenario has them.
 
     Raises one ScenarioError naming every aircraft that has no flyable path, and where each
     is stuck.
