@@ -440,7 +440,7 @@ def _place(p) -> str:
 def _failure(aircraft_id, search: _Search, radius_m, edge_name, arrival) -> SearchResult:
     r = f"{radius_m:.2f}"
     start = search.start[:2]
-    if search.reach < 4 * radius_m:
+    if search.exhausted and search.reach < 4 * radius_m:
         return SearchResult(aircraft_id, None, f"no path of turn radius {r} m leaves the "
                             f"pocket at {_place(start)}", start,
                             search.expansions)
