@@ -1,13 +1,22 @@
 """Plan stage: the whole pipeline for a scenario, and the versioned plan.json it writes.
 
-scenario → mesh → corridor → funnel → Dubins seed → schedule → trajectory → plan.
+scenario → mesh → corridor → funnel → Dubins seed (or the curvature-constrained search) →
+schedule → trajectory → plan.
+
+Seed choice per aircraft: the corridor + funnel seed (the paper's); the search of
+planner.search replaces it when there is none, or when the search's path is shorter than the
+corridor seed / SEARCH_GAIN (the search runs only when a lower bound on any flyable path —
+Dubins length, then the grid distance around obstacles — leaves room for such a gain). Either
+way the seed's polyline becomes the triangle chain the optimal stage solves over.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from contextlib import contextmanager
+from dataclasses import replace
 
 import numpy as np
 
@@ -16,14 +25,17 @@ from planner.dubins import Seed, build_seed
 from planner.funnel import string_pull
 from planner.mesh import Mesh, triangulate
 from planner.planrecord import AircraftPlan, Plan
-from planner.schedule import first_turn_of, make_schedule
+from planner.schedule import first_turn_of, make_schedule, orbit_side
+from planner.search import FreeGrid, find_path, free_grid, lower_bound_m
 from planner.trajectory import seed_trajectory
 from salvo.errors import ScenarioError
-from salvo.scenario import Aircraft, Scenario
+from salvo.scenario import Aircraft, Scenario, assign_edge, auto_edges
 
 #: A* portal-width penalties in turn radii (0 = the paper's plain length metric), in tiers: a
 #: tier is searched only when the ones before it gave no flyable seed.
 WIDTH_WEIGHTS = ((0.0, 1.0), (2.0,))
+#: the search's path replaces a corridor seed longer than this factor times it
+SEARCH_GAIN = 1.15
 
 
 class _Stopwatch:
@@ -41,27 +53,46 @@ class _Stopwatch:
             self.totals[stage] = self.totals.get(stage, 0.0) + time.perf_counter() - t0
 
 
-def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:
+def plan_heuristic(scenario: Scenario, *, margin: float = 0.0,
+                   prefer: Mapping[str, str] | None = None) -> Plan:
     """The paper's heuristic stage for every aircraft: a flyable seed, orbits, one arrival.
 
     margin: timing margin (see planner.schedule.make_schedule), kept by the optimal stage.
+    prefer: aircraft id → "search" (take the search's path whenever it finds one), "ccw" or
+    "cw" (the search's path starting with a turn that way), or "corridor" (the corridor seed
+    whenever there is one): the optimal stage's recovery (see `plan`). Aircraft with
+    target_edge = "auto" get their edges first (`_assign_edges`); the plan's scenario has them.
 
-    Raises ScenarioError naming the aircraft when it has no corridor to its target edge, or
-    none wide enough for its turn limits.
+    Raises one ScenarioError naming every aircraft that has no flyable path, and where each
+    is stuck.
     """
     lap = _Stopwatch()
     with lap("mesh"):
         mesh = triangulate(scenario)
-        goals = {a.id: mesh.locate(a.arrival_point_m, a.final_heading_rad + math.pi)
-                 for a in scenario.aircraft}
-    seeds, corridors, entries = {}, {}, {}
+    grid: list[FreeGrid] = []  # built on first need, shared by the aircraft
+    if any(a.edge_auto for a in scenario.aircraft):
+        with lap("edges"):
+            scenario = _assign_edges(scenario, mesh, grid, lap)
+    goals = {a.id: mesh.locate(a.arrival_point_m, a.final_heading_rad + math.pi)
+             for a in scenario.aircraft}
+    seeds, corridors, entries, stuck = {}, {}, {}, []
     for i, a in enumerate(scenario.aircraft):
         found = _flyable_seed(scenario, mesh, a, goals, lap)
+        choice = (prefer or {}).get(a.id)
+        if goals[a.id] >= 0 and not (choice == "corridor" and isinstance(found, Seed)):
+            with lap("search"):
+                found = _searched_seed(scenario, mesh, a, found, grid,
+                                       force=choice in ("search", "ccw", "cw"),
+                                       first_turn={"ccw": 1, "cw": -1}.get(choice, 0))
         if isinstance(found, str):
-            raise ScenarioError(scenario.path, f"aircraft[{i}]", f"{a.id}: {found}")
+            stuck.append((i, a, found))
+            continue
         seeds[a.id] = found
         with lap("corridor"):
             corridors[a.id], entries[a.id] = _crossed_corridor(mesh, a, found)
+    if stuck:
+        raise ScenarioError(scenario.path, ", ".join(f"aircraft[{i}]" for i, _, _ in stuck),
+                            "; ".join(f"{a.id}: {why}" for _, a, why in stuck))
     with lap("schedule"):
         schedule = make_schedule(scenario, {k: s.length_m for k, s in seeds.items()},
                                  first_turn={k: first_turn_of(s) for k, s in seeds.items()},
@@ -72,6 +103,72 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0) -> Plan:
                          seed_trajectory(a, seeds[a.id], schedule.slot(a.id), entries[a.id]))
             for a in scenario.aircraft)
     return Plan(scenario, mesh, "seed", schedule, plans, "ok", lap.totals)
+
+
+def _assign_edges(scenario: Scenario, mesh: Mesh, grid: list, lap) -> Scenario:
+    """The scenario with an edge for every aircraft with target_edge = "auto": each tries
+    every free edge (its seed, corridor or search, with only the fixed aircraft's gates
+    barred); the assignment minimises the longest seed time (bottleneck: the common arrival
+    waits for it), then the sum (scipy linear_sum_assignment). No seed: cost never chosen
+    while another assignment exists."""
+    free = auto_edges(scenario)
+    auto = [a for a in scenario.aircraft if a.edge_auto]
+    fixed = {a.id: mesh.locate(a.arrival_point_m, a.final_heading_rad + math.pi)
+             for a in scenario.aircraft if not a.edge_auto}
+    cost = np.full((len(auto), len(free)), math.inf)
+    for r, a in enumerate(auto):
+        for c, k in enumerate(free):
+            b = assign_edge(a, scenario.target, k)
+            goals = {**fixed, b.id: mesh.locate(b.arrival_point_m, b.final_heading_rad + math.pi)}
+            found = _flyable_seed(scenario, mesh, b, goals, lap)
+            if goals[b.id] >= 0:
+                found = _searched_seed(scenario, mesh, b, found, grid)
+            if isinstance(found, Seed):
+                cost[r, c] = found.time_s
+    pick = _bottleneck_assignment(cost)
+    chosen = {a.id: assign_edge(a, scenario.target, free[pick[r]]) for r, a in enumerate(auto)}
+    return replace(scenario, aircraft=tuple(chosen.get(a.id, a) for a in scenario.aircraft))
+
+
+def _bottleneck_assignment(cost: np.ndarray) -> list[int]:
+    """Column per row of cost (R, C), R ≤ C, inf = not allowed: the smallest largest cost,
+    then the smallest sum under it."""
+    from scipy.optimize import linear_sum_assignment
+
+    big = 1e9
+    finite = np.where(np.isfinite(cost), cost, big)
+    for limit in sorted(set(cost[np.isfinite(cost)].ravel().tolist())):
+        masked = np.where(finite <= limit, finite, big)
+        rows, cols = linear_sum_assignment(masked)
+        if (masked[rows, cols] < big).all():
+            return cols.tolist()
+    return linear_sum_assignment(finite)[1].tolist()
+
+
+def _searched_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, found: Seed | str,
+                   grid: list, *, force: bool = False, first_turn: int = 0) -> Seed | str:
+    """The search's seed where it is needed and wins (module docstring; force: wherever it
+    finds one), else `found`; a string says why neither exists."""
+    radius = scenario.limits.min_turn_radius_m
+    start, arrival = (*a.start_m, a.start_heading_rad), (*a.arrival_point_m, a.final_heading_rad)
+    corridor = found if isinstance(found, Seed) else None
+    gain = 0.0 if force else SEARCH_GAIN
+    if corridor is not None and corridor.length_m <= gain * lower_bound_m(
+            None, start, arrival, radius):
+        return found
+    if not grid:
+        grid.append(free_grid(mesh.free_space, scenario.keepout_union))
+    if corridor is not None and corridor.length_m <= gain * lower_bound_m(
+            grid[0], start, arrival, radius):
+        return found
+    result = find_path(grid[0], a.id, start, arrival, radius_m=radius,
+                       v_max_m_s=scenario.limits.v_max_m_s,
+                       edge_name=f"target edge {a.target_edge}", first_turn=first_turn)
+    if result.seed is None:
+        return found if corridor is not None else result.why
+    if corridor is None or force or result.seed.length_m < corridor.length_m / SEARCH_GAIN:
+        return result.seed
+    return found
 
 
 def _crossed_corridor(mesh: Mesh, a: Aircraft, seed: Seed) -> tuple[Corridor, np.ndarray]:
@@ -130,8 +227,14 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
     time for the lead; a closed-loop check wants a few per cent so the lead can hold its
     schedule against wind).
 
+    Recovery (planner.ocp also lets an aircraft hold an orbit where its straight start does
+    not solve): the aircraft the optimal stage failed on are re-seeded and the stage runs
+    again, at most twice — first, where the side the aircraft can orbit on is not the side its
+    seed first turns to, with the search's path starting on the orbit's side (it leaves the
+    orbit still turning that way); then with its other seed (the search's path for a corridor
+    seed, the corridor seed for a search path), another triangle chain.
     fallback="seed" returns the heuristic plan, with the failure in `status`, when optimal
-    control fails; otherwise the failure raises PlanningError.
+    control still fails; otherwise the failure raises PlanningError.
     """
     heuristic = plan_heuristic(scenario, margin=margin)
     if not optimal:
@@ -145,7 +248,36 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
     result = ocp.optimize(heuristic, time_limit_s=time_limit_s)
     if result.status == "ok":
         return result.plan
+    current, tried = heuristic, {}
+    for _ in range(2):
+        failed = {line.split(":")[0] for line in result.failures}
+        prefer = {**tried, **_reseeding(scenario, current, failed, tried)}
+        if prefer == tried:
+            break
+        tried = prefer
+        current = plan_heuristic(scenario, margin=margin, prefer=prefer)
+        result = ocp.optimize(current, time_limit_s=time_limit_s)
+        if result.status == "ok":
+            return result.plan
     return _fallback(heuristic, "; ".join(result.failures) or result.status, fallback)
+
+
+def _reseeding(scenario: Scenario, plan_: Plan, failed: set, tried: dict) -> dict:
+    """The next seed choice (plan_heuristic's `prefer`) for each failed aircraft (see plan)."""
+    out = {}
+    for ap in plan_.aircraft:
+        i = ap.aircraft.id
+        if i not in failed:
+            continue
+        side, _ = orbit_side(scenario, ap.aircraft, scenario.limits.min_turn_radius_m,
+                             first_turn_of(ap.seed))
+        if side != "none" and side != first_turn_of(ap.seed) and i not in tried:
+            out[i] = side
+        elif ap.seed.source == "search" and i not in tried:
+            out[i] = "corridor"
+        elif ap.seed.source == "corridor" and i not in tried:
+            out[i] = "search"
+    return out
 
 
 class PlanningError(ScenarioError):
@@ -154,7 +286,5 @@ class PlanningError(ScenarioError):
 
 def _fallback(heuristic: Plan, why: str, fallback: str) -> Plan:
     if fallback == "seed":
-        from dataclasses import replace
-
         return replace(heuristic, status=f"optimal stage failed, seed plan kept: {why}")
     raise PlanningError(heuristic.scenario.path, "optimal stage", why)
