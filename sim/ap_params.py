@@ -114,6 +114,22 @@ class Params:
         return self["AIRSPEED_MAX"] / math.radians(self["SIM_HDG_RATE_MAX"])
 
 
+def _fence_and_airframe(limits: Limits) -> dict[str, ParamSpec]:
+    """The entries both models share: AC_Fence with ArduPlane's defaults (FENCE_TYPE 4 =
+    circles + polygons, ACTION 1 = RTL; of ACTION's Plane values only 0, report, and 1, RTL,
+    are simulated) and the airframe's limits, read-only as SIM_*."""
+    return {
+        "FENCE_ENABLE": ParamSpec(0.0, 0.0, 1.0, ""),
+        "FENCE_TYPE": ParamSpec(4.0, 0.0, 15.0, ""),
+        "FENCE_ACTION": ParamSpec(1.0, 0.0, 1.0, ""),
+        "SIM_HDG_RATE_MAX": ParamSpec(math.degrees(limits.heading_rate_max_rad_s), 0, 1e3,
+                                      "deg/s", read_only=True),
+        "SIM_HDG_ACC_MAX": ParamSpec(math.degrees(limits.gamma_max_rad_s2), 0, 1e4,
+                                     "deg/s/s", read_only=True),
+        "SIM_ACCEL_MAX": ParamSpec(limits.accel_max_m_s2, 0, 1e3, "m/s/s", read_only=True),
+    }
+
+
 def default_params(limits: Limits, *, sysid: int, cruise_m_s: float) -> Params:
     """Parameter table for one vehicle of a scenario."""
     r_min = limits.min_turn_radius_m
@@ -129,16 +145,7 @@ def default_params(limits: Limits, *, sysid: int, cruise_m_s: float) -> Params:
         "RTL_RADIUS": ParamSpec(0.0, -1000.0, 1000.0, "m"),
         "NAVL1_PERIOD": ParamSpec(12.0, 4.0, 60.0, "s"),
         "NAVL1_DAMPING": ParamSpec(0.75, 0.6, 1.0, ""),
-        # AC_Fence: ArduPlane's defaults (FENCE_TYPE 4 = circles + polygons, ACTION 1 = RTL);
-        # of ACTION's Plane values only 0 (report) and 1 (RTL) are simulated
-        "FENCE_ENABLE": ParamSpec(0.0, 0.0, 1.0, ""),
-        "FENCE_TYPE": ParamSpec(4.0, 0.0, 15.0, ""),
-        "FENCE_ACTION": ParamSpec(1.0, 0.0, 1.0, ""),
-        "SIM_HDG_RATE_MAX": ParamSpec(math.degrees(limits.heading_rate_max_rad_s), 0, 1e3,
-                                      "deg/s", read_only=True),
-        "SIM_HDG_ACC_MAX": ParamSpec(math.degrees(limits.gamma_max_rad_s2), 0, 1e4,
-                                     "deg/s/s", read_only=True),
-        "SIM_ACCEL_MAX": ParamSpec(limits.accel_max_m_s2, 0, 1e3, "m/s/s", read_only=True),
+        **_fence_and_airframe(limits),
     })
 
 
@@ -177,12 +184,5 @@ def arduplane_params(limits: Limits, *, sysid: int) -> Params:
         "NAVL1_PERIOD": ParamSpec(p["NAVL1_PERIOD"], 1.0, 60.0, "s"),
         "NAVL1_DAMPING": ParamSpec(p["NAVL1_DAMPING"], 0.6, 1.0, ""),
         "ROLL_LIMIT_DEG": ParamSpec(p["ROLL_LIMIT_DEG"], 1.0, 90.0, "deg"),
-        "FENCE_ENABLE": ParamSpec(0.0, 0.0, 1.0, ""),
-        "FENCE_TYPE": ParamSpec(4.0, 0.0, 15.0, ""),
-        "FENCE_ACTION": ParamSpec(1.0, 0.0, 1.0, ""),
-        "SIM_HDG_RATE_MAX": ParamSpec(math.degrees(limits.heading_rate_max_rad_s), 0, 1e3,
-                                      "deg/s", read_only=True),
-        "SIM_HDG_ACC_MAX": ParamSpec(math.degrees(limits.gamma_max_rad_s2), 0, 1e4,
-                                     "deg/s/s", read_only=True),
-        "SIM_ACCEL_MAX": ParamSpec(limits.accel_max_m_s2, 0, 1e3, "m/s/s", read_only=True),
+        **_fence_and_airframe(limits),
     })

@@ -6,16 +6,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.ocp import collocation, solvercache
+from planner.ocp import collocation, coordinate, solvercache
 from planner.plan import plan
 from planner.planjson import dumps_plan
 
 
 @pytest.fixture()
 def fresh(monkeypatch, tmp_path):
-    """An empty cache folder, and no solver cached in this process."""
+    """An empty cache folder, and no solver cached or pending (built by workers of earlier
+    tests) in this process."""
     monkeypatch.setenv("SALVO_SOLVER_CACHE", str(tmp_path / "solvers"))
     monkeypatch.setenv("SALVO_WORKERS", "1")
+    monkeypatch.setattr(coordinate, "_PENDING", [])
     collocation._solver.cache_clear()
     yield tmp_path / "solvers"
     collocation._solver.cache_clear()
@@ -28,7 +30,8 @@ def test_loaded_solvers_plan_the_same_bytes(fresh, paper_scenario):
     collocation._solver.cache_clear()
     before = len(solvercache.LOADED)
     loaded = dumps_plan(plan(paper_scenario))
-    assert sorted(solvercache.LOADED[before:]) == [p.name for p in files]
+    assert sorted(solvercache.LOADED[before:]) == [p.name for p in files]  # none built
+    assert sorted(fresh.glob("*.npz")) == files
     assert loaded == built
 
 
