@@ -22,7 +22,7 @@ from salvo.errors import SalvoError
 
 #: Records queued for the protocol clients; everything else is telemetry.
 _TRANSACTIONAL = (wire.MissionRequest, wire.MissionCount, wire.MissionAck, wire.MissionItem,
-                  wire.CommandAck)
+                  wire.CommandAck, wire.ParamValue)
 HEARTBEAT_PERIOD_S = 1.0
 POLL_S = 0.02
 
@@ -41,6 +41,8 @@ class Telemetry:
     position_at: float | None = None
     clock_offset_s: float | None = None
     mission_seq: int | None = None
+    #: the autopilot's wind estimate (WIND), None until one is heard
+    wind: wire.Wind | None = None
     last_rx_at: float | None = None
 
 
@@ -270,5 +272,7 @@ class Link:
         elif isinstance(record, wire.SystemTime) and record.unix_s > 0:
             ch.telemetry = replace(t, clock_offset_s=record.unix_s - time.time(),
                                     last_rx_at=now)
+        elif isinstance(record, wire.Wind):
+            ch.telemetry = replace(t, wind=record, last_rx_at=now)
         elif isinstance(record, wire.MissionCurrent):
             ch.telemetry = replace(t, mission_seq=record.seq, last_rx_at=now)

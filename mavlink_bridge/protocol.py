@@ -350,3 +350,19 @@ def command(ch: Channel, cmd: int, params: tuple[float, ...] = (), *, aircraft_i
                     raise CommandError(aircraft_id, cmd, wire.command_result_name(rec.result))
     raise CommandError(aircraft_id, cmd, f"{TIMEOUT} after {retries} retries"
                                          f"{ch.link.signing_diagnosis()}")
+
+
+def read_param(ch: Channel, name: str, *, aircraft_id: str, timeout_s: float = 1.0,
+               retries: int = 3) -> float:
+    """PARAM_REQUEST_READ `name` until its PARAM_VALUE; return the value. CommandError-like
+    SalvoError when the vehicle does not answer."""
+    ch.drain()
+    for _ in range(retries + 1):
+        ch.send(wire.param_request_read_message(name, ch.sysid, ch.compid))
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            rec = ch.get(left)
+            if isinstance(rec, wire.ParamValue) and rec.name == name:
+                return float(rec.value)
+    raise SalvoError(f"{aircraft_id}: parameter {name} not answered after {retries} retries"
+                     f"{ch.link.signing_diagnosis()}")

@@ -133,6 +133,29 @@ class SystemTime:
     boot_s: float
 
 
+@dataclass(frozen=True)
+class Wind:
+    """WIND (ardupilotmega, id 168): the autopilot's wind estimate, the compass direction it
+    blows from [deg] and its horizontal speed [m/s]."""
+
+    from_deg: float
+    speed_m_s: float
+
+
+@dataclass(frozen=True)
+class ParamValue:
+    """PARAM_VALUE: one parameter's name and value."""
+
+    name: str
+    value: float
+
+
+def _param_name(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return raw.rstrip("\x00")
+
+
 _SIMPLE = {
     "MISSION_REQUEST_INT": lambda m: MissionRequest(m.seq, m.mission_type, False),
     "MISSION_REQUEST": lambda m: MissionRequest(m.seq, m.mission_type, True),
@@ -149,6 +172,8 @@ _SIMPLE = {
         m.time_boot_ms / 1e3, m.lat, m.lon, m.relative_alt / 1e3, m.vx / 100, m.vy / 100,
         m.vz / 100),
     "SYSTEM_TIME": lambda m: SystemTime(m.time_unix_usec / 1e6, m.time_boot_ms / 1e3),
+    "WIND": lambda m: Wind(m.direction, m.speed),
+    "PARAM_VALUE": lambda m: ParamValue(_param_name(m.param_id), m.param_value),
 }
 
 
@@ -197,6 +222,12 @@ def command_long_message(command: int, params: tuple[float, ...], confirmation: 
     p = tuple(params) + (0.0,) * (7 - len(params))
     return mavlink.MAVLink_command_long_message(target_system, target_component, command,
                                                 confirmation, *p)
+
+
+def param_request_read_message(name: str, target_system: int, target_component: int):
+    """PARAM_REQUEST_READ of one parameter by name (index -1)."""
+    return mavlink.MAVLink_param_request_read_message(target_system, target_component,
+                                                      name.encode("ascii"), -1)
 
 
 def heartbeat_message():

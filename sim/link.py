@@ -74,6 +74,7 @@ DEFAULT_STREAMS = {
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    M.MAVLINK_MSG_ID_WIND: 1.0,
 }
 #: REQUEST_DATA_STREAM groups (ArduPilot's grouping) → message ids.
 DATA_STREAM_GROUPS = {
@@ -86,7 +87,7 @@ DATA_STREAM_GROUPS = {
     M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE,),
     M.MAV_DATA_STREAM_EXTRA2: (M.MAVLINK_MSG_ID_VFR_HUD,),
     M.MAV_DATA_STREAM_EXTRA3: (M.MAVLINK_MSG_ID_SYSTEM_TIME,
-                               M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE),
+                               M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, M.MAVLINK_MSG_ID_WIND),
 }
 DATA_STREAM_GROUPS[M.MAV_DATA_STREAM_ALL] = tuple(
     {i for ids in DATA_STREAM_GROUPS.values() for i in ids})
@@ -204,6 +205,7 @@ class VehicleLink(TelemetryStreams, MissionProtocol):
             M.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
             M.MAVLINK_MSG_ID_FENCE_STATUS: self._fence_status,
+            M.MAVLINK_MSG_ID_WIND: self._wind,
         }
         self._handlers = {
             "COMMAND_LONG": self._on_command_long,

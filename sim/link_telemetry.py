@@ -185,6 +185,14 @@ class TelemetryStreams:
             boot_ms, round(lat * 1e7), round(lon * 1e7), round((self.origin.alt_m + alt) * 1000),
             round(alt * 1000), _cm(nav.vy), _cm(nav.vx), _cm(-climb), hdg)
 
+    def _wind(self):
+        """WIND (ardupilotmega, id 168), as ArduPlane sends its estimate: the compass direction
+        the wind blows *from* [deg, 0..360), horizontal speed [m/s], vertical speed 0."""
+        nav = self._snapshot()[0]
+        speed = math.hypot(nav.wind_e, nav.wind_n)
+        from_deg = math.degrees(math.atan2(-nav.wind_e, -nav.wind_n)) % 360.0 if speed else 0.0
+        return M.MAVLink_wind_message, (from_deg, speed, 0.0)
+
     def _local_position(self):
         nav, _, _, alt, _, climb, boot_ms, _, _ = self._snapshot()
         return M.MAVLink_local_position_ned_message, (boot_ms, nav.y, nav.x, -alt, nav.vy,

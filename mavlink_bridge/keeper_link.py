@@ -1,0 +1,166 @@
+"""The schedule keeper's MAVLink driver: one loop for a fleet that feeds every vehicle's
+GLOBAL_POSITION_INT and WIND to its `ScheduleKeeper`, sends the airspeed it wants as
+COMMAND_LONG DO_CHANGE_SPEED (param1 = 0, param2 = m/s, param3 = -1) once per `period_s` of
+the vehicle's clock, checks the COMMAND_ACKs, and releases each vehicle into AUTO at its
+release instant — the DO_SET_MODE sent early by the measured one-way link latency (half the
+median ACK round trip of its speed commands).
+
+Loss is tolerated: every tick sends a fresh command, so a lost command or ACK only counts as
+missing; an unacknowledged release is re-sent every `resend_s`. A vehicle whose positions
+stop for `silent_s` is reported (`FleetKeeper.events`, once per silence) and kept on its last
+command. Times are on the vehicles' clock (GLOBAL_POSITION_INT time_boot) as `clock()` gives
+it [s]; positions are converted from degE7 to local ENU metres about `origin`.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+from mavlink_bridge import wire
+from mavlink_bridge.fleet import mode_params
+from mavlink_bridge.link import Channel
+from mavlink_bridge.schedule_keeper import KeeperOutput, ScheduleKeeper
+from mavlink_bridge.wire import mavlink
+from salvo.geodesy import geodetic_to_enu
+
+#: tick period of the airspeed commands [s, vehicle clock] (≥ 1 Hz as required: 2 Hz)
+PERIOD_S = 0.5
+#: a vehicle without a new position for this long is reported silent [s]
+SILENT_S = 3.0
+#: an unacknowledged release is re-sent after this [s]
+RESEND_S = 0.5
+#: wall-clock poll interval of the loop [s]
+POLL_S = 0.002
+
+
+@dataclass
+class VehicleState:
+    """What the driver keeps per vehicle: its keeper, its release instant [s] (None: none),
+    counts of commands sent / accepted / refused / left unacknowledged, ACK round trips [s],
+    the last output, and the release: when it was sent and acknowledged [s]."""
+
+    keeper: ScheduleKeeper
+    release_at_s: float | None = None
+    sent: int = 0
+    accepted: int = 0
+    refused: int = 0
+    missing: int = 0
+    rtts_s: list = field(default_factory=list)
+    last: KeeperOutput | None = None
+    last_pos_s: float | None = None
+    next_tick_s: float | None = None
+    pending_s: float | None = None
+    release_sent_s: float | None = None
+    release_acked_s: float | None = None
+    silent: bool = False
+    log: list = field(default_factory=list)
+
+    @property
+    def latency_s(self) -> float:
+        """One-way link latency [s]: half the median ACK round trip (0 before any)."""
+        return statistics.median(self.rtts_s[-20:]) / 2.0 if self.rtts_s else 0.0
+
+
+class FleetKeeper:
+    """Drive `keepers` {aircraft: ScheduleKeeper} over `channels` {aircraft: Channel}."""
+
+    def __init__(self, channels: Mapping[str, Channel], keepers: Mapping[str, ScheduleKeeper],
+                 *, origin, clock: Callable[[], float],
+                 releases: Mapping[str, float] | None = None, period_s: float = PERIOD_S,
+                 silent_s: float = SILENT_S, release_mode: str = "AUTO"):
+        self.channels = dict(channels)
+        self.origin = origin
+        self.clock = clock
+        self.period_s, self.silent_s = period_s, silent_s
+        self.release_mode = release_mode
+        releases = dict(releases or {})
+        self.vehicles = {aid: VehicleState(k, releases.get(aid)) for aid, k in keepers.items()}
+        self.events: list[str] = []
+        self._stop = threading.Event()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def run(self, until_s: float) -> None:
+        """Loop until the clock reaches until_s [s] or `stop()`."""
+        while not self._stop.is_set() and (now := self.clock()) < until_s:
+            for aid, ch in self.channels.items():
+                self.step(aid, ch, now)
+            time.sleep(POLL_S)
+
+    def start(self, until_s: float) -> threading.Thread:
+        thread = threading.Thread(target=self.run, args=(until_s,), name="schedule-keeper",
+                                  daemon=True)
+        thread.start()
+        return thread
+
+    # ------------------------------------------------------------------------------------
+    def step(self, aid: str, ch: Channel, now: float) -> None:
+        """One pass for one vehicle at clock time `now` [s]."""
+        v = self.vehicles[aid]
+        self._acks(aid, ch, v, now)
+        pos = ch.telemetry.position
+        if pos is not None and (v.last_pos_s is None or pos.time_boot_s > v.last_pos_s):
+            v.last_pos_s = pos.time_boot_s
+            if v.silent:
+                v.silent = False
+                self.events.append(f"{aid}: heard again at {now:.1f} s")
+            if v.next_tick_s is None or pos.time_boot_s >= v.next_tick_s - 1e-9:
+                self._tick(ch, v, pos)
+        elif v.last_pos_s is not None and not v.silent and now - v.last_pos_s > self.silent_s:
+            v.silent = True
+            self.events.append(f"{aid}: silent since {v.last_pos_s:.1f} s (no position "
+                               f"for {now - v.last_pos_s:.1f} s)")
+        if v.release_at_s is not None and v.release_acked_s is None \
+                and now >= v.release_at_s - v.latency_s \
+                and (v.release_sent_s is None or now - v.release_sent_s >= RESEND_S):
+            v.release_sent_s = now
+            params = mode_params(ch, self.release_mode, aircraft_id=aid)
+            ch.send(wire.command_long_message(mavlink.MAV_CMD_DO_SET_MODE, params, 0,
+                                              ch.sysid, ch.compid))
+
+    def _tick(self, ch: Channel, v: VehicleState, pos: wire.GlobalPosition) -> None:
+        t = pos.time_boot_s
+        v.next_tick_s = t + self.period_s if v.next_tick_s is None \
+            else max(v.next_tick_s + self.period_s, t)
+        e, n, _ = geodetic_to_enu(self.origin, pos.lat_e7 * 1e-7, pos.lon_e7 * 1e-7)
+        we = wn = 0.0
+        wind = ch.telemetry.wind
+        if wind is not None:  # blowing from `from_deg` (compass) → towards east/north
+            rad = math.radians(wind.from_deg)
+            we, wn = -wind.speed_m_s * math.sin(rad), -wind.speed_m_s * math.cos(rad)
+        out = v.keeper.update(t, float(e), float(n), wind_e_m_s=we, wind_n_m_s=wn)
+        v.last = out
+        v.log.append((t, out.error_m, out.airspeed_m_s, out.crosstrack_m))
+        if v.pending_s is not None:
+            v.missing += 1
+        v.pending_s = self.clock()
+        v.sent += 1
+        ch.send(wire.command_long_message(mavlink.MAV_CMD_DO_CHANGE_SPEED,
+                                          (0, out.airspeed_m_s, -1), 0, ch.sysid, ch.compid))
+
+    def _acks(self, aid: str, ch: Channel, v: VehicleState, now: float) -> None:
+        while (rec := ch.get(0.0)) is not None:
+            if not isinstance(rec, wire.CommandAck):
+                continue
+            ok = rec.result == mavlink.MAV_RESULT_ACCEPTED
+            if rec.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and v.pending_s is not None:
+                if ok:
+                    v.accepted += 1
+                    v.rtts_s.append(now - v.pending_s)
+                else:
+                    v.refused += 1
+                    self.events.append(f"{aid}: DO_CHANGE_SPEED refused "
+                                       f"({wire.command_result_name(rec.result)})")
+                v.pending_s = None
+            elif rec.command == mavlink.MAV_CMD_DO_SET_MODE and v.release_sent_s is not None:
+                if ok:
+                    v.release_acked_s = now
+                else:
+                    self.events.append(f"{aid}: release refused "
+                                       f"({wire.command_result_name(rec.result)})")

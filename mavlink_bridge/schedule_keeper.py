@@ -1,0 +1,188 @@
+"""Schedule keeper: the ground-side controller that keeps an ArduPlane on its plan's schedule
+by commanding airspeed (SI units inside; degE7 and NED only at the MAVLink boundary).
+
+ArduPlane keeps no schedule: it flies its mission at the airspeed it is told. The keeper
+closes the loop on the ground. Each tick (≥ 1 Hz, on the vehicle's clock) it projects the
+vehicle's position (GLOBAL_POSITION_INT) onto the planned path — a monotone search forward
+from the last match within `window_m`, so a path that passes a point twice (a holding circle
+flown for several laps) is never matched a lap ahead or behind — and compares the along-track
+progress s [m] with the plan's s_plan(t). The along-track error e = s_plan(t) − s [m] (> 0:
+late) sets the ground speed wanted along the path
+
+    g = v_plan(t + lead) + e / tau_s + ki · ∫ e dt
+
+(the integral, frozen while the command saturates, takes up what the feed-forward does not
+know: the vehicle's true ÷ indicated airspeed, path shortening in turns). With the wind w
+(ArduPlane's WIND estimate) split along (w_t) and across (w_c) the path's tangent, the true
+airspeed that makes g along it is sqrt((g − w_t)² + w_c²); divided by `eas2tas` it is the
+airspeed command, clamped to [AIRSPEED_MIN, AIRSPEED_MAX] and sent as DO_CHANGE_SPEED
+(param1 = 0, airspeed) — what ArduPlane executes.
+
+`Schedule` and `ScheduleKeeper` are the pure core (deterministic given their inputs, no
+sockets); `mavlink_bridge.keeper_link.FleetKeeper` drives them over MAVLink.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from salvo.planfile import PlanAircraft
+
+#: default time constant of the along-track error [s]
+TAU_S = 5.0
+#: default integral gain [1/s²]
+KI = 0.01
+#: how far ahead of the last match the projection searches [m]
+WINDOW_M = 150.0
+#: feed-forward look-ahead [s]: the airspeed responds with a lag (ArduPlane's TECS)
+LEAD_S = 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class Schedule:
+    """A planned path with its timing: samples at times `t_s` [s, the vehicle's clock],
+    positions `x_m`, `y_m` [m, local ENU], and their along-track distance `s_m` [m]."""
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    s_m: np.ndarray
+
+    @classmethod
+    def of(cls, t_s, x_m, y_m) -> Schedule:
+        """From samples (times strictly increasing)."""
+        t, x, y = (np.asarray(a, dtype=float) for a in (t_s, x_m, y_m))
+        if len(t) < 2 or not np.all(np.diff(t) > 0):
+            raise ValueError("a schedule needs at least two samples at increasing times")
+        s = np.r_[0.0, np.cumsum(np.hypot(np.diff(x), np.diff(y)))]
+        return cls(t, x, y, s)
+
+    @property
+    def end_s(self) -> float:
+        """Time [s] of the last sample."""
+        return float(self.t_s[-1])
+
+    def s_at(self, t: float) -> float:
+        """Planned along-track distance [m] at time t [s] (held beyond the ends)."""
+        return float(np.interp(t, self.t_s, self.s_m))
+
+    def v_at(self, t: float) -> float:
+        """Planned ground speed along the path [m/s] at time t [s] (the ends' beyond them)."""
+        k = int(np.clip(np.searchsorted(self.t_s, t, side="right") - 1, 0, len(self.t_s) - 2))
+        return float((self.s_m[k + 1] - self.s_m[k]) / (self.t_s[k + 1] - self.t_s[k]))
+
+    def then(self, other: Schedule) -> Schedule:
+        """This schedule followed by `other` (which starts where this one ends; a first
+        sample of `other` at or before this one's last instant is dropped)."""
+        drop = 1 if other.t_s[0] <= self.t_s[-1] + 1e-9 else 0
+        if other.t_s[drop] <= self.t_s[-1]:
+            raise ValueError("the next schedule starts before this one ends")
+        return Schedule.of(np.r_[self.t_s, other.t_s[drop:]], np.r_[self.x_m, other.x_m[drop:]],
+                           np.r_[self.y_m, other.y_m[drop:]])
+
+
+def transit_schedule(a: PlanAircraft, release_s: float) -> Schedule:
+    """The plan aircraft's transit (its trajectory from the end of its orbit, or from t = 0
+    without one) on the vehicle's clock, t = 0 of the plan at `release_s` [s]."""
+    tr = a.trajectory
+    t0 = a.orbit.time_s if a.orbit.count > 0 else 0.0
+    k = int(np.searchsorted(tr.t_s, t0 - 1e-9))
+    t, x, y = tr.t_s[k:], tr.x_m[k:], tr.y_m[k:]
+    keep = np.r_[True, np.diff(t) > 1e-9]
+    return Schedule.of(t[keep] + release_s, x[keep], y[keep])
+
+
+@dataclass(frozen=True)
+class KeeperOutput:
+    """One tick: airspeed command [m/s, as ArduPlane's airspeed: indicated], whether it was
+    clamped, along-track progress `s_m` and plan `s_plan_m` [m], error `error_m` [m, > 0
+    late] and in time `error_s` [s], cross-track distance [m, > 0 left of the path]."""
+
+    airspeed_m_s: float
+    saturated: bool
+    s_m: float
+    s_plan_m: float
+    error_m: float
+    error_s: float
+    crosstrack_m: float
+
+
+class ScheduleKeeper:
+    """The controller of one vehicle (see the module docstring); `update` once per tick."""
+
+    def __init__(self, schedule: Schedule, *, airspeed_min_m_s: float,
+                 airspeed_max_m_s: float, eas2tas: float = 1.0, tau_s: float = TAU_S,
+                 ki: float = KI, window_m: float = WINDOW_M, lead_s: float = LEAD_S):
+        if not 0 < airspeed_min_m_s <= airspeed_max_m_s:
+            raise ValueError("airspeed limits must satisfy 0 < min <= max")
+        self.schedule = schedule
+        self.v_min, self.v_max = airspeed_min_m_s, airspeed_max_m_s
+        self.eas2tas, self.tau_s, self.ki = eas2tas, tau_s, ki
+        self.window_m, self.lead_s = window_m, lead_s
+        self._k = 0           # segment of the last match
+        self._s = 0.0         # along-track progress of the last match [m]
+        self._integral = 0.0  # ∫ e dt [m·s]
+        self._t: float | None = None
+
+    def project(self, x: float, y: float) -> tuple[float, float, int]:
+        """(along-track s [m], cross-track [m, > 0 left], segment) of the point (x, y) [m]:
+        the nearest point of the segments from the last match to `window_m` beyond it."""
+        sch = self.schedule
+        k0 = self._k
+        k1 = int(np.searchsorted(sch.s_m, self._s + self.window_m, side="right"))
+        k1 = min(max(k1, k0 + 1), len(sch.s_m) - 1)
+        ax, ay = sch.x_m[k0:k1], sch.y_m[k0:k1]
+        dx, dy = sch.x_m[k0 + 1:k1 + 1] - ax, sch.y_m[k0 + 1:k1 + 1] - ay
+        seg2 = np.maximum(dx * dx + dy * dy, 1e-12)
+        u = np.clip(((x - ax) * dx + (y - ay) * dy) / seg2, 0.0, 1.0)
+        px, py = ax + u * dx, ay + u * dy
+        d2 = (x - px) ** 2 + (y - py) ** 2
+        i = int(np.argmin(d2))
+        k = k0 + i
+        s = float(sch.s_m[k] + u[i] * math.sqrt(seg2[i]))
+        cross = float((dx[i] * (y - ay[i]) - dy[i] * (x - ax[i])) / math.sqrt(seg2[i]))
+        if s < self._s:  # monotone: never behind the last match
+            s = self._s
+        return s, cross, k
+
+    def tangent(self, k: int) -> tuple[float, float]:
+        """Unit tangent of segment k of the path."""
+        sch = self.schedule
+        dx, dy = sch.x_m[k + 1] - sch.x_m[k], sch.y_m[k + 1] - sch.y_m[k]
+        n = math.hypot(dx, dy) or 1.0
+        return dx / n, dy / n
+
+    def update(self, t: float, x: float, y: float, *,
+               wind_e_m_s: float = 0.0, wind_n_m_s: float = 0.0) -> KeeperOutput:
+        """The command for the vehicle at (x, y) [m] at time t [s, the vehicle's clock] with
+        the wind (blowing towards east/north) [m/s]."""
+        s, cross, k = self.project(x, y)
+        self._k, self._s = k, s
+        sch = self.schedule
+        s_plan = sch.s_at(t)
+        error = s_plan - s
+        v_plan = sch.v_at(t + self.lead_s) if t + self.lead_s < sch.end_s else sch.v_at(t)
+        dt = 0.0 if self._t is None else max(0.0, t - self._t)
+        self._t = t
+        ux, uy = self.tangent(k)
+        w_t = wind_e_m_s * ux + wind_n_m_s * uy
+        w_c = -wind_e_m_s * uy + wind_n_m_s * ux
+
+        def command(integral: float) -> float:
+            g = v_plan + error / self.tau_s + self.ki * integral
+            return math.sqrt((g - w_t) ** 2 + w_c ** 2) * (1.0 if g >= w_t else -1.0) \
+                / self.eas2tas
+
+        trial = self._integral + error * dt
+        raw = command(trial)
+        saturated = not self.v_min <= raw <= self.v_max
+        if not saturated or (raw > self.v_max) != (error > 0):  # anti-windup
+            self._integral = trial
+        else:
+            raw = command(self._integral)
+        airspeed = min(max(raw, self.v_min), self.v_max)
+        v_err = max(v_plan, 1.0)
+        return KeeperOutput(airspeed, saturated, s, s_plan, error, error / v_err, cross)

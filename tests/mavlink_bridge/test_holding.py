@@ -1,0 +1,181 @@
+"""Holding and release: the circle through the start pose, the fitted radius, the choice of the
+release epoch (checked feasible and earliest by the test's own computation), the holding arc,
+and the MAVLink driver of the keeper against a scripted channel (commands, ACKs, loss,
+silence, the release sent early by the measured latency)."""
+
+from __future__ import annotations
+
+import math
+import queue
+
+import numpy as np
+import pytest
+
+from mavlink_bridge import wire
+from mavlink_bridge.holding import Holding, arc_schedule, choose_epoch, fit_circle, holding_centre
+from mavlink_bridge.keeper_link import FleetKeeper
+from mavlink_bridge.link import Telemetry
+from mavlink_bridge.schedule_keeper import Schedule, ScheduleKeeper
+from mavlink_bridge.wire import mavlink
+from salvo.geodesy import deg_e7, enu_to_geodetic
+from salvo.scenario import Origin
+
+
+@pytest.mark.parametrize("clockwise", [True, False])
+@pytest.mark.parametrize("heading", [0.0, 0.7, -2.5])
+def test_holding_circle_passes_through_the_start_pose_along_its_heading(clockwise, heading):
+    start, r = (10.0, -20.0), 65.0
+    cx, cy = holding_centre(start, heading, r, clockwise)
+    assert math.dist((cx, cy), start) == pytest.approx(r)
+    # the direction of flight at the start point: the radius vector turned by -90° (cw)
+    rx, ry = start[0] - cx, start[1] - cy
+    tx, ty = (ry, -rx) if clockwise else (-ry, rx)
+    assert math.atan2(ty, tx) == pytest.approx(math.remainder(heading, 2 * math.pi), abs=1e-9)
+
+
+def test_fit_circle_recovers_the_flown_radius():
+    rng = np.random.default_rng(3)
+    a = np.linspace(0.0, 2 * math.pi, 200)
+    x = 100.0 + 67.3 * np.cos(a) + rng.normal(0, 0.3, a.size)
+    y = -50.0 + 67.3 * np.sin(a) + rng.normal(0, 0.3, a.size)
+    cx, cy, r = fit_circle(x, y)
+    assert (cx, cy, r) == pytest.approx((100.0, -50.0, 67.3), abs=0.1)
+
+
+def test_arc_to_the_exit_in_the_direction_of_flight():
+    h = Holding((0.0, 0.0), 50.0, True, (0.0, 50.0))
+    assert h.to_exit_m(0.0, 50.0) == pytest.approx(0.0)
+    # clockwise from the west point to the north point is a quarter turn
+    assert h.to_exit_m(-50.0, 0.0) == pytest.approx(50.0 * math.pi / 2)
+    assert Holding((0.0, 0.0), 50.0, False, (0.0, 50.0)).to_exit_m(-50.0, 0.0) \
+        == pytest.approx(50.0 * 3 * math.pi / 2)
+    sched = arc_schedule(h, -50.0, 0.0, 10.0, 40.0, 1)
+    assert (sched.x_m[-1], sched.y_m[-1]) == (0.0, 50.0)
+    assert sched.end_s == 40.0
+    assert sched.s_m[-1] == pytest.approx(50.0 * math.pi / 2 + h.circumference_m, rel=1e-3)
+    speeds = np.diff(sched.s_m) / np.diff(sched.t_s)
+    assert np.ptp(speeds) < 1e-3 * speeds.mean()
+
+
+def feasible(t0, now, d, c, off, lo, hi):
+    span = t0 + off - now
+    ks = range(0, 100)
+    return [k for k in ks if lo <= (d + k * c) / span <= hi]
+
+
+def test_release_epoch_is_feasible_and_the_earliest_on_its_grid():
+    d, c, off = [10.0, 300.0, 200.0], [420.0, 410.0, 430.0], [0.0, 32.0, 62.4]
+    now = 5.0
+    t0, laps = choose_epoch(now, d, c, off, v_lo_m_s=14.0, v_hi_m_s=22.0,
+                            v_pref_m_s=[18.0, 18.0, 18.0], lead_min_s=20.0)
+    for i in range(3):
+        assert laps[i] in feasible(t0, now, d[i], c[i], off[i], 14.0, 22.0)
+        v = (d[i] + laps[i] * c[i]) / (t0 + off[i] - now)
+        others = feasible(t0, now, d[i], c[i], off[i], 14.0, 22.0)
+        assert all(abs(v - 18.0) <= abs((d[i] + k * c[i]) / (t0 + off[i] - now) - 18.0) + 1e-9
+                   for k in others)
+    assert t0 >= now + 20.0
+    earlier = t0 - 0.1
+    assert earlier < now + 20.0 or not all(feasible(earlier, now, d[i], c[i], off[i], 14, 22)
+                                          for i in range(3))
+    with pytest.raises(ValueError):
+        choose_epoch(now, d, c, off, v_lo_m_s=14.0, v_hi_m_s=14.001, v_pref_m_s=[14.0] * 3,
+                     lead_min_s=1.0, horizon_s=5.0)
+
+
+# ---------------------------------------------------------------- the MAVLink driver
+ORIGIN = Origin(-35.363261, 149.165230, 584.0)
+
+
+class FakeChannel:
+    """A channel whose telemetry the test sets and whose sent frames it reads."""
+
+    def __init__(self, sysid=1):
+        self.sysid, self.compid = sysid, 1
+        self.records: queue.Queue = queue.Queue()
+        self.telemetry = Telemetry(heartbeat=wire.Heartbeat(
+            mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 15, 4))
+        self.sent = []
+
+    def send(self, msg):
+        self.sent.append(msg)
+
+    def get(self, timeout_s):
+        try:
+            return self.records.get_nowait()
+        except queue.Empty:
+            return None
+
+    def at(self, t, x, y):
+        lat, lon, _ = enu_to_geodetic(ORIGIN, x, y)
+        self.telemetry = Telemetry(heartbeat=self.telemetry.heartbeat, position=
+                                   wire.GlobalPosition(t, deg_e7(lat), deg_e7(lon), 100.0,
+                                                       0.0, 20.0, 0.0))
+
+    def commands(self, cmd):
+        return [m for m in self.sent if m.get_type() == "COMMAND_LONG" and m.command == cmd]
+
+
+def driver(release_at=None):
+    t = np.linspace(0.0, 100.0, 101)
+    sched = Schedule.of(t, 20.0 * t, np.zeros_like(t))
+    ch = FakeChannel()
+    clock = {"t": 0.0}
+    fk = FleetKeeper({"A": ch}, {"A": ScheduleKeeper(sched, airspeed_min_m_s=10.0,
+                                                     airspeed_max_m_s=30.0)},
+                     origin=ORIGIN, clock=lambda: clock["t"],
+                     releases=None if release_at is None else {"A": release_at})
+    return fk, ch, clock
+
+
+def run(fk, ch, clock, until, *, ack=True, rtt=0.04, speaks=lambda t: True):
+    """Step the driver every 0.01 s of clock; positions on schedule at 10 Hz when `speaks`;
+    every command ACKed `rtt` later when `ack`."""
+    due = []
+    while clock["t"] < until - 1e-9:
+        t = round(clock["t"] + 0.01, 6)
+        clock["t"] = t
+        if abs(t * 10 - round(t * 10)) < 1e-6 and speaks(t):
+            ch.at(t, 20.0 * t, 0.0)
+        for when, cmd in list(due):
+            if when <= t + 1e-9:
+                ch.records.put(wire.CommandAck(cmd, mavlink.MAV_RESULT_ACCEPTED))
+                due.remove((when, cmd))
+        n = len(ch.sent)
+        fk.step("A", ch, t)
+        if ack:
+            due += [(t + rtt, m.command) for m in ch.sent[n:]]
+
+
+def test_driver_commands_airspeed_at_two_hertz_and_counts_acks():
+    fk, ch, clock = driver()
+    run(fk, ch, clock, 10.0)
+    speeds = ch.commands(mavlink.MAV_CMD_DO_CHANGE_SPEED)
+    assert len(speeds) == pytest.approx(20, abs=1)
+    assert all(m.param1 == 0 and m.param3 == -1 for m in speeds)
+    assert all(m.param2 == pytest.approx(20.0, abs=0.05) for m in speeds)
+    v = fk.vehicles["A"]
+    assert v.accepted == v.sent - (v.pending_s is not None) and v.missing == 0
+    assert v.latency_s == pytest.approx(0.02, abs=0.006)
+
+
+def test_driver_tolerates_loss_and_reports_silence():
+    fk, ch, clock = driver()
+    run(fk, ch, clock, 5.0, ack=False, speaks=lambda t: t < 2.0 or t > 6.5)
+    v = fk.vehicles["A"]
+    assert v.missing == v.sent - 1 and v.accepted == 0
+    assert any("silent" in e for e in fk.events)
+    run(fk, ch, clock, 8.0, ack=False, speaks=lambda t: t < 2.0 or t > 6.5)
+    assert any("heard again" in e for e in fk.events)
+
+
+def test_release_is_sent_early_by_the_measured_latency_and_resent_until_acked():
+    fk, ch, clock = driver(release_at=6.0)
+    run(fk, ch, clock, 8.0, rtt=0.1)
+    v = fk.vehicles["A"]
+    modes = ch.commands(mavlink.MAV_CMD_DO_SET_MODE)
+    assert len(modes) == 1 and modes[0].param2 == 10  # AUTO
+    assert v.release_sent_s == pytest.approx(6.0 - 0.05, abs=0.011)
+    fk2, ch2, clock2 = driver(release_at=3.0)
+    run(fk2, ch2, clock2, 5.0, ack=False)
+    assert len(ch2.commands(mavlink.MAV_CMD_DO_SET_MODE)) == 5  # 3.0, 3.5, … 5.0: none acked
