@@ -19,6 +19,9 @@ AUTOPILOTS = ("ideal", "arduplane")
 
 #: timing margin a closed-loop check plans with (fraction of the longest transit)
 DEFAULT_MARGIN = 0.3
+#: the arrival position limit [m] with --autopilot arduplane: ArduPlane's L1 (NAVL1_PERIOD
+#: 15 on SITL's plane) cuts the plan's last turn by metres — 3.5–4.8 m calm on sitl_strike
+ARDUPLANE_POSITION_ERROR_M = 8.0
 
 
 class CheckOptionError(SalvoError):
@@ -53,6 +56,11 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                              "DO_CHANGE_SPEED as ArduPlane) on SITL's plane airframe")
     parser.add_argument("--tolerance", type=opt.positive, default=0.5, metavar="S",
                         help="largest allowed arrival spread [s] (default 0.5)")
+    parser.add_argument("--position-tolerance", type=opt.positive, default=None, metavar="L",
+                        help="largest allowed distance of an arrival from its planned point, "
+                             "in the scenario's units (default 1.5 m; with --autopilot "
+                             f"arduplane {ARDUPLANE_POSITION_ERROR_M:g} m: ArduPlane's L1 "
+                             "does not fly the plan's last turn to the metre)")
     parser.add_argument("--speedup", type=opt.positive, default=40.0, metavar="K",
                         help="simulator acceleration, sim seconds per wall second (default "
                              "40)")
@@ -90,13 +98,22 @@ def parse_skews(items: list[str], ids: list[str]) -> dict[str, float]:
 
 
 def run_config(args: argparse.Namespace, signing_key: bytes | None,
-               log_dir: Path | None = None):
-    """The RunConfig of the shared run options, validated (`log_dir` unless --no-logs)."""
+               log_dir: Path | None = None, scale: float = 1.0):
+    """The RunConfig of the shared run options, validated (`log_dir` unless --no-logs;
+    `scale` metres per scenario unit)."""
     from harness.closedloop import RunConfig
     from harness.verdict import Limits
 
+    position = getattr(args, "position_tolerance", None)
+    if position is not None:
+        position *= scale
+    elif args.autopilot == "arduplane":
+        position = ARDUPLANE_POSITION_ERROR_M
+    else:
+        position = Limits().position_error_m
     return RunConfig(mode=args.mode, speedup=args.speedup,
-                     limits=Limits(spread_s=args.tolerance), signing_key=signing_key,
+                     limits=Limits(spread_s=args.tolerance, position_error_m=position),
+                     signing_key=signing_key,
                      link_loss=args.link_loss, autopilot=args.autopilot,
                      log_dir=None if args.no_logs or log_dir is None else str(log_dir))
 
@@ -143,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
                             gust_sigma_m_s=args.gusts.si(scale),
                             gps_noise_m=args.gps_noise.si(scale), start_skew_s=skews,
                             seed=args.seed)
-    config = run_config(args, signing, out / "logs")
+    config = run_config(args, signing, out / "logs", scale)
     with _Progress(console, record) as progress:
         flown = fly(scenario, record, conditions=conditions, config=config, progress=progress)
     verdict = flown.verdict

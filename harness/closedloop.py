@@ -90,6 +90,9 @@ class FlownRun:
     tracks: dict[str, Track]
     release_sim_s: float
     wall_s: float
+    #: ArduPlane flow: the `mavlink_bridge.ground_timing.GroundTimed` flown (holdings,
+    #: releases, the keeper with its per-vehicle records), else None
+    ground: object = None
 
 
 def free_udp_ports(count: int) -> int:
@@ -153,7 +156,11 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
                 for aid, ch in fleet.channels.items():
                     ch.start_tlog(Path(config.log_dir) / f"{aid}.tlog")
             late = max([0.0, *(float(s) for s in conditions.start_skew_s.values())])
-            if config.mode == "mission":
+            ground = None
+            if config.mode == "mission" and config.autopilot == "arduplane":
+                release, end, ground = _fly_ground_timed(world, fleet, plan, scenario, recorded,
+                                                 config, late, progress)
+            elif config.mode == "mission":
                 world.set_speedup(PREPARE_SPEEDUP)
                 release = _upload_timed(world, fleet, plan, config, build_missions, DENSE)
                 end = release + plan.arrival_time_s + config.margin_s + late
@@ -181,7 +188,33 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
     verdict = judge(plan, tracks, list(scenario.footprints), limits=config.limits,
                     extra={"mode": config.mode,
                            "conditions": conditions_dict(conditions, scenario.units)})
-    return FlownRun(verdict, tracks, release, time.monotonic() - wall0)
+    return FlownRun(verdict, tracks, release, time.monotonic() - wall0, ground)
+
+
+def _fly_ground_timed(world, fleet, plan: Plan, scenario, recorded, config: RunConfig,
+                      late: float, progress):
+    """ArduPlane as it is (`mavlink_bridge.ground_timing`, what `salvo fly` runs): transit
+    missions, armed in GUIDED, held on circles through the start poses, synchronised, released
+    into AUTO at the start poses and kept on time by the schedule keeper. Returns (release
+    epoch [sim s], end [sim s], the `ground_timing.GroundTimed`)."""
+    from mavlink_bridge.ground_timing import prepare
+    from mavlink_bridge.mission import build_transit_mission
+
+    world.set_speedup(PREPARE_SPEEDUP)
+    fleet.upload({a.id: build_transit_mission(plan, a.id, **GROUND_TIMED_WAYPOINTS)
+                  for a in plan.aircraft})
+    _start(fleet, "GUIDED", config.timeout_s)
+    world.set_speedup(min(config.speedup, GROUND_TIMED_MAX_SPEEDUP))
+    timed = prepare(fleet, plan, clock=lambda: world.sim_time, timeout_s=config.timeout_s)
+    release = timed.epoch_s
+    end = release + plan.arrival_time_s + config.margin_s + late
+    thread = timed.keeper.start(end)
+    try:
+        _watch(world, end, release, plan, recorded, scenario, progress, config.timeout_s)
+    finally:
+        timed.keeper.stop()
+        thread.join(timeout=5.0)
+    return release, end, timed
 
 
 def write_truth_logs(world, log_dir: str | Path) -> list[Path]:
@@ -259,6 +292,12 @@ def _play_streams(world, fleet, plan: Plan, scenario: Scenario, release: float, 
 
 #: simulator acceleration while missions are uploaded and started (held vehicles)
 PREPARE_SPEEDUP = 0.5
+#: fastest simulator acceleration for the ground-timed (ArduPlane) flow: its release and
+#: speed commands run on the simulator's clock in this process (as the stream mode)
+GROUND_TIMED_MAX_SPEEDUP = 10.0
+#: waypoint sampling of the ground-timed transit missions (fits ArduPlane's mission storage)
+GROUND_TIMED_WAYPOINTS = {"sagitta_m": 2.0, "max_spacing_m": 60.0, "max_turn_deg": 45.0,
+                          "acceptance_radius_m": 0.0, "extend_m": 200.0}
 #: setpoint rate of the stream mode [Hz]
 STREAM_RATE_HZ = 10.0
 #: fastest simulator acceleration for the stream mode: its player runs on the simulator's

@@ -180,6 +180,42 @@ def build_mission(plan: Plan, aircraft_id: str, *, release_utc: dt.datetime,
                    items=tuple(b.items))
 
 
+def build_transit_mission(plan: Plan, aircraft_id: str, *, sagitta_m: float = 0.5,
+                          max_spacing_m: float = 60.0, max_turn_deg: float = 45.0,
+                          speed_step_m_s: float = 0.1, acceptance_radius_m: float = 1.0,
+                          extend_m: float = 0.0) -> Mission:
+    """ArduPlane mission of the transit only (home, then the NAV_WAYPOINTs sampled from the
+    trajectory after the orbit, the start pose itself left out): for a release by the ground
+    (`mavlink_bridge.holding`): the vehicle holds elsewhere, is switched to AUTO as it passes
+    its start pose, and is kept on time by airspeed commands, so the mission carries neither
+    NAV_DELAY nor orbit nor DO_CHANGE_SPEED (a ground-speed item would only set
+    MIN_GROUNDSPEED on ArduPlane). `extend_m` > 0 adds a waypoint that far beyond the arrival
+    point along the arrival heading, so the arrival point is not the mission's last item
+    (ArduPlane accepts a last waypoint early and then ends the mission: RTL). `release_utc`
+    of the record is the Unix epoch (unused)."""
+    a = plan.by_id(aircraft_id)
+    b = _Builder(plan, a, "ardupilot", acceptance_radius_m)
+    tr = a.trajectory
+    k = int(np.searchsorted(tr.t_s, (a.orbit.time_s if a.orbit.count > 0 else 0.0) - 1e-9))
+    x, y, heading, speed = tr.x_m[k:], tr.y_m[k:], tr.heading_rad[k:], tr.speed_m_s[k:]
+    idx = waypoint_indices(x, y, heading, speed, sagitta_m=sagitta_m,
+                           max_spacing_m=max_spacing_m, max_turn_rad=math.radians(max_turn_deg),
+                           speed_step_m_s=speed_step_m_s, min_leg_m=4 * acceptance_radius_m)
+    east, north = b.quantized(x[idx], y[idx])
+    chords = np.hypot(np.diff(east), np.diff(north))
+    yaw_deg = np.degrees(heading_to_yaw_rad(heading[idx]))
+    yaw_deg[-1] = math.degrees(float(heading_to_yaw_rad(a.arrival_heading_rad)))
+    for j in range(1, len(idx)):
+        b.waypoint(east[j], north[j], float(yaw_deg[j]),
+                   min(acceptance_radius_m, chords[j - 1] / 4))
+    if extend_m > 0:
+        h = a.arrival_heading_rad
+        b.waypoint(float(x[-1] + extend_m * math.cos(h)), float(y[-1] + extend_m * math.sin(h)),
+                   float(yaw_deg[-1]), acceptance_radius_m)
+    return Mission(aircraft_id=a.id, dialect="ardupilot",
+                   release_utc=dt.datetime.fromtimestamp(0, dt.UTC), items=tuple(b.items))
+
+
 def waypoint_indices(x, y, heading, speed, *, sagitta_m: float, max_spacing_m: float,
                      max_turn_rad: float, speed_step_m_s: float, min_leg_m: float) -> np.ndarray:
     """Indices of trajectory samples kept as waypoints (first and last always kept); a last

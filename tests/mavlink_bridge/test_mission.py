@@ -119,3 +119,25 @@ def test_plan_validation_names_the_field(plan_doc, edit, message):
     edit(doc)
     with pytest.raises(PlanFileError, match=message):
         parse_plan(doc, source="p.json")
+
+
+def test_transit_mission_is_waypoints_only_from_after_the_orbit(plan):
+    from mavlink_bridge.mission import build_transit_mission
+
+    a = next(a for a in plan.aircraft if a.orbit.count > 0)
+    m = build_transit_mission(plan, a.id, extend_m=100.0)
+    assert m.items[0].frame == mavlink.MAV_FRAME_GLOBAL  # home
+    assert {it.command for it in m.items[1:]} == {mavlink.MAV_CMD_NAV_WAYPOINT}
+    pts = [geodetic_to_enu(plan.origin, it.x * 1e-7, it.y * 1e-7)[:2] for it in m.items[1:]]
+    tr = a.trajectory
+    k = int((tr.t_s < a.orbit.time_s).sum())
+    # the first waypoint is on the transit, past the start pose (the vehicle is there)
+    assert math.dist(pts[0], a.start_m) > 0.5
+    assert min(math.dist(pts[0], (x, y)) for x, y in zip(tr.x_m[k:], tr.y_m[k:],
+                                                          strict=True)) < 0.1
+    # the arrival point, then one waypoint 100 m beyond it along the arrival heading
+    assert math.dist(pts[-2], a.arrival_point_m) < 0.1
+    h = a.arrival_heading_rad
+    beyond = (a.arrival_point_m[0] + 100 * math.cos(h), a.arrival_point_m[1] + 100 * math.sin(h))
+    assert math.dist(pts[-1], beyond) < 0.1
+    assert build_transit_mission(plan, a.id).items == build_transit_mission(plan, a.id).items

@@ -142,7 +142,7 @@ def test_bundled_examples_by_name(tmp_path, monkeypatch):
                                                              'name = "local_copy"'))
     assert load_scenario("paper_strike.toml").name == "local_copy"
     with pytest.raises(ScenarioError, match=r"^nowhere: file: cannot read: .*bundled examples: "
-                                            r"helsinki_block, paper_strike\)$"):
+                                            r"helsinki_block, paper_strike, sitl_strike\)$"):
         load_scenario("nowhere")
     with pytest.raises(ScenarioError, match=r"cannot read: No such file") as err:
         load_scenario("sub/nowhere.toml")

@@ -1,0 +1,150 @@
+"""Ground-timed flight on ArduPlane as it is: hold, synchronise, release, keep on time.
+
+`prepare` takes a fleet whose vehicles are armed in GUIDED with the transit missions
+(`mission.build_transit_mission`) uploaded, and runs the holding of `mavlink_bridge.holding`:
+it reads each vehicle's WP_LOITER_RAD, AIRSPEED_MIN and AIRSPEED_MAX (PARAM_REQUEST_READ),
+sends the GUIDED position target of its holding circle, fits the circle flown after a lap and
+moves the target onto the flown radius, chooses the release epoch, and returns a
+`keeper_link.FleetKeeper` (not yet started) whose schedules are holding arc + transit and
+whose releases switch each vehicle to AUTO at its start pose. What `salvo check` runs in the
+loop is exactly this.
+
+Times are the vehicles' clock [s] (`clock()`, GLOBAL_POSITION_INT time_boot); positions are
+local ENU metres about the plan's origin.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from mavlink_bridge import wire
+from mavlink_bridge.holding import Holding, arc_schedule, choose_epoch, fit_circle, holding_centre
+from mavlink_bridge.keeper_link import FleetKeeper
+from mavlink_bridge.protocol import read_param
+from mavlink_bridge.schedule_keeper import ScheduleKeeper, transit_schedule
+from mavlink_bridge.wire import mavlink
+from salvo.errors import SalvoError
+from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
+from salvo.planfile import Plan
+
+#: SET_POSITION_TARGET_GLOBAL_INT mask: position only (ArduPlane GUIDED flies to a point)
+TYPE_MASK_POSITION_ONLY = (
+    wire.TYPE_MASK_POSITION | mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE)
+#: the release epoch is at least this far ahead of the synchronisation [s]
+LEAD_MIN_S = 20.0
+#: laps flown on the nominal circle before its radius is fitted (the fit uses the last one)
+FIT_LAPS = 1.5
+
+
+class GroundTimingError(SalvoError):
+    """The holding could not be set up (no position, no answer, no feasible epoch)."""
+
+
+@dataclass(frozen=True)
+class GroundTimed:
+    """The prepared flight: release epoch T0 [s] (plan t = 0), per aircraft its holding,
+    its release instant [s] and extra laps, and the keeper that flies it."""
+
+    epoch_s: float
+    holdings: dict[str, Holding]
+    releases_s: dict[str, float]
+    laps: dict[str, int]
+    keeper: FleetKeeper
+
+
+def _local(plan: Plan, pos: wire.GlobalPosition) -> tuple[float, float]:
+    e, n, _ = geodetic_to_enu(plan.origin, pos.lat_e7 * 1e-7, pos.lon_e7 * 1e-7)
+    return float(e), float(n)
+
+
+def send_target(ch, plan: Plan, xy: tuple[float, float], alt_m: float, t_boot_s: float,
+                repeats: int = 3) -> None:
+    """The GUIDED position target at `xy` [m], `alt_m` above home, `repeats` times (no ACK
+    exists for it; a lost one is covered by the others)."""
+    lat, lon, _ = enu_to_geodetic(plan.origin, xy[0], xy[1])
+    target = wire.PositionTarget(int(t_boot_s * 1000) & 0xFFFFFFFF, TYPE_MASK_POSITION_ONLY,
+                                 deg_e7(lat), deg_e7(lon), alt_m)
+    for _ in range(repeats):
+        ch.send(wire.position_target_message(target, ch.sysid, ch.compid))
+
+
+def _collect(fleet, plan: Plan, clock, until_s: float, timeout_s: float, tracks: dict) -> None:
+    """Append every new position (t, x, y, ground speed) per aircraft until clock ≥ until_s."""
+    deadline = time.monotonic() + timeout_s
+    while clock() < until_s:
+        if time.monotonic() > deadline:
+            raise GroundTimingError(f"holding: clock {clock():.1f} s did not reach "
+                                    f"{until_s:.1f} s within {timeout_s:.0f} s wall time")
+        for aid, ch in fleet.channels.items():
+            pos = ch.telemetry.position
+            rows = tracks.setdefault(aid, [])
+            if pos is not None and (not rows or pos.time_boot_s > rows[-1][0]):
+                rows.append((pos.time_boot_s, *_local(plan, pos),
+                             math.hypot(pos.vn_m_s, pos.ve_m_s)))
+        time.sleep(0.002)
+
+
+def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float = 120.0,
+            lead_min_s: float = LEAD_MIN_S, keeper_options: dict | None = None) -> GroundTimed:
+    """Hold every aircraft on its circle, fit it, choose the epoch; the keeper to run."""
+    by_id = {a.id: a for a in plan.aircraft}
+    params = {}
+    for aid, ch in fleet.channels.items():
+        params[aid] = {name: read_param(ch, name, aircraft_id=aid)
+                       for name in ("WP_LOITER_RAD", "AIRSPEED_MIN", "AIRSPEED_MAX")}
+    t_set = clock()
+    nominal = {}
+    for aid, ch in fleet.channels.items():
+        a, r = by_id[aid], params[aid]["WP_LOITER_RAD"]
+        cw = r > 0
+        nominal[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, abs(r), cw),
+                               abs(r), cw, a.start_m)
+        send_target(ch, plan, nominal[aid].centre_m, a.altitude_m, t_set)
+    v_typ = max(a.start_speed_m_s for a in plan.aircraft)
+    lap_s = max(h.circumference_m for h in nominal.values()) * 1.3 / v_typ
+    tracks: dict = {}
+    _collect(fleet, plan, clock, t_set + FIT_LAPS * lap_s, timeout_s, tracks)
+    holdings = {}
+    for aid, ch in fleet.channels.items():
+        rows = [r for r in tracks.get(aid, []) if r[0] >= t_set + (FIT_LAPS - 1.0) * lap_s]
+        if len(rows) < 10:
+            raise GroundTimingError(f"{aid}: too few positions while holding ({len(rows)})")
+        _, _, radius = fit_circle([r[1] for r in rows], [r[2] for r in rows])
+        a, h = by_id[aid], nominal[aid]
+        holdings[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, radius,
+                                               h.clockwise), radius, h.clockwise, a.start_m)
+        send_target(ch, plan, holdings[aid].centre_m, a.altitude_m, clock())
+    now = clock()
+    ids = list(fleet.channels)
+    here = {}
+    for aid in ids:
+        pos = fleet.channels[aid].telemetry.position
+        here[aid] = _local(plan, pos)
+    offsets = [by_id[aid].orbit.time_s if by_id[aid].orbit.count > 0 else 0.0 for aid in ids]
+    prefs = [float(transit_schedule(by_id[aid], 0.0).v_at(o)) for aid, o in zip(ids, offsets,
+                                                                              strict=True)]
+    try:
+        epoch, laps = choose_epoch(now, [holdings[aid].to_exit_m(*here[aid]) for aid in ids],
+                                   [holdings[aid].circumference_m for aid in ids], offsets,
+                                   v_lo_m_s=plan.limits.v_min_m_s,
+                                   v_hi_m_s=plan.limits.v_max_m_s, v_pref_m_s=prefs,
+                                   lead_min_s=lead_min_s)
+    except ValueError as exc:
+        raise GroundTimingError(str(exc)) from None
+    keepers, releases = {}, {}
+    for aid, off, k in zip(ids, offsets, laps, strict=True):
+        releases[aid] = epoch + off
+        sched = arc_schedule(holdings[aid], *here[aid], now, releases[aid], k).then(
+            transit_schedule(by_id[aid], epoch))
+        p = params[aid]
+        keepers[aid] = ScheduleKeeper(sched, airspeed_min_m_s=p["AIRSPEED_MIN"],
+                                      airspeed_max_m_s=p["AIRSPEED_MAX"],
+                                      **(keeper_options or {}))
+    keeper = FleetKeeper(fleet.channels, keepers, origin=plan.origin, clock=clock,
+                         releases=releases)
+    return GroundTimed(epoch, holdings, releases, dict(zip(ids, laps, strict=True)), keeper)
