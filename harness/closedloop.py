@@ -198,7 +198,7 @@ def _fly_ground_timed(world, fleet, plan: Plan, scenario, recorded, config: RunC
     into AUTO at the start poses and kept on time by the schedule keeper. Returns (release
     epoch [sim s], end [sim s], the `ground_timing.GroundTimed`)."""
     from mavlink_bridge.ground_timing import prepare
-    from mavlink_bridge.mission import build_transit_mission
+    from mavlink_bridge.mission import GROUND_TIMED_WAYPOINTS, build_transit_mission
 
     world.set_speedup(PREPARE_SPEEDUP)
     fleet.upload({a.id: build_transit_mission(plan, a.id, **GROUND_TIMED_WAYPOINTS)
@@ -295,9 +295,6 @@ PREPARE_SPEEDUP = 0.5
 #: fastest simulator acceleration for the ground-timed (ArduPlane) flow: its release and
 #: speed commands run on the simulator's clock in this process (as the stream mode)
 GROUND_TIMED_MAX_SPEEDUP = 10.0
-#: waypoint sampling of the ground-timed transit missions (fits ArduPlane's mission storage)
-GROUND_TIMED_WAYPOINTS = {"sagitta_m": 2.0, "max_spacing_m": 60.0, "max_turn_deg": 45.0,
-                          "acceptance_radius_m": 0.0, "extend_m": 200.0}
 #: setpoint rate of the stream mode [Hz]
 STREAM_RATE_HZ = 10.0
 #: fastest simulator acceleration for the stream mode: its player runs on the simulator's

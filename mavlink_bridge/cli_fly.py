@@ -1,5 +1,11 @@
 """`salvo fly PLAN --connect ...`: upload, synchronized start, live progress per aircraft
-(mission item from MISSION_CURRENT telemetry, time to the planned arrival)."""
+(mission item from MISSION_CURRENT telemetry, time to the planned arrival).
+
+`--ground-timed` flies ArduPlane as it is (`mavlink_bridge.ground_timing`, what `salvo check
+--autopilot arduplane` runs in the loop): transit-only missions, the vehicles armed in GUIDED
+and held on circles through their start poses, released into AUTO there at the common epoch,
+and kept on time by the schedule keeper's airspeed commands until after the arrival. Its clock
+is UTC: each vehicle's GLOBAL_POSITION_INT time_boot is put on UTC with its SYSTEM_TIME."""
 
 from __future__ import annotations
 
@@ -14,6 +20,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=opt.nonnegative, default=None, metavar="S",
                         help="stop watching this long after the planned arrival [s] (default "
                              "30)")
+    parser.add_argument("--ground-timed", action="store_true",
+                        help="ArduPlane as it is: hold on circles through the start poses, "
+                             "release into AUTO there from the ground and keep the schedule "
+                             "with airspeed commands (DO_CHANGE_SPEED) at 2 Hz")
 
 
 def run(args) -> int:
@@ -24,6 +34,8 @@ def run(args) -> int:
 
     from mavlink_bridge.mission import mission_timing
 
+    if args.ground_timed:
+        return run_ground_timed(args)
     plan, missions, fleet = cli_upload.upload(args)
     with fleet:
         first = next(iter(missions.values()))
@@ -48,4 +60,48 @@ def run(args) -> int:
                     break
                 time.sleep(0.2)
         print(f"watched until {dt.datetime.now(dt.UTC).isoformat(timespec='seconds')}")
+    return 0
+
+
+def run_ground_timed(args) -> int:
+    """`salvo fly --ground-timed` (see the module docstring)."""
+    import time
+
+    from mavlink_bridge.fleet import Fleet, parse_connect
+    from mavlink_bridge.ground_timing import prepare
+    from mavlink_bridge.mission import GROUND_TIMED_WAYPOINTS, build_transit_mission
+    from salvo.errors import SalvoError
+    from salvo.planfile import load_plan
+    from salvo.signing import load_signing_key
+
+    if args.backend != "pymavlink":
+        raise SalvoError("--ground-timed: needs --backend pymavlink")
+    plan = load_plan(args.plan)
+    key = None if args.signing_key is None else load_signing_key(args.signing_key)
+    with Fleet([parse_connect(c) for c in args.connect],
+               heartbeat_timeout_s=args.heartbeat_timeout, signing_key=key) as fleet:
+        fleet.upload({aid: build_transit_mission(plan, aid, **GROUND_TIMED_WAYPOINTS)
+                      for aid in fleet.channels})
+        fleet.start(mode="GUIDED", release_by_command=False)
+        deadline = time.monotonic() + 10.0
+        while any(ch.telemetry.boot_to_unix_s is None for ch in fleet.channels.values()):
+            if time.monotonic() > deadline:
+                raise SalvoError("--ground-timed: no SYSTEM_TIME from every vehicle in 10 s")
+            time.sleep(0.05)
+        offsets = {aid: ch.telemetry.boot_to_unix_s for aid, ch in fleet.channels.items()}
+        timed = prepare(fleet, plan, clock=time.time, time_offsets_s=offsets)
+        print(f"release epoch {timed.epoch_s:.1f} (UTC s), in {timed.epoch_s - time.time():.1f} s; "
+              + ", ".join(f"{aid} exits its hold at +{t - timed.epoch_s:.1f} s "
+                          f"after {timed.laps[aid]} laps" for aid, t in timed.releases_s.items()))
+        end = timed.epoch_s + plan.arrival_time_s + (30.0 if args.timeout is None
+                                                     else args.timeout)
+        thread = timed.keeper.start(end)
+        while thread.is_alive():
+            thread.join(timeout=2.0)
+            now = time.time()
+            print(f"t {now - timed.epoch_s:+7.1f} s  " + "  ".join(
+                f"{aid} {'silent' if v.silent else f'{v.last.error_s:+.2f} s'}"
+                for aid, v in timed.keeper.vehicles.items() if v.last is not None))
+        for event in timed.keeper.events:
+            print(event)
     return 0

@@ -9,8 +9,9 @@ moves the target onto the flown radius, chooses the release epoch, and returns a
 whose releases switch each vehicle to AUTO at its start pose. What `salvo check` runs in the
 loop is exactly this.
 
-Times are the vehicles' clock [s] (`clock()`, GLOBAL_POSITION_INT time_boot); positions are
-local ENU metres about the plan's origin.
+Times are one clock for the fleet [s] (`clock()`): each vehicle's GLOBAL_POSITION_INT
+time_boot plus its `time_offsets_s` entry (see `keeper_link`); positions are local ENU metres
+about the plan's origin.
 """
 
 from __future__ import annotations
@@ -73,7 +74,8 @@ def send_target(ch, plan: Plan, xy: tuple[float, float], alt_m: float, t_boot_s:
         ch.send(wire.position_target_message(target, ch.sysid, ch.compid))
 
 
-def _collect(fleet, plan: Plan, clock, until_s: float, timeout_s: float, tracks: dict) -> None:
+def _collect(fleet, plan: Plan, clock, until_s: float, timeout_s: float, tracks: dict,
+             offsets: dict) -> None:
     """Append every new position (t, x, y, ground speed) per aircraft until clock ≥ until_s."""
     deadline = time.monotonic() + timeout_s
     while clock() < until_s:
@@ -83,14 +85,16 @@ def _collect(fleet, plan: Plan, clock, until_s: float, timeout_s: float, tracks:
         for aid, ch in fleet.channels.items():
             pos = ch.telemetry.position
             rows = tracks.setdefault(aid, [])
-            if pos is not None and (not rows or pos.time_boot_s > rows[-1][0]):
-                rows.append((pos.time_boot_s, *_local(plan, pos),
+            t = None if pos is None else pos.time_boot_s + offsets.get(aid, 0.0)
+            if t is not None and (not rows or t > rows[-1][0]):
+                rows.append((t, *_local(plan, pos),
                              math.hypot(pos.vn_m_s, pos.ve_m_s)))
         time.sleep(0.002)
 
 
 def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float = 120.0,
-            lead_min_s: float = LEAD_MIN_S, keeper_options: dict | None = None) -> GroundTimed:
+            lead_min_s: float = LEAD_MIN_S, keeper_options: dict | None = None,
+            time_offsets_s: dict | None = None) -> GroundTimed:
     """Hold every aircraft on its circle, fit it, choose the epoch; the keeper to run."""
     by_id = {a.id: a for a in plan.aircraft}
     params = {}
@@ -98,17 +102,19 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
         params[aid] = {name: read_param(ch, name, aircraft_id=aid)
                        for name in ("WP_LOITER_RAD", "AIRSPEED_MIN", "AIRSPEED_MAX")}
     t_set = clock()
+    offsets = dict(time_offsets_s or {})
     nominal = {}
     for aid, ch in fleet.channels.items():
         a, r = by_id[aid], params[aid]["WP_LOITER_RAD"]
         cw = r > 0
         nominal[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, abs(r), cw),
                                abs(r), cw, a.start_m)
-        send_target(ch, plan, nominal[aid].centre_m, a.altitude_m, t_set)
+        send_target(ch, plan, nominal[aid].centre_m, a.altitude_m,
+                    t_set - offsets.get(aid, 0.0))
     v_typ = max(a.start_speed_m_s for a in plan.aircraft)
     lap_s = max(h.circumference_m for h in nominal.values()) * 1.3 / v_typ
     tracks: dict = {}
-    _collect(fleet, plan, clock, t_set + FIT_LAPS * lap_s, timeout_s, tracks)
+    _collect(fleet, plan, clock, t_set + FIT_LAPS * lap_s, timeout_s, tracks, offsets)
     holdings = {}
     for aid, ch in fleet.channels.items():
         rows = [r for r in tracks.get(aid, []) if r[0] >= t_set + (FIT_LAPS - 1.0) * lap_s]
@@ -118,26 +124,27 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
         a, h = by_id[aid], nominal[aid]
         holdings[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, radius,
                                                h.clockwise), radius, h.clockwise, a.start_m)
-        send_target(ch, plan, holdings[aid].centre_m, a.altitude_m, clock())
+        send_target(ch, plan, holdings[aid].centre_m, a.altitude_m,
+                    clock() - offsets.get(aid, 0.0))
     now = clock()
     ids = list(fleet.channels)
     here = {}
     for aid in ids:
         pos = fleet.channels[aid].telemetry.position
         here[aid] = _local(plan, pos)
-    offsets = [by_id[aid].orbit.time_s if by_id[aid].orbit.count > 0 else 0.0 for aid in ids]
-    prefs = [float(transit_schedule(by_id[aid], 0.0).v_at(o)) for aid, o in zip(ids, offsets,
+    orbit_s = [by_id[aid].orbit.time_s if by_id[aid].orbit.count > 0 else 0.0 for aid in ids]
+    prefs = [float(transit_schedule(by_id[aid], 0.0).v_at(o)) for aid, o in zip(ids, orbit_s,
                                                                               strict=True)]
     try:
         epoch, laps = choose_epoch(now, [holdings[aid].to_exit_m(*here[aid]) for aid in ids],
-                                   [holdings[aid].circumference_m for aid in ids], offsets,
+                                   [holdings[aid].circumference_m for aid in ids], orbit_s,
                                    v_lo_m_s=plan.limits.v_min_m_s,
                                    v_hi_m_s=plan.limits.v_max_m_s, v_pref_m_s=prefs,
                                    lead_min_s=lead_min_s)
     except ValueError as exc:
         raise GroundTimingError(str(exc)) from None
     keepers, releases = {}, {}
-    for aid, off, k in zip(ids, offsets, laps, strict=True):
+    for aid, off, k in zip(ids, orbit_s, laps, strict=True):
         releases[aid] = epoch + off
         sched = arc_schedule(holdings[aid], *here[aid], now, releases[aid], k).then(
             transit_schedule(by_id[aid], epoch))
@@ -146,5 +153,5 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
                                       airspeed_max_m_s=p["AIRSPEED_MAX"],
                                       **(keeper_options or {}))
     keeper = FleetKeeper(fleet.channels, keepers, origin=plan.origin, clock=clock,
-                         releases=releases)
+                         releases=releases, time_offsets_s=offsets)
     return GroundTimed(epoch, holdings, releases, dict(zip(ids, laps, strict=True)), keeper)

@@ -8,8 +8,10 @@ median ACK round trip of its speed commands).
 Loss is tolerated: every tick sends a fresh command, so a lost command or ACK only counts as
 missing; an unacknowledged release is re-sent every `resend_s`. A vehicle whose positions
 stop for `silent_s` is reported (`FleetKeeper.events`, once per silence) and kept on its last
-command. Times are on the vehicles' clock (GLOBAL_POSITION_INT time_boot) as `clock()` gives
-it [s]; positions are converted from degE7 to local ENU metres about `origin`.
+command. Times are on one clock for the fleet, `clock()` [s]: a vehicle's GLOBAL_POSITION_INT
+time_boot plus its `time_offsets_s` entry (0 by default: the simulator's vehicles share the
+sim clock; on real vehicles the SYSTEM_TIME offset to UTC, with `clock` = UTC). Positions are
+converted from degE7 to local ENU metres about `origin`.
 """
 
 from __future__ import annotations
@@ -72,7 +74,8 @@ class FleetKeeper:
     def __init__(self, channels: Mapping[str, Channel], keepers: Mapping[str, ScheduleKeeper],
                  *, origin, clock: Callable[[], float],
                  releases: Mapping[str, float] | None = None, period_s: float = PERIOD_S,
-                 silent_s: float = SILENT_S, release_mode: str = "AUTO"):
+                 silent_s: float = SILENT_S, release_mode: str = "AUTO",
+                 time_offsets_s: Mapping[str, float] | None = None):
         self.channels = dict(channels)
         self.origin = origin
         self.clock = clock
@@ -80,6 +83,7 @@ class FleetKeeper:
         self.release_mode = release_mode
         releases = dict(releases or {})
         self.vehicles = {aid: VehicleState(k, releases.get(aid)) for aid, k in keepers.items()}
+        self.offsets = {aid: float((time_offsets_s or {}).get(aid, 0.0)) for aid in keepers}
         self.events: list[str] = []
         self._stop = threading.Event()
 
@@ -105,13 +109,14 @@ class FleetKeeper:
         v = self.vehicles[aid]
         self._acks(aid, ch, v, now)
         pos = ch.telemetry.position
-        if pos is not None and (v.last_pos_s is None or pos.time_boot_s > v.last_pos_s):
-            v.last_pos_s = pos.time_boot_s
+        t_pos = None if pos is None else pos.time_boot_s + self.offsets[aid]
+        if t_pos is not None and (v.last_pos_s is None or t_pos > v.last_pos_s):
+            v.last_pos_s = t_pos
             if v.silent:
                 v.silent = False
                 self.events.append(f"{aid}: heard again at {now:.1f} s")
-            if v.next_tick_s is None or pos.time_boot_s >= v.next_tick_s - 1e-9:
-                self._tick(ch, v, pos)
+            if v.next_tick_s is None or t_pos >= v.next_tick_s - 1e-9:
+                self._tick(ch, v, pos, t_pos)
         elif v.last_pos_s is not None and not v.silent and now - v.last_pos_s > self.silent_s:
             v.silent = True
             self.events.append(f"{aid}: silent since {v.last_pos_s:.1f} s (no position "
@@ -124,8 +129,7 @@ class FleetKeeper:
             ch.send(wire.command_long_message(mavlink.MAV_CMD_DO_SET_MODE, params, 0,
                                               ch.sysid, ch.compid))
 
-    def _tick(self, ch: Channel, v: VehicleState, pos: wire.GlobalPosition) -> None:
-        t = pos.time_boot_s
+    def _tick(self, ch: Channel, v: VehicleState, pos: wire.GlobalPosition, t: float) -> None:
         v.next_tick_s = t + self.period_s if v.next_tick_s is None \
             else max(v.next_tick_s + self.period_s, t)
         e, n, _ = geodetic_to_enu(self.origin, pos.lat_e7 * 1e-7, pos.lon_e7 * 1e-7)

@@ -41,6 +41,9 @@ class Telemetry:
     position_at: float | None = None
     clock_offset_s: float | None = None
     mission_seq: int | None = None
+    #: the vehicle's UTC − its boot time [s] (SYSTEM_TIME: time_unix − time_boot), so
+    #: time_boot + this is UTC on the vehicle's (GPS) clock; None until heard
+    boot_to_unix_s: float | None = None
     #: the autopilot's wind estimate (WIND), None until one is heard
     wind: wire.Wind | None = None
     last_rx_at: float | None = None
@@ -271,6 +274,7 @@ class Link:
                 ch.positions.append(record)
         elif isinstance(record, wire.SystemTime) and record.unix_s > 0:
             ch.telemetry = replace(t, clock_offset_s=record.unix_s - time.time(),
+                                    boot_to_unix_s=record.unix_s - record.boot_s,
                                     last_rx_at=now)
         elif isinstance(record, wire.Wind):
             ch.telemetry = replace(t, wind=record, last_rx_at=now)
