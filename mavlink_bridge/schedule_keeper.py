@@ -16,7 +16,9 @@ know: the vehicle's true ÷ indicated airspeed, path shortening in turns). With 
 (ArduPlane's WIND estimate) split along (w_t) and across (w_c) the path's tangent, the true
 airspeed that makes g along it is sqrt((g − w_t)² + w_c²); divided by `eas2tas` it is the
 airspeed command, clamped to [AIRSPEED_MIN, AIRSPEED_MAX] and sent as DO_CHANGE_SPEED
-(param1 = 0, airspeed) — what ArduPlane executes.
+(param1 = 0, airspeed) — what ArduPlane executes. ArduPlane's airspeed follows its target
+with a lag (TECS, about 4 s on SITL's plane), so the feed-forward is taken `lead_s` ahead:
+the planned speed at t + lead and the wind split along the path where the plan is then.
 
 `Schedule` and `ScheduleKeeper` are the pure core (deterministic given their inputs, no
 sockets); `mavlink_bridge.keeper_link.FleetKeeper` drives them over MAVLink.
@@ -38,7 +40,7 @@ KI = 0.01
 #: how far ahead of the last match the projection searches [m]
 WINDOW_M = 150.0
 #: feed-forward look-ahead [s]: the airspeed responds with a lag (ArduPlane's TECS)
-LEAD_S = 1.0
+LEAD_S = 4.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,10 +166,13 @@ class ScheduleKeeper:
         sch = self.schedule
         s_plan = sch.s_at(t)
         error = s_plan - s
-        v_plan = sch.v_at(t + self.lead_s) if t + self.lead_s < sch.end_s else sch.v_at(t)
+        t_ff = min(t + self.lead_s, sch.end_s - 1e-6)
+        v_plan = sch.v_at(t_ff)
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
-        ux, uy = self.tangent(k)
+        k_ff = int(np.clip(np.searchsorted(sch.s_m, sch.s_at(t_ff), side="right") - 1, k,
+                           len(sch.s_m) - 2))
+        ux, uy = self.tangent(k_ff)
         w_t = wind_e_m_s * ux + wind_n_m_s * uy
         w_c = -wind_e_m_s * uy + wind_n_m_s * ux
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from harness.check_cli import ARDUPLANE_POSITION_ERROR_M, DEFAULT_MARGIN
-from harness.closedloop import RunConfig, fly
+from harness.closedloop import Conditions, RunConfig, fly
 from harness.verdict import Limits
 from planner.plan import plan
 from salvo.scenario import load_scenario
@@ -85,3 +85,13 @@ def test_the_keeper_commanded_within_limits_and_was_heard(run):
         gaps = np.diff([row[0] for row in v.log])
         assert gaps.max() <= 1.0 + 1e-6  # at least 1 Hz
         assert v.release_acked_s is not None
+
+
+def test_steady_wind_arrivals_together_from_the_truth(scenario, record):
+    """5 m/s blowing towards the east: the holding circles drift and the transit's airspeed
+    varies with the course; the keeper's wind-corrected commands still bring them together."""
+    windy = fly(scenario, record, config=CONFIG,
+                conditions=Conditions(wind_m_s=5.0, wind_to_rad=0.0, seed=1))
+    assert windy.verdict.passed, windy.verdict.reason
+    assert_flown_together(windy, record, scenario, spread_s=SPREAD_S,
+                          position_m=ARDUPLANE_POSITION_ERROR_M)
