@@ -383,3 +383,16 @@ def test_guided_timeout_loiters_on_last_setpoint(rig, scenario, monkeypatch):
     cx, cy, r = orbit(world, t_out + 50.0, t_out + 63.0)
     assert math.hypot(cx - last[0], cy - last[1]) < 3.0
     assert abs(r - ap.params["WP_LOITER_RAD"]) < 3.0
+
+
+def test_wind_message_reports_the_estimate_as_arduplane(rig):
+    # WIND (ardupilotmega 168) at 1 Hz by default: the compass direction the wind blows
+    # *from* and its speed; 3 m/s towards the north-east blows from 225°
+    world, gcs = rig(speedup=20.0, wind=WindSpec(east_m_s=3.0 / math.sqrt(2),
+                                                 north_m_s=3.0 / math.sqrt(2)))
+    assert M.MAVLINK_MSG_ID_WIND in simlink.DEFAULT_STREAMS
+    wait_sim(world, world.sim_time + 30.0)  # the estimator learns the wind in flight
+    _, msgs = collect(gcs, ["WIND"], 5.0, clock="SYSTEM_TIME")
+    msg = msgs[-1][1]
+    assert abs(msg.speed - 3.0) < 0.6 and msg.speed_z == 0.0
+    assert abs(math.remainder(math.radians(msg.direction - 225.0), 2 * math.pi)) < 0.2
