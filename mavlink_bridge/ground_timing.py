@@ -99,7 +99,7 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
     by_id = {a.id: a for a in plan.aircraft}
     params = {}
     for aid, ch in fleet.channels.items():
-        params[aid] = {name: read_param(ch, name, aircraft_id=aid)
+        params[aid] = {name: read_param(ch, name, aircraft_id=aid, retries=10)
                        for name in ("WP_LOITER_RAD", "AIRSPEED_MIN", "AIRSPEED_MAX")}
     t_set = clock()
     offsets = dict(time_offsets_s or {})
