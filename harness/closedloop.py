@@ -187,7 +187,8 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
             write_truth_logs(world, config.log_dir)
     verdict = judge(plan, tracks, list(scenario.footprints), limits=config.limits,
                     extra={"mode": config.mode,
-                           "conditions": conditions_dict(conditions, scenario.units)})
+                           "conditions": conditions_dict(conditions, scenario.units),
+                           **({} if ground is None else {"ground_timed": ground_dict(ground)})})
     return FlownRun(verdict, tracks, release, time.monotonic() - wall0, ground)
 
 
@@ -215,6 +216,21 @@ def _fly_ground_timed(world, fleet, plan: Plan, scenario, recorded, config: RunC
         timed.keeper.stop()
         thread.join(timeout=5.0)
     return release, end, timed
+
+
+def ground_dict(ground) -> dict:
+    """The ground-timed flow as report.json writes it: the release epoch [sim s] (t = 0 of
+    the plan; the truth CSVs' t_s is sim time), per aircraft its release from the holding
+    [s from the epoch], extra laps, fitted holding radius [m] and the keeper's commands."""
+    out = {"release_epoch_sim_s": ground.epoch_s, "aircraft": {}}
+    for aid, v in ground.keeper.vehicles.items():
+        out["aircraft"][aid] = {
+            "release_s": ground.releases_s[aid] - ground.epoch_s, "laps": ground.laps[aid],
+            "holding_radius_m": ground.holdings[aid].radius_m, "commands_sent": v.sent,
+            "commands_acked": v.accepted, "commands_refused": v.refused,
+            "release_acked": v.release_acked_s is not None, "latency_s": v.latency_s}
+    out["events"] = list(ground.keeper.events)
+    return out
 
 
 def write_truth_logs(world, log_dir: str | Path) -> list[Path]:

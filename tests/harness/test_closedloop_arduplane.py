@@ -7,16 +7,22 @@ simulator's truth, not taken from the verdict."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
+from shapely.geometry import LineString
 
 from harness.check_cli import ARDUPLANE_POSITION_ERROR_M, DEFAULT_MARGIN
 from harness.closedloop import Conditions, RunConfig, fly
 from harness.verdict import Limits
 from planner.plan import plan
+from salvo.planfile import parse_plan
 from salvo.scenario import load_scenario
 from truth_check import assert_flown_together, plan_record
 
@@ -108,3 +114,34 @@ def test_lossy_links_arrivals_together_from_the_truth(scenario, record):
                           position_m=ARDUPLANE_POSITION_ERROR_M)
     for v in lossy.ground.keeper.vehicles.values():
         assert v.missing > 0 and v.release_acked_s is not None
+
+
+def test_cli_check_passes_judged_from_its_truth_logs(tmp_path, scenario):
+    """`salvo check scenarios/sitl_strike.toml --autopilot arduplane` exits 0, and the truth
+    CSVs it keeps show the crossings (first after the release epoch it reports) together."""
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "harness.cli", "check", str(SITL_STRIKE),
+                           "--autopilot", "arduplane", "-o", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    report = json.loads((out / "report.json").read_text())
+    epoch = report["ground_timed"]["release_epoch_sim_s"]
+    record = parse_plan(json.loads((out / "plan.json").read_text()))
+    times = {}
+    for a in record.aircraft:
+        truth = np.genfromtxt(out / "logs" / f"{a.id}.truth.csv", delimiter=",", names=True,
+                              dtype=None, encoding="utf-8")
+        keep = truth["t_s"] >= epoch
+        t, xy = truth["t_s"][keep] - epoch, np.c_[truth["x_m"][keep], truth["y_m"][keep]]
+        edge = LineString([a.target_edge.a_m, a.target_edge.b_m])
+        steps = shapely.linestrings(np.stack([xy[:-1], xy[1:]], axis=1))
+        k = int(np.flatnonzero(shapely.intersects(steps, edge))[0])
+        hit = np.asarray(shapely.intersection(steps[k], edge).coords[0])
+        frac = np.linalg.norm(hit - xy[k]) / np.linalg.norm(xy[k + 1] - xy[k])
+        times[a.id] = float(t[k] + frac * (t[k + 1] - t[k]))
+        walls = shapely.union_all(list(scenario.footprints))
+        flown = t <= times[a.id]
+        assert not shapely.contains_xy(walls, xy[flown, 0], xy[flown, 1]).any(), a.id
+    spread = max(times.values()) - min(times.values())
+    assert spread <= SPREAD_S, times
+    assert report["arrival_spread_s"] == pytest.approx(spread, abs=0.02)
