@@ -5,6 +5,8 @@ the vehicle's clock, checks the COMMAND_ACKs, and releases each vehicle into AUT
 release instant — the DO_SET_MODE sent early by the measured one-way link latency (half the
 median ACK round trip of its speed commands).
 
+ArduPlane forgets a DO_CHANGE_SPEED airspeed on every mode change (Mode::enter), so the
+airspeed is commanded again with the first position after the release is acknowledged.
 Loss is tolerated: every tick sends a fresh command, so a lost command or ACK only counts as
 missing; an unacknowledged release is re-sent every `resend_s`. A vehicle whose positions
 stop for `silent_s` is reported (`FleetKeeper.events`, once per silence) and kept on its last
@@ -165,6 +167,7 @@ class FleetKeeper:
             elif rec.command == mavlink.MAV_CMD_DO_SET_MODE and v.release_sent_s is not None:
                 if ok:
                     v.release_acked_s = now
+                    v.next_tick_s = None  # ArduPlane forgets the airspeed on a mode change
                 else:
                     self.events.append(f"{aid}: release refused "
                                        f"({wire.command_result_name(rec.result)})")

@@ -149,6 +149,12 @@ class ArduPlaneSpeed:
             return True
         return False
 
+    def _ap_mode_entered(self) -> None:
+        """A new mode forgets the DO_CHANGE_SPEED / GUIDED_CHANGE_SPEED airspeed, as
+        Plane's Mode::enter (new_airspeed_cm = -1): AIRSPEED_CRUISE again until the next one."""
+        self._speed_override = False
+        self.speed_target = self.params["AIRSPEED_CRUISE"]
+
     def guided_change_speed(self, kind: float, speed: float) -> tuple[int, str | None]:
         """MAV_CMD_GUIDED_CHANGE_SPEED (ArduPlane model, GUIDED only): type 0 airspeed
         [m/s] within AIRSPEED_MIN..MAX becomes the target; the ideal model does not know it."""

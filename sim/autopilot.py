@@ -286,6 +286,8 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
         if new == self.mode:
             return R_ACCEPTED, None
         self.mode = new
+        if self.arduplane:
+            self._ap_mode_entered()
         nav = self._last_nav
         if new == Mode.AUTO:
             self._start_auto()
@@ -316,6 +318,8 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
             self._track = None
         if self.mode != Mode.AUTO:
             self.mode = Mode.AUTO
+            if self.arduplane:
+                self._ap_mode_entered()
             self._start_auto()
         elif self.mission_state == MissionState.COMPLETE:
             self._start_auto()

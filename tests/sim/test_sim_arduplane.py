@@ -297,6 +297,26 @@ def test_guided_change_speed(scenario):
     assert ideal.guided_change_speed(0, 18.0)[0] == M.MAV_RESULT_UNSUPPORTED
 
 
+def test_mode_change_forgets_the_commanded_airspeed(scenario):
+    """Plane's Mode::enter sets new_airspeed_cm = -1: after any mode change the airspeed is
+    AIRSPEED_CRUISE again until the next DO_CHANGE_SPEED."""
+    world = _arduplane(scenario)
+    v = world.vehicles[0]
+    ap = v.autopilot
+    ap.commit_mission(0, (home_item(), waypoint(scenario, 1, v.start[0] + 5000, v.start[1],
+                                                radius=0)))
+    ap.arm(True, force=False)
+    ap.set_mode(int(Mode.GUIDED))
+    assert ap.change_speed(0, 15.0)[0] == M.MAV_RESULT_ACCEPTED
+    world.run_for(25.0)
+    eas = world.truth_log(0).speed_m_s[-1] / ap.eas2tas
+    assert abs(eas - 15.0) < 0.2
+    ap.set_mode(int(Mode.AUTO))
+    world.run_for(25.0)
+    eas = world.truth_log(0).speed_m_s[-1] / ap.eas2tas
+    assert abs(eas - ap.params["AIRSPEED_CRUISE"]) < 0.2
+
+
 def test_l1_leg_tracks_the_line_and_loiter_circles(scenario):
     """A leg is captured and followed (cross-track under a metre after the turn-in) and the
     L1 loiter of the mission end settles on its circle."""
