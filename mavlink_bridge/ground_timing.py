@@ -3,11 +3,11 @@
 `prepare` takes a fleet whose vehicles are armed in GUIDED with the transit missions
 (`mission.build_transit_mission`) uploaded, and runs the holding of `mavlink_bridge.holding`:
 it reads each vehicle's WP_LOITER_RAD, AIRSPEED_MIN and AIRSPEED_MAX (PARAM_REQUEST_READ),
-sends the GUIDED position target of its holding circle, fits the circle flown after a lap and
-moves the target onto the flown radius, chooses the release epoch, and returns a
-`keeper_link.FleetKeeper` (not yet started) whose schedules are holding arc + transit and
-whose releases switch each vehicle to AUTO at its start pose. What `salvo check` runs in the
-loop is exactly this.
+sends its holding circle as MAV_CMD_DO_REPOSITION (centre, radius, direction), fits the circle
+flown after a lap and moves the target onto the flown radius, chooses the release epoch, and
+returns a `keeper_link.FleetKeeper` (not yet started) whose schedules are holding arc + transit
+and whose releases switch each vehicle to AUTO at its start pose. What `salvo check` runs in
+the loop is exactly this.
 
 Times are one clock for the fleet [s] (`clock()`): each vehicle's GLOBAL_POSITION_INT
 time_boot plus its `time_offsets_s` entry (see `keeper_link`); positions are local ENU metres
@@ -24,18 +24,13 @@ from dataclasses import dataclass
 from mavlink_bridge import wire
 from mavlink_bridge.holding import Holding, arc_schedule, choose_epoch, fit_circle, holding_centre
 from mavlink_bridge.keeper_link import FleetKeeper
-from mavlink_bridge.protocol import read_param
+from mavlink_bridge.protocol import command_int, read_param
 from mavlink_bridge.schedule_keeper import ScheduleKeeper, transit_schedule
 from mavlink_bridge.wire import mavlink
 from salvo.errors import SalvoError
 from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
 from salvo.planfile import Plan
 
-#: SET_POSITION_TARGET_GLOBAL_INT mask: position only (ArduPlane GUIDED flies to a point)
-TYPE_MASK_POSITION_ONLY = (
-    wire.TYPE_MASK_POSITION | mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE)
 #: the release epoch is at least this far ahead of the synchronisation [s]
 LEAD_MIN_S = 20.0
 #: laps flown on the nominal circle before its radius is fitted (the fit uses the last one)
@@ -63,15 +58,16 @@ def _local(plan: Plan, pos: wire.GlobalPosition) -> tuple[float, float]:
     return float(e), float(n)
 
 
-def send_target(ch, plan: Plan, xy: tuple[float, float], alt_m: float, t_boot_s: float,
-                repeats: int = 3) -> None:
-    """The GUIDED position target at `xy` [m], `alt_m` above home, `repeats` times (no ACK
-    exists for it; a lost one is covered by the others)."""
-    lat, lon, _ = enu_to_geodetic(plan.origin, xy[0], xy[1])
-    target = wire.PositionTarget(int(t_boot_s * 1000) & 0xFFFFFFFF, TYPE_MASK_POSITION_ONLY,
-                                 deg_e7(lat), deg_e7(lon), alt_m)
-    for _ in range(repeats):
-        ch.send(wire.position_target_message(target, ch.sysid, ch.compid))
+def send_target(ch, plan: Plan, centre_m: tuple[float, float], radius_m: float, clockwise: bool,
+                alt_m: float, *, aircraft_id: str) -> None:
+    """The holding as ArduPlane takes it: COMMAND_INT MAV_CMD_DO_REPOSITION in GUIDED at the
+    centre (degE7, `alt_m` above home), param3 the commanded radius [m] (ArduPlane flies it ×
+    EAS2TAS²), param4 0 clockwise / 1 counter-clockwise; retried until acknowledged.
+    (ArduPlane takes only the altitude from SET_POSITION_TARGET_GLOBAL_INT.)"""
+    lat, lon, _ = enu_to_geodetic(plan.origin, *centre_m)
+    command_int(ch, mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                (-1, 0, radius_m, 0 if clockwise else 1), deg_e7(lat), deg_e7(lon), alt_m,
+                aircraft_id=aircraft_id, retries=10)
 
 
 def _collect(fleet, plan: Plan, clock, until_s: float, timeout_s: float, tracks: dict,
@@ -109,8 +105,7 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
         cw = r > 0
         nominal[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, abs(r), cw),
                                abs(r), cw, a.start_m)
-        send_target(ch, plan, nominal[aid].centre_m, a.altitude_m,
-                    t_set - offsets.get(aid, 0.0))
+        send_target(ch, plan, nominal[aid].centre_m, abs(r), cw, a.altitude_m, aircraft_id=aid)
     v_typ = max(a.start_speed_m_s for a in plan.aircraft)
     lap_s = max(h.circumference_m for h in nominal.values()) * 1.3 / v_typ
     tracks: dict = {}
@@ -124,8 +119,8 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
         a, h = by_id[aid], nominal[aid]
         holdings[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, radius,
                                                h.clockwise), radius, h.clockwise, a.start_m)
-        send_target(ch, plan, holdings[aid].centre_m, a.altitude_m,
-                    clock() - offsets.get(aid, 0.0))
+        send_target(ch, plan, holdings[aid].centre_m, h.radius_m, h.clockwise, a.altitude_m,
+                    aircraft_id=aid)  # the same commanded radius, the centre moved
     now = clock()
     ids = list(fleet.channels)
     here = {}

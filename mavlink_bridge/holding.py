@@ -2,8 +2,8 @@
 
 A fixed-wing cannot wait at its start pose, and ArduPlane's NAV_DELAY does not hold an armed
 plane. So before its release each aircraft holds in GUIDED on a circle whose exit is its start
-pose: the position target is the centre of the circle through the start pose tangent to the
-start heading (on the side of WP_LOITER_RAD's direction, > 0 clockwise). ArduPlane flies that
+pose: MAV_CMD_DO_REPOSITION to the centre of the circle through the start pose tangent to the
+start heading, with its radius and direction (WP_LOITER_RAD's: > 0 clockwise). ArduPlane flies that
 loiter on WP_LOITER_RAD scaled by its EAS2TAS², which the ground does not know: after a lap
 the ground fits the circle the vehicle flies (`fit_circle`) and moves the target so that the
 circle of the flown radius passes through the start pose.

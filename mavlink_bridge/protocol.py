@@ -352,6 +352,25 @@ def command(ch: Channel, cmd: int, params: tuple[float, ...] = (), *, aircraft_i
                                          f"{ch.link.signing_diagnosis()}")
 
 
+def command_int(ch: Channel, cmd: int, frame: int, params: tuple[float, ...], x: int, y: int,
+                z: float, *, aircraft_id: str, timeout_s: float = 1.0, retries: int = 3) -> float:
+    """Send COMMAND_INT until its accepting COMMAND_ACK (as `command`); the local monotonic
+    time [s] the ACK arrived."""
+    ch.drain()
+    for _ in range(retries + 1):
+        ch.send(wire.command_int_message(cmd, frame, params, x, y, z, ch.sysid, ch.compid))
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            rec = ch.get(left)
+            if isinstance(rec, wire.CommandAck) and rec.command == cmd:
+                if rec.result == mavlink.MAV_RESULT_ACCEPTED:
+                    return time.monotonic()
+                if rec.result != mavlink.MAV_RESULT_IN_PROGRESS:
+                    raise CommandError(aircraft_id, cmd, wire.command_result_name(rec.result))
+    raise CommandError(aircraft_id, cmd, f"{TIMEOUT} after {retries} retries"
+                                         f"{ch.link.signing_diagnosis()}")
+
+
 def read_param(ch: Channel, name: str, *, aircraft_id: str, timeout_s: float = 1.0,
                retries: int = 3) -> float:
     """PARAM_REQUEST_READ `name` until its PARAM_VALUE; return the value. CommandError-like

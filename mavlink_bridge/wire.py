@@ -224,6 +224,14 @@ def command_long_message(command: int, params: tuple[float, ...], confirmation: 
                                                 confirmation, *p)
 
 
+def command_int_message(command: int, frame: int, params: tuple[float, ...], x: int, y: int,
+                        z: float, target_system: int, target_component: int):
+    """COMMAND_INT: params 1-4, x/y (degE7 for global frames), z."""
+    p = tuple(params) + (0.0,) * (4 - len(params))
+    return mavlink.MAVLink_command_int_message(target_system, target_component, frame, command,
+                                               0, 0, *p, x, y, z)
+
+
 def param_request_read_message(name: str, target_system: int, target_component: int):
     """PARAM_REQUEST_READ of one parameter by name (index -1)."""
     return mavlink.MAVLink_param_request_read_message(target_system, target_component,

@@ -2,14 +2,16 @@
 
 What ArduPlane does, as flown by ArduPlane SITL 4.7.0-dev (the recordings in
 tests/data/arduplane_sitl) and as its source says (ArduPlane/commands_logic.cpp, mode_auto.cpp,
-mode_guided.cpp, libraries/AP_L1_Control): NAV_DELAY does not hold an armed vehicle; nothing
-keeps a schedule; DO_CHANGE_SPEED as `sim.ap_speed.ArduPlaneSpeed`; NAV_WAYPOINT is reached
-inside its acceptance radius (param2; 0: the turn distance from WP_RADIUS) or past the line
-through it normal to the leg; legs are flown with L1 (`sim.ap_nav.l1_leg_accel`: NAVL1_PERIOD,
-NAVL1_DAMPING), loiters with the L1 loiter controller on the commanded radius × EAS2TAS²
-(`sim.ap_nav.l1_loiter_accel`), counted and left as `sim.ap_loiter.ArduPlaneLoiter`; GUIDED
-with a position target flies to it and loiters there (WP_LOITER_RAD), and takes its speed
-from DO_CHANGE_SPEED / MAV_CMD_GUIDED_CHANGE_SPEED.
+mode_guided.cpp, GCS_Mavlink.cpp, libraries/AP_L1_Control): NAV_DELAY does not hold an armed
+vehicle; nothing keeps a schedule; DO_CHANGE_SPEED as `sim.ap_speed.ArduPlaneSpeed`;
+NAV_WAYPOINT is reached inside its acceptance radius (param2; 0: the turn distance from
+WP_RADIUS) or past the line through it normal to the leg; legs are flown with L1
+(`sim.ap_nav.l1_leg_accel`: NAVL1_PERIOD, NAVL1_DAMPING), loiters with the L1 loiter controller
+on the commanded radius × EAS2TAS² (`sim.ap_nav.l1_loiter_accel`), counted and left as
+`sim.ap_loiter.ArduPlaneLoiter`; GUIDED with a position target (MAV_CMD_DO_REPOSITION;
+SET_POSITION_TARGET_GLOBAL_INT sets only the altitude on ArduPlane) flies to it and loiters
+there (WP_LOITER_RAD, or DO_REPOSITION's radius and direction), and takes its speed from
+DO_CHANGE_SPEED / GUIDED_CHANGE_SPEED.
 
 The lateral acceleration demand is flown as a coordinated turn at bank atan(a/g) within
 ROLL_LIMIT_DEG (and the bank the airframe sustains, AIRFRAME_BANK_MAX_DEG), heading rate
@@ -117,7 +119,8 @@ class ArduPlaneControl:
             g = self._guided
             c = self._guided_circle
             if c is None or c.cx != g.x or c.cy != g.y:
-                c = self._guided_circle = Circle(g.x, g.y, *self._loiter_radius(0.0))
+                c = self._guided_circle = Circle(g.x, g.y, *(self._guided_radius
+                                                             or self._loiter_radius(0.0)))
             circle = c
         acc, _, self._l1_nu = l1_loiter_accel(nav, circle, period=period, damping=damping,
                                               radius_scale=self.radius_scale,

@@ -240,6 +240,31 @@ def guided_reference(g: GuidedTarget, prev: GuidedReference | None, *,
 class GuidedControl:
     """GUIDED guidance (a mixin of `sim.autopilot.Autopilot`)."""
 
+    def reposition(self, x: float, y: float, alt: float, *, radius_m: float, ccw: bool,
+                   change_mode: bool) -> tuple[int, str | None]:
+        """MAV_CMD_DO_REPOSITION (ArduPlane model, as GCS_MAVLINK_Plane): in GUIDED, or
+        switching to it with the change-mode flag, fly to (x, y) [m] (alt [m] or NaN) and
+        loiter there, on `radius_m` > 0 (else WP_LOITER_RAD) clockwise unless `ccw`."""
+        from sim.ap_params import _GUIDED, R_ACCEPTED, R_FAILED
+        from sim.ap_speed import CMD_UNSUPPORTED
+
+        if not self.arduplane:
+            return CMD_UNSUPPORTED, None
+        if self.mode != _GUIDED:
+            if not change_mode:
+                return R_FAILED, "DO_REPOSITION refused outside GUIDED (no change-mode flag)"
+            self.set_mode(int(_GUIDED))
+        if radius_m > 0:
+            self._guided_radius = (max(radius_m, 1.0), 1 if ccw else -1)
+            self._guided_circle = None
+        err = self.set_guided_target(GuidedTarget(x=x, y=y, alt=alt, vx=math.nan, vy=math.nan,
+                                                  t_sim=self._t, t_wall=0.0))
+        if err is not None:
+            return R_FAILED, err
+        if not math.isnan(alt):
+            self.alt_cmd = alt
+        return R_ACCEPTED, None
+
     def _guided_velocity(self, nav: NavState, g: GuidedTarget) -> tuple[float, float]:
         """Desired ground velocity [m/s] to a position-only setpoint: towards it at the
         speed target."""

@@ -183,6 +183,9 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
         self._guided_release_s = math.inf
         #: ArduPlane model: the circle about the GUIDED position target
         self._guided_circle: Circle | None = None
+        #: ArduPlane model: DO_REPOSITION's loiter (radius [m], direction +1 CCW), None:
+        #: WP_LOITER_RAD's (ModeGuided's active radius, 0 again on entering GUIDED)
+        self._guided_radius: tuple[float, int] | None = None
         #: ArduPlane model: the L1 controller's last ν [rad] (it keeps its turn direction)
         self._l1_nu = 0.0
         #: ArduPlane model: whether the next NAV target is tracked from the previous one
@@ -301,6 +304,7 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
             self._loiter_rtl = True
         elif new == Mode.GUIDED:
             self._guided = None
+            self._guided_radius = None
             self._enter_loiter_here()
         return R_ACCEPTED, None
 

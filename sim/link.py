@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING
 from salvo.geodesy import geodetic_to_enu
 from salvo.missionitem import mavlink
 from salvo.signing import KEY_BYTES, SigningStats, install_checker, signing_timestamp
+from sim.ap_params import _GUIDED
 from sim.autopilot import (
     R_ACCEPTED,
     R_DENIED,
@@ -383,9 +384,28 @@ class VehicleLink(TelemetryStreams, MissionProtocol):
         self._command(msg, msg.command, params)
 
     def _on_command_int(self, msg) -> None:
+        if msg.command == M.MAV_CMD_DO_REPOSITION:
+            self._ack(msg, msg.command, *self._reposition(msg))
+            return
         params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
                   msg.z)
         self._command(msg, msg.command, params)
+
+    def _reposition(self, msg) -> tuple[int, str | None]:
+        """COMMAND_INT MAV_CMD_DO_REPOSITION: x/y degE7, z altitude in the frame, param2 bit 0
+        change mode, param3 loiter radius [m], param4 ≠ 0 counter-clockwise."""
+        relative = GLOBAL_INT_FRAMES.get(msg.frame)
+        if relative is None:
+            return R_DENIED, f"DO_REPOSITION frame {msg.frame} unsupported"
+        if not (abs(msg.x) <= 900_000_000 and abs(msg.y) <= 1_800_000_000) \
+                or not all(math.isfinite(v) for v in (msg.param2, msg.param3, msg.param4)):
+            return R_DENIED, f"DO_REPOSITION {msg.x}, {msg.y} degE7 or params invalid"
+        e, n, _ = geodetic_to_enu(self.origin, msg.x * 1e-7, msg.y * 1e-7)
+        alt = msg.z if relative else msg.z - self.origin.alt_m
+        return self.ap.reposition(float(e), float(n), float(alt) if math.isfinite(alt)
+                                  else math.nan, radius_m=float(msg.param3),
+                                  ccw=msg.param4 != 0,
+                                  change_mode=bool(int(msg.param2) & 1))
 
     def _command(self, msg, command: int, p: tuple) -> None:
         ap = self.ap
@@ -517,6 +537,10 @@ class VehicleLink(TelemetryStreams, MissionProtocol):
             x, y = float(e), float(n)
         if not mask & 0b100:
             alt = msg.alt if relative else msg.alt - self.origin.alt_m
+        if self.ap.arduplane:  # GCS_MAVLINK_Plane: only the altitude, only in GUIDED
+            if self.ap.mode == _GUIDED and not math.isnan(alt):
+                self.ap.alt_cmd = alt
+            return
         self._set_target(msg, x, y, alt)
 
     def _on_target_local(self, msg) -> None:

@@ -282,6 +282,29 @@ def test_guided_position_target_flown_to_and_loitered(scenario):
                                              vy=0.0, t_sim=world.sim_time, t_wall=0.0))
 
 
+def test_reposition_flies_to_the_point_on_its_circle(scenario):
+    """MAV_CMD_DO_REPOSITION as GCS_MAVLINK_Plane: refused outside GUIDED unless the
+    change-mode flag is set; the vehicle loiters about the point on param3's radius (× EAS2TAS²
+    as every loiter), counter-clockwise when param4 ≠ 0."""
+    world = _arduplane(scenario)
+    v = world.vehicles[0]
+    ap = v.autopilot
+    ap.arm(True, force=False)
+    tx, ty = v.start[0] + 900.0, v.start[1] + 500.0
+    assert ap.reposition(tx, ty, 100.0, radius_m=80.0, ccw=True,
+                         change_mode=False)[0] == M.MAV_RESULT_FAILED
+    assert ap.reposition(tx, ty, 100.0, radius_m=80.0, ccw=True,
+                         change_mode=True)[0] == M.MAV_RESULT_ACCEPTED
+    assert ap.mode == Mode.GUIDED
+    world.run_for(200.0)
+    log = world.truth_log(0)
+    late = log.t_s > log.t_s[-1] - 60.0
+    cx, cy, r = fit_circle(log.x_m[late], log.y_m[late])
+    assert math.hypot(cx - tx, cy - ty) < 5.0
+    assert abs(r - 80.0 * ap.radius_scale) < 3.0
+    assert float(np.median(log.heading_rate_rad_s[late])) > 0  # counter-clockwise
+
+
 def test_guided_change_speed(scenario):
     world = _arduplane(scenario)
     ap = world.vehicles[0].autopilot
