@@ -131,6 +131,11 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
     from sim.vehicle import WindSpec
     from sim.world import World
 
+    if config.mode == "stream" and config.autopilot == "arduplane":
+        raise CheckError("stream mode with --autopilot arduplane: not available (ArduPlane "
+                         "takes only the altitude from SET_POSITION_TARGET_GLOBAL_INT; a "
+                         "stream for ArduPlane would move a DO_REPOSITION target along the "
+                         "path with speed commands, not built yet)")
     wall0 = time.monotonic()
     wind = WindSpec(east_m_s=conditions.wind_m_s * math.cos(conditions.wind_to_rad),
                     north_m_s=conditions.wind_m_s * math.sin(conditions.wind_to_rad),
