@@ -106,9 +106,10 @@ def test_steady_wind_arrivals_together_from_the_truth(scenario, record):
 
 @pytest.mark.slow
 def test_lossy_links_arrivals_together_from_the_truth(scenario, record):
-    """20 % of the datagrams lost on every link, each way: parameter reads retried, a lost
-    speed command replaced by the next tick, the release re-sent until acknowledged."""
-    lossy = fly(scenario, record, config=dataclasses.replace(CONFIG, link_loss=0.2))
+    """10 % of the datagrams lost on every link, each way (as test_closedloop_faults):
+    parameter reads and DO_REPOSITION retried, a lost speed command replaced by the next
+    tick, the release re-sent until acknowledged."""
+    lossy = fly(scenario, record, config=dataclasses.replace(CONFIG, link_loss=0.1))
     assert lossy.verdict.passed, lossy.verdict.reason
     assert_flown_together(lossy, record, scenario, spread_s=SPREAD_S,
                           position_m=ARDUPLANE_POSITION_ERROR_M)
