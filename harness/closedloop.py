@@ -90,6 +90,9 @@ class FlownRun:
     tracks: dict[str, Track]
     release_sim_s: float
     wall_s: float
+    #: ArduPlane flow: the `mavlink_bridge.ground_timing.GroundTimed` flown (holdings,
+    #: releases, the keeper with its per-vehicle records), else None
+    ground: object = None
 
 
 def free_udp_ports(count: int) -> int:
@@ -128,6 +131,11 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
     from sim.vehicle import WindSpec
     from sim.world import World
 
+    if config.mode == "stream" and config.autopilot == "arduplane":
+        raise CheckError("stream mode with --autopilot arduplane: not available (ArduPlane "
+                         "takes only the altitude from SET_POSITION_TARGET_GLOBAL_INT; a "
+                         "stream for ArduPlane would move a DO_REPOSITION target along the "
+                         "path with speed commands, not built yet)")
     wall0 = time.monotonic()
     wind = WindSpec(east_m_s=conditions.wind_m_s * math.cos(conditions.wind_to_rad),
                     north_m_s=conditions.wind_m_s * math.sin(conditions.wind_to_rad),
@@ -153,7 +161,11 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
                 for aid, ch in fleet.channels.items():
                     ch.start_tlog(Path(config.log_dir) / f"{aid}.tlog")
             late = max([0.0, *(float(s) for s in conditions.start_skew_s.values())])
-            if config.mode == "mission":
+            ground = None
+            if config.mode == "mission" and config.autopilot == "arduplane":
+                release, end, ground = _fly_ground_timed(world, fleet, plan, scenario, recorded,
+                                                 config, late, progress)
+            elif config.mode == "mission":
                 world.set_speedup(PREPARE_SPEEDUP)
                 release = _upload_timed(world, fleet, plan, config, build_missions, DENSE)
                 end = release + plan.arrival_time_s + config.margin_s + late
@@ -180,8 +192,50 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
             write_truth_logs(world, config.log_dir)
     verdict = judge(plan, tracks, list(scenario.footprints), limits=config.limits,
                     extra={"mode": config.mode,
-                           "conditions": conditions_dict(conditions, scenario.units)})
-    return FlownRun(verdict, tracks, release, time.monotonic() - wall0)
+                           "conditions": conditions_dict(conditions, scenario.units),
+                           **({} if ground is None else {"ground_timed": ground_dict(ground)})})
+    return FlownRun(verdict, tracks, release, time.monotonic() - wall0, ground)
+
+
+def _fly_ground_timed(world, fleet, plan: Plan, scenario, recorded, config: RunConfig,
+                      late: float, progress):
+    """ArduPlane as it is (`mavlink_bridge.ground_timing`, what `salvo fly` runs): transit
+    missions, armed in GUIDED, held on circles through the start poses, synchronised, released
+    into AUTO at the start poses and kept on time by the schedule keeper. Returns (release
+    epoch [sim s], end [sim s], the `ground_timing.GroundTimed`)."""
+    from mavlink_bridge.ground_timing import prepare
+    from mavlink_bridge.mission import GROUND_TIMED_WAYPOINTS, build_transit_mission
+
+    world.set_speedup(PREPARE_SPEEDUP)
+    fleet.upload({a.id: build_transit_mission(plan, a.id, **GROUND_TIMED_WAYPOINTS)
+                  for a in plan.aircraft})
+    _start(fleet, "GUIDED", config.timeout_s)
+    world.set_speedup(min(config.speedup, GROUND_TIMED_MAX_SPEEDUP))
+    timed = prepare(fleet, plan, clock=lambda: world.sim_time, timeout_s=config.timeout_s)
+    release = timed.epoch_s
+    end = release + plan.arrival_time_s + config.margin_s + late
+    thread = timed.keeper.start(end)
+    try:
+        _watch(world, end, release, plan, recorded, scenario, progress, config.timeout_s)
+    finally:
+        timed.keeper.stop()
+        thread.join(timeout=5.0)
+    return release, end, timed
+
+
+def ground_dict(ground) -> dict:
+    """The ground-timed flow as report.json writes it: the release epoch [sim s] (t = 0 of
+    the plan; the truth CSVs' t_s is sim time), per aircraft its release from the holding
+    [s from the epoch], extra laps, fitted holding radius [m] and the keeper's commands."""
+    out = {"release_epoch_sim_s": ground.epoch_s, "aircraft": {}}
+    for aid, v in ground.keeper.vehicles.items():
+        out["aircraft"][aid] = {
+            "release_s": ground.releases_s[aid] - ground.epoch_s, "laps": ground.laps[aid],
+            "holding_radius_m": ground.holdings[aid].radius_m, "commands_sent": v.sent,
+            "commands_acked": v.accepted, "commands_refused": v.refused,
+            "release_acked": v.release_acked_s is not None, "latency_s": v.latency_s}
+    out["events"] = list(ground.keeper.events)
+    return out
 
 
 def write_truth_logs(world, log_dir: str | Path) -> list[Path]:
@@ -259,6 +313,9 @@ def _play_streams(world, fleet, plan: Plan, scenario: Scenario, release: float, 
 
 #: simulator acceleration while missions are uploaded and started (held vehicles)
 PREPARE_SPEEDUP = 0.5
+#: fastest simulator acceleration for the ground-timed (ArduPlane) flow: its release and
+#: speed commands run on the simulator's clock in this process (as the stream mode)
+GROUND_TIMED_MAX_SPEEDUP = 10.0
 #: setpoint rate of the stream mode [Hz]
 STREAM_RATE_HZ = 10.0
 #: fastest simulator acceleration for the stream mode: its player runs on the simulator's

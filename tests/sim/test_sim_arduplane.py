@@ -282,6 +282,29 @@ def test_guided_position_target_flown_to_and_loitered(scenario):
                                              vy=0.0, t_sim=world.sim_time, t_wall=0.0))
 
 
+def test_reposition_flies_to_the_point_on_its_circle(scenario):
+    """MAV_CMD_DO_REPOSITION as GCS_MAVLINK_Plane: refused outside GUIDED unless the
+    change-mode flag is set; the vehicle loiters about the point on param3's radius (× EAS2TAS²
+    as every loiter), counter-clockwise when param4 ≠ 0."""
+    world = _arduplane(scenario)
+    v = world.vehicles[0]
+    ap = v.autopilot
+    ap.arm(True, force=False)
+    tx, ty = v.start[0] + 900.0, v.start[1] + 500.0
+    assert ap.reposition(tx, ty, 100.0, radius_m=80.0, ccw=True,
+                         change_mode=False)[0] == M.MAV_RESULT_FAILED
+    assert ap.reposition(tx, ty, 100.0, radius_m=80.0, ccw=True,
+                         change_mode=True)[0] == M.MAV_RESULT_ACCEPTED
+    assert ap.mode == Mode.GUIDED
+    world.run_for(200.0)
+    log = world.truth_log(0)
+    late = log.t_s > log.t_s[-1] - 60.0
+    cx, cy, r = fit_circle(log.x_m[late], log.y_m[late])
+    assert math.hypot(cx - tx, cy - ty) < 5.0
+    assert abs(r - 80.0 * ap.radius_scale) < 3.0
+    assert float(np.median(log.heading_rate_rad_s[late])) > 0  # counter-clockwise
+
+
 def test_guided_change_speed(scenario):
     world = _arduplane(scenario)
     ap = world.vehicles[0].autopilot
@@ -295,6 +318,26 @@ def test_guided_change_speed(scenario):
                - 18.0) < 0.1
     ideal = quiet_world(scenario).vehicles[0].autopilot
     assert ideal.guided_change_speed(0, 18.0)[0] == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_mode_change_forgets_the_commanded_airspeed(scenario):
+    """Plane's Mode::enter sets new_airspeed_cm = -1: after any mode change the airspeed is
+    AIRSPEED_CRUISE again until the next DO_CHANGE_SPEED."""
+    world = _arduplane(scenario)
+    v = world.vehicles[0]
+    ap = v.autopilot
+    ap.commit_mission(0, (home_item(), waypoint(scenario, 1, v.start[0] + 5000, v.start[1],
+                                                radius=0)))
+    ap.arm(True, force=False)
+    ap.set_mode(int(Mode.GUIDED))
+    assert ap.change_speed(0, 15.0)[0] == M.MAV_RESULT_ACCEPTED
+    world.run_for(25.0)
+    eas = world.truth_log(0).speed_m_s[-1] / ap.eas2tas
+    assert abs(eas - 15.0) < 0.2
+    ap.set_mode(int(Mode.AUTO))
+    world.run_for(25.0)
+    eas = world.truth_log(0).speed_m_s[-1] / ap.eas2tas
+    assert abs(eas - ap.params["AIRSPEED_CRUISE"]) < 0.2
 
 
 def test_l1_leg_tracks_the_line_and_loiter_circles(scenario):

@@ -1,0 +1,152 @@
+"""Ground-timed flight on ArduPlane as it is: hold, synchronise, release, keep on time.
+
+`prepare` takes a fleet whose vehicles are armed in GUIDED with the transit missions
+(`mission.build_transit_mission`) uploaded, and runs the holding of `mavlink_bridge.holding`:
+it reads each vehicle's WP_LOITER_RAD, AIRSPEED_MIN and AIRSPEED_MAX (PARAM_REQUEST_READ),
+sends its holding circle as MAV_CMD_DO_REPOSITION (centre, radius, direction), fits the circle
+flown after a lap and moves the target onto the flown radius, chooses the release epoch, and
+returns a `keeper_link.FleetKeeper` (not yet started) whose schedules are holding arc + transit
+and whose releases switch each vehicle to AUTO at its start pose. What `salvo check` runs in
+the loop is exactly this.
+
+Times are one clock for the fleet [s] (`clock()`): each vehicle's GLOBAL_POSITION_INT
+time_boot plus its `time_offsets_s` entry (see `keeper_link`); positions are local ENU metres
+about the plan's origin.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from mavlink_bridge import wire
+from mavlink_bridge.holding import Holding, arc_schedule, choose_epoch, fit_circle, holding_centre
+from mavlink_bridge.keeper_link import FleetKeeper
+from mavlink_bridge.protocol import command_int, read_param
+from mavlink_bridge.schedule_keeper import ScheduleKeeper, transit_schedule
+from mavlink_bridge.wire import mavlink
+from salvo.errors import SalvoError
+from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
+from salvo.planfile import Plan
+
+#: the release epoch is at least this far ahead of the synchronisation [s]
+LEAD_MIN_S = 20.0
+#: laps flown on the nominal circle before its radius is fitted (the fit uses the last one)
+FIT_LAPS = 1.5
+
+
+class GroundTimingError(SalvoError):
+    """The holding could not be set up (no position, no answer, no feasible epoch)."""
+
+
+@dataclass(frozen=True)
+class GroundTimed:
+    """The prepared flight: release epoch T0 [s] (plan t = 0), per aircraft its holding,
+    its release instant [s] and extra laps, and the keeper that flies it."""
+
+    epoch_s: float
+    holdings: dict[str, Holding]
+    releases_s: dict[str, float]
+    laps: dict[str, int]
+    keeper: FleetKeeper
+
+
+def _local(plan: Plan, pos: wire.GlobalPosition) -> tuple[float, float]:
+    e, n, _ = geodetic_to_enu(plan.origin, pos.lat_e7 * 1e-7, pos.lon_e7 * 1e-7)
+    return float(e), float(n)
+
+
+def send_target(ch, plan: Plan, centre_m: tuple[float, float], radius_m: float, clockwise: bool,
+                alt_m: float, *, aircraft_id: str) -> None:
+    """The holding as ArduPlane takes it: COMMAND_INT MAV_CMD_DO_REPOSITION in GUIDED at the
+    centre (degE7, `alt_m` above home), param3 the commanded radius [m] (ArduPlane flies it ×
+    EAS2TAS²), param4 0 clockwise / 1 counter-clockwise; retried until acknowledged.
+    (ArduPlane takes only the altitude from SET_POSITION_TARGET_GLOBAL_INT.)"""
+    lat, lon, _ = enu_to_geodetic(plan.origin, *centre_m)
+    command_int(ch, mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                (-1, 0, radius_m, 0 if clockwise else 1), deg_e7(lat), deg_e7(lon), alt_m,
+                aircraft_id=aircraft_id, retries=10)
+
+
+def _collect(fleet, plan: Plan, clock, until_s: float, timeout_s: float, tracks: dict,
+             offsets: dict) -> None:
+    """Append every new position (t, x, y, ground speed) per aircraft until clock ≥ until_s."""
+    deadline = time.monotonic() + timeout_s
+    while clock() < until_s:
+        if time.monotonic() > deadline:
+            raise GroundTimingError(f"holding: clock {clock():.1f} s did not reach "
+                                    f"{until_s:.1f} s within {timeout_s:.0f} s wall time")
+        for aid, ch in fleet.channels.items():
+            pos = ch.telemetry.position
+            rows = tracks.setdefault(aid, [])
+            t = None if pos is None else pos.time_boot_s + offsets.get(aid, 0.0)
+            if t is not None and (not rows or t > rows[-1][0]):
+                rows.append((t, *_local(plan, pos),
+                             math.hypot(pos.vn_m_s, pos.ve_m_s)))
+        time.sleep(0.002)
+
+
+def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float = 120.0,
+            lead_min_s: float = LEAD_MIN_S, keeper_options: dict | None = None,
+            time_offsets_s: dict | None = None) -> GroundTimed:
+    """Hold every aircraft on its circle, fit it, choose the epoch; the keeper to run."""
+    by_id = {a.id: a for a in plan.aircraft}
+    params = {}
+    for aid, ch in fleet.channels.items():
+        params[aid] = {name: read_param(ch, name, aircraft_id=aid, retries=10)
+                       for name in ("WP_LOITER_RAD", "AIRSPEED_MIN", "AIRSPEED_MAX")}
+    t_set = clock()
+    offsets = dict(time_offsets_s or {})
+    nominal = {}
+    for aid, ch in fleet.channels.items():
+        a, r = by_id[aid], params[aid]["WP_LOITER_RAD"]
+        cw = r > 0
+        nominal[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, abs(r), cw),
+                               abs(r), cw, a.start_m)
+        send_target(ch, plan, nominal[aid].centre_m, abs(r), cw, a.altitude_m, aircraft_id=aid)
+    v_typ = max(a.start_speed_m_s for a in plan.aircraft)
+    lap_s = max(h.circumference_m for h in nominal.values()) * 1.3 / v_typ
+    tracks: dict = {}
+    _collect(fleet, plan, clock, t_set + FIT_LAPS * lap_s, timeout_s, tracks, offsets)
+    holdings = {}
+    for aid, ch in fleet.channels.items():
+        rows = [r for r in tracks.get(aid, []) if r[0] >= t_set + (FIT_LAPS - 1.0) * lap_s]
+        if len(rows) < 10:
+            raise GroundTimingError(f"{aid}: too few positions while holding ({len(rows)})")
+        _, _, radius = fit_circle([r[1] for r in rows], [r[2] for r in rows])
+        a, h = by_id[aid], nominal[aid]
+        holdings[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, radius,
+                                               h.clockwise), radius, h.clockwise, a.start_m)
+        send_target(ch, plan, holdings[aid].centre_m, h.radius_m, h.clockwise, a.altitude_m,
+                    aircraft_id=aid)  # the same commanded radius, the centre moved
+    now = clock()
+    ids = list(fleet.channels)
+    here = {}
+    for aid in ids:
+        pos = fleet.channels[aid].telemetry.position
+        here[aid] = _local(plan, pos)
+    orbit_s = [by_id[aid].orbit.time_s if by_id[aid].orbit.count > 0 else 0.0 for aid in ids]
+    prefs = [float(transit_schedule(by_id[aid], 0.0).v_at(o)) for aid, o in zip(ids, orbit_s,
+                                                                              strict=True)]
+    try:
+        epoch, laps = choose_epoch(now, [holdings[aid].to_exit_m(*here[aid]) for aid in ids],
+                                   [holdings[aid].circumference_m for aid in ids], orbit_s,
+                                   v_lo_m_s=plan.limits.v_min_m_s,
+                                   v_hi_m_s=plan.limits.v_max_m_s, v_pref_m_s=prefs,
+                                   lead_min_s=lead_min_s)
+    except ValueError as exc:
+        raise GroundTimingError(str(exc)) from None
+    keepers, releases = {}, {}
+    for aid, off, k in zip(ids, orbit_s, laps, strict=True):
+        releases[aid] = epoch + off
+        sched = arc_schedule(holdings[aid], *here[aid], now, releases[aid], k).then(
+            transit_schedule(by_id[aid], epoch))
+        p = params[aid]
+        keepers[aid] = ScheduleKeeper(sched, airspeed_min_m_s=p["AIRSPEED_MIN"],
+                                      airspeed_max_m_s=p["AIRSPEED_MAX"],
+                                      **(keeper_options or {}))
+    keeper = FleetKeeper(fleet.channels, keepers, origin=plan.origin, clock=clock,
+                         releases=releases, time_offsets_s=offsets)
+    return GroundTimed(epoch, holdings, releases, dict(zip(ids, laps, strict=True)), keeper)
