@@ -13,10 +13,6 @@ from pathlib import Path
 from salvo import cli_options as opt
 from salvo.errors import SalvoError
 
-#: The simulator's autopilot models (sim.ap_params.AUTOPILOT_MODELS; spelt out here so that
-#: parsing the command line imports no simulator).
-AUTOPILOTS = ("ideal", "arduplane")
-
 #: timing margin a closed-loop check plans with (fraction of the longest transit)
 DEFAULT_MARGIN = 0.3
 #: the arrival position limit [m] with --autopilot arduplane: ArduPlane's L1 (NAVL1_PERIOD
@@ -47,13 +43,7 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     """Options shared by `check` and `montecarlo`."""
     parser.add_argument("--mode", choices=("mission", "stream"), default="mission",
                         help="timed waypoint missions (default) or guided setpoint streams")
-    parser.add_argument("--autopilot", choices=AUTOPILOTS, default="ideal",
-                        help="the simulated vehicles' autopilot: ideal (default) — salvo's "
-                             "idealised autopilot, which no real autopilot is: NAV_DELAY holds the "
-                             "vehicle and the mission after its release is flown as a timed track "
-                             "that keeps the mission's schedule; arduplane — ArduPlane's semantics "
-                             "(NAV_DELAY passes when armed, no schedule kept, L1, LOITER_TURNS and "
-                             "DO_CHANGE_SPEED as ArduPlane) on SITL's plane airframe")
+    opt.add_autopilot_option(parser)
     parser.add_argument("--tolerance", type=opt.positive, default=0.5, metavar="S",
                         help="largest allowed arrival spread [s] (default 0.5)")
     parser.add_argument("--position-tolerance", type=opt.positive, default=None, metavar="L",

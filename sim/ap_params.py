@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import IntEnum
 
+from salvo import cli_options as opt
 from salvo.missionitem import mavlink
 from salvo.scenario import Limits
 
@@ -154,8 +155,8 @@ def default_params(limits: Limits, *, sysid: int, cruise_m_s: float) -> Params:
 #: The autopilot models `Autopilot(model=...)` flies: "ideal" — salvo's idealised autopilot
 #: (a NAV_DELAY holds the vehicle, and after its release the mission is flown as one timed
 #: track that keeps the mission's schedule: no real autopilot does this); "arduplane" —
-#: ArduPlane's semantics (`sim.ap_arduplane`).
-AUTOPILOT_MODELS = ("ideal", "arduplane")
+#: ArduPlane's semantics (`sim.ap_arduplane`). Named once, in the ground, for the commands too.
+AUTOPILOT_MODELS = opt.AUTOPILOT_MODELS
 #: ArduPlane SITL's plane (ArduPilot Tools/autotest/models/plane.parm, as flown for the
 #: recordings in tests/data/arduplane_sitl) and ArduPlane's own defaults where plane.parm
 #: sets none (WP_LOITER_RAD 60 m, NAVL1_DAMPING 0.75, MIN_GROUNDSPEED 0): m, m/s, s, deg.

@@ -42,13 +42,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hold", action="store_true",
                         help="freeze each vehicle at its start pose until its mission "
                              "releases it (NAV_DELAY or MISSION_START)")
-    parser.add_argument("--autopilot", choices=("ideal", "arduplane"), default="ideal",
-                        help="the simulated vehicles' autopilot: ideal (default) — salvo's "
-                             "idealised autopilot, which no real autopilot is: NAV_DELAY holds the "
-                             "vehicle and the mission after its release is flown as a timed track "
-                             "that keeps the mission's schedule; arduplane — ArduPlane's semantics "
-                             "(NAV_DELAY passes when armed, no schedule kept, L1, LOITER_TURNS and "
-                             "DO_CHANGE_SPEED as ArduPlane) on SITL's plane airframe")
+    opt.add_autopilot_option(parser)
     opt.add_disturbance_options(parser, random_direction=False)
     parser.add_argument("--gust-tau", type=opt.positive, default=2.0, metavar="S",
                         help="gust correlation time [s] (default 2)")

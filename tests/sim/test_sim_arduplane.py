@@ -374,9 +374,6 @@ def test_command_lines_name_the_models():
 
     from harness import check_cli
     from sim import cli as sim_cli
-    from sim.ap_params import AUTOPILOT_MODELS
-
-    assert check_cli.AUTOPILOTS == AUTOPILOT_MODELS
     for configure in (sim_cli.configure, check_cli.configure):
         parser = argparse.ArgumentParser()
         configure(parser)
