@@ -109,6 +109,34 @@ class FreeGrid:
         return self._distances[src]
 
 
+def _centres_inside(poly, xs: np.ndarray, ys: np.ndarray, cell_m: float,
+                    block: int = 16) -> np.ndarray:
+    """(len(ys), len(xs)) bool: cell centre inside `poly` (prepared), the same as
+    shapely.contains_xy point by point, but points are tested only in the blocks of
+    block × block cells whose box the polygon neither contains nor misses (a centre lies
+    strictly inside its block's box): 586 k cells of paper_strike in a third of the time."""
+    h, w = len(ys), len(xs)
+    out = np.zeros((h, w), dtype=bool)
+    x_lo, y_lo = xs[0] - cell_m / 2, ys[0] - cell_m / 2
+    bx = np.arange(0, w, block)
+    by = np.arange(0, h, block)
+    jj, ii = np.meshgrid(bx, by)
+    boxes = shapely.box(x_lo + jj * cell_m, y_lo + ii * cell_m,
+                        x_lo + np.minimum(jj + block, w) * cell_m,
+                        y_lo + np.minimum(ii + block, h) * cell_m)
+    within = shapely.contains(poly, boxes)
+    touched = shapely.intersects(poly, boxes)
+    for (r, c), inside in np.ndenumerate(within):
+        i, j = by[r], bx[c]
+        if inside:
+            out[i:i + block, j:j + block] = True
+        elif touched[r, c]:
+            sx, sy = np.meshgrid(xs[j:j + block], ys[i:i + block])
+            out[i:i + block, j:j + block] = shapely.contains_xy(
+                poly, sx.ravel(), sy.ravel()).reshape(sx.shape)
+    return out
+
+
 def free_grid(free_space, keepouts, *, cell_m: float = CELL_M) -> FreeGrid:
     """Raster of `free_space` (shapely polygon(s) [m]: domain − offset keep-outs − target)."""
     from scipy import ndimage, sparse
@@ -121,8 +149,7 @@ def free_grid(free_space, keepouts, *, cell_m: float = CELL_M) -> FreeGrid:
     ys = y0 + (np.arange(h) + 0.5) * cell_m
     inner = free_space.buffer(-cell_m * math.sqrt(0.5), quad_segs=4)
     shapely.prepare(inner)
-    xx, yy = np.meshgrid(xs, ys)
-    whole = shapely.contains_xy(inner, xx.ravel(), yy.ravel()).reshape(h, w)
+    whole = _centres_inside(inner, xs, ys, cell_m)
     whole[[0, -1], :] = False
     whole[:, [0, -1]] = False
     # any obstacle point lies in a cell not wholly free, whose centre is ≤ ½ diagonal from it

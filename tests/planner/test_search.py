@@ -216,3 +216,26 @@ def test_boxed_in_final_approach_is_no_path_naming_the_approach():
     assert found.why == (f"no path of turn radius {R:.2f} m enters the final approach to its "
                          f"target edge at (0, -11)")
     assert found.stuck_m == pytest.approx((0.0, -R))
+
+
+def test_raster_by_blocks_is_contains_xy_point_by_point():
+    """The free-space raster tests whole blocks first; it must equal the point-by-point test,
+    also where a block's edge runs along the polygon's boundary."""
+    import shapely
+    from shapely.geometry import Polygon, box
+
+    from planner.search import _centres_inside
+
+    rng = np.random.default_rng(3)
+    holes = [box(x, y, x + w, y + h) for x, y, w, h in rng.uniform(5, 60, (12, 4))]
+    poly = box(0, 0, 100, 80).difference(shapely.union_all(holes)).union(
+        Polygon([(100, 0), (130, 40), (100, 80)]))
+    shapely.prepare(poly)
+    cell = 0.5
+    xs = -1.0 + (np.arange(280) + 0.5) * cell  # block edges fall on x = 0 and 100
+    ys = -1.0 + (np.arange(180) + 0.5) * cell
+    xx, yy = np.meshgrid(xs, ys)
+    want = shapely.contains_xy(poly, xx.ravel(), yy.ravel()).reshape(xx.shape)
+    assert 0 < want.sum() < want.size
+    for block in (1, 7, 16):
+        assert np.array_equal(_centres_inside(poly, xs, ys, cell, block=block), want)
