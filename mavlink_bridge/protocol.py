@@ -337,28 +337,29 @@ def command(ch: Channel, cmd: int, params: tuple[float, ...] = (), *, aircraft_i
             timeout_s: float = 1.0, retries: int = 3) -> float:
     """Send COMMAND_LONG until its COMMAND_ACK; return the local monotonic time [s] the
     accepted ACK arrived. Resends carry an incremented `confirmation`."""
-    ch.drain()
-    for confirmation in range(retries + 1):
-        ch.send(wire.command_long_message(cmd, params, confirmation, ch.sysid, ch.compid))
-        deadline = time.monotonic() + timeout_s
-        while (left := deadline - time.monotonic()) > 0:
-            rec = ch.get(left)
-            if isinstance(rec, wire.CommandAck) and rec.command == cmd:
-                if rec.result == mavlink.MAV_RESULT_ACCEPTED:
-                    return time.monotonic()
-                if rec.result != mavlink.MAV_RESULT_IN_PROGRESS:
-                    raise CommandError(aircraft_id, cmd, wire.command_result_name(rec.result))
-    raise CommandError(aircraft_id, cmd, f"{TIMEOUT} after {retries} retries"
-                                         f"{ch.link.signing_diagnosis()}")
+    return _until_accepted(
+        ch, cmd, lambda confirmation: wire.command_long_message(cmd, params, confirmation,
+                                                                ch.sysid, ch.compid),
+        aircraft_id=aircraft_id, timeout_s=timeout_s, retries=retries)
 
 
 def command_int(ch: Channel, cmd: int, frame: int, params: tuple[float, ...], x: int, y: int,
                 z: float, *, aircraft_id: str, timeout_s: float = 1.0, retries: int = 3) -> float:
     """Send COMMAND_INT until its accepting COMMAND_ACK (as `command`); the local monotonic
     time [s] the ACK arrived."""
+    return _until_accepted(
+        ch, cmd, lambda _: wire.command_int_message(cmd, frame, params, x, y, z, ch.sysid,
+                                                    ch.compid),
+        aircraft_id=aircraft_id, timeout_s=timeout_s, retries=retries)
+
+
+def _until_accepted(ch: Channel, cmd: int, message, *, aircraft_id: str, timeout_s: float,
+                    retries: int) -> float:
+    """Send `message(attempt)` until a COMMAND_ACK of `cmd` accepts it (IN_PROGRESS waits on,
+    any other result raises CommandError); each attempt waits timeout_s [s]."""
     ch.drain()
-    for _ in range(retries + 1):
-        ch.send(wire.command_int_message(cmd, frame, params, x, y, z, ch.sysid, ch.compid))
+    for attempt in range(retries + 1):
+        ch.send(message(attempt))
         deadline = time.monotonic() + timeout_s
         while (left := deadline - time.monotonic()) > 0:
             rec = ch.get(left)
