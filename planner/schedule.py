@@ -20,19 +20,8 @@ from dataclasses import dataclass
 
 from shapely.geometry import Point
 
+from salvo.planfile import Orbit  # the plan file's record: the planner writes what it reads
 from salvo.scenario import Aircraft, Scenario, orbit_centers
-
-
-@dataclass(frozen=True)
-class Orbit:
-    """k circles through the start pose: centre [m], radius [m], speed [m/s], time [s]."""
-
-    count: int
-    time_s: float
-    center_m: tuple[float, float]
-    radius_m: float
-    direction: str  # "ccw" (left turns) or "cw" (right turns)
-    speed_m_s: float
 
 
 @dataclass(frozen=True)

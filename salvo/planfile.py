@@ -62,7 +62,9 @@ class Trajectory(StateHistory):
 
 @dataclass(frozen=True)
 class Orbit:
-    """The holding orbit flown from the start pose: whole `count` turns in `time_s` [s]."""
+    """The holding orbit flown from the start pose: whole `count` circles through it in
+    `time_s` [s], centre [m], radius [m], direction "ccw" (left turns) or "cw", speed [m/s].
+    One record for the planner's schedule and the plan file's readers."""
 
     count: int
     time_s: float

@@ -8,21 +8,10 @@ circles; both give a heading-rate demand, which a rate loop turns into γ = θ̈
 holds the demanded ground speed (DO_CHANGE_SPEED type 1, wind from the estimator) or airspeed
 (type 0), within the limits. Altitude demands go to the first-order climb model.
 
-Missions follow ArduPilot conventions: item 0 is home and never flown; execution starts at
-seq 1; DO items between two NAV items run when the first NAV item completes (so
-DO_CHANGE_SPEED after waypoint k sets the speed of the leg k → k+1). A committed mission is
-kept as ArduPlane keeps it (`salvo.ardupilot_mission`) and flown from that, so only what
-ArduPlane stores can steer the vehicle (no waypoint yaw, whole-metre radii). NAV_WAYPOINT is
-reached inside its acceptance radius (param2, whole metres; 0: WP_RADIUS) or past the line
-through it normal to the leg (always pass-through). NAV_LOITER_TURNS (whole turns of param1,
-radius |param3|, clockwise when param3 > 0) and NAV_LOITER_TIME (param1 seconds on
-WP_LOITER_RAD, direction the sign of param3) count from reaching the circle, then wait until
-the course points at the next waypoint (within 10°), as ArduPlane's verify_loiter_heading.
-NAV_DELAY waits param1 seconds, or with param1 = -1 until UTC hour:min:sec (param2..4) of
-the sim clock (-1 would ignore the hour or minute, but ArduPlane stores them as uint8, so a
-mission's -1 arrives as 255 and means hour 255, about ten days ahead, as on ArduPlane).
-After the last item the vehicle loiters at the last position. MISSION_ITEM_REACHED is
-emitted for every item, including DO items and the last.
+Missions follow ArduPilot conventions (item 0 home, execution from seq 1, DO items with the NAV
+item before them, the mission kept and flown as ArduPlane stores it); the item semantics —
+acceptance, loiter completion, NAV_DELAY forms, the end of a mission — are set out in
+`sim.ap_mission` and `sim.ap_loiter`.
 
 Replay hold: while `held`, the world freezes the vehicle at its start pose; the executor still
 runs DO items and NAV_DELAY timers, and the vehicle is released when a NAV_DELAY expires, on
