@@ -204,10 +204,10 @@ def _fly_ground_timed(world, fleet, plan: Plan, scenario, recorded, config: RunC
     into AUTO at the start poses and kept on time by the schedule keeper. Returns (release
     epoch [sim s], end [sim s], the `ground_timing.GroundTimed`)."""
     from mavlink_bridge.ground_timing import prepare
-    from mavlink_bridge.mission import GROUND_TIMED_WAYPOINTS, build_transit_mission
+    from mavlink_bridge.mission import build_transit_mission, ground_timed_waypoints
 
     world.set_speedup(PREPARE_SPEEDUP)
-    fleet.upload({a.id: build_transit_mission(plan, a.id, **GROUND_TIMED_WAYPOINTS)
+    fleet.upload({a.id: build_transit_mission(plan, a.id, **ground_timed_waypoints(plan))
                   for a in plan.aircraft})
     _start(fleet, "GUIDED", config.timeout_s)
     world.set_speedup(min(config.speedup, GROUND_TIMED_MAX_SPEEDUP))

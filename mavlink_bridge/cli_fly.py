@@ -69,7 +69,7 @@ def run_ground_timed(args) -> int:
 
     from mavlink_bridge.fleet import Fleet, parse_connect
     from mavlink_bridge.ground_timing import prepare
-    from mavlink_bridge.mission import GROUND_TIMED_WAYPOINTS, build_transit_mission
+    from mavlink_bridge.mission import build_transit_mission, ground_timed_waypoints
     from salvo.errors import SalvoError
     from salvo.planfile import load_plan
     from salvo.signing import load_signing_key
@@ -80,7 +80,7 @@ def run_ground_timed(args) -> int:
     key = None if args.signing_key is None else load_signing_key(args.signing_key)
     with Fleet([parse_connect(c) for c in args.connect],
                heartbeat_timeout_s=args.heartbeat_timeout, signing_key=key) as fleet:
-        fleet.upload({aid: build_transit_mission(plan, aid, **GROUND_TIMED_WAYPOINTS)
+        fleet.upload({aid: build_transit_mission(plan, aid, **ground_timed_waypoints(plan))
                       for aid in fleet.channels})
         fleet.start(mode="GUIDED", release_by_command=False)
         deadline = time.monotonic() + 10.0

@@ -22,10 +22,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from mavlink_bridge import wire
-from mavlink_bridge.holding import Holding, arc_schedule, choose_epoch, fit_circle, holding_centre
+from mavlink_bridge.holding import (
+    Holding,
+    arc_schedule,
+    choose_epoch,
+    fit_circle,
+    holding_centre,
+    holding_direction,
+)
 from mavlink_bridge.keeper_link import FleetKeeper
 from mavlink_bridge.protocol import command_int, read_param
-from mavlink_bridge.schedule_keeper import ScheduleKeeper, transit_schedule
+from mavlink_bridge.schedule_keeper import WINDOW_M, ScheduleKeeper, transit_schedule
 from mavlink_bridge.wire import mavlink
 from salvo.errors import SalvoError
 from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
@@ -33,6 +40,9 @@ from salvo.planfile import Plan
 
 #: the release epoch is at least this far ahead of the synchronisation [s]
 LEAD_MIN_S = 20.0
+#: how far ArduPlane's true airspeed may exceed its equivalent airspeed (EAS2TAS − 1) for the
+#: slowest holding speed a vehicle is asked for: 1.06–1.07 at SITL's altitudes
+EAS2TAS_ALLOWANCE = 0.1
 #: laps flown on the nominal circle before its radius is fitted (the fit uses the last one)
 FIT_LAPS = 1.5
 
@@ -102,7 +112,8 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
     nominal = {}
     for aid, ch in fleet.channels.items():
         a, r = by_id[aid], params[aid]["WP_LOITER_RAD"]
-        cw = r > 0
+        cw = holding_direction(a.start_m, a.start_heading_rad, abs(r), r > 0,
+                               () if plan.geometry is None else plan.geometry.keepouts_m)
         nominal[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, abs(r), cw),
                                abs(r), cw, a.start_m)
         send_target(ch, plan, nominal[aid].centre_m, abs(r), cw, a.altitude_m, aircraft_id=aid)
@@ -130,11 +141,15 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
     orbit_s = [by_id[aid].orbit.time_s if by_id[aid].orbit.count > 0 else 0.0 for aid in ids]
     prefs = [float(transit_schedule(by_id[aid], 0.0).v_at(o)) for aid, o in zip(ids, orbit_s,
                                                                               strict=True)]
+    # holding speeds the plan allows and every vehicle flies: its airspeed range (ArduPlane's
+    # equivalent airspeed; the true airspeed is higher by EAS2TAS, allowed for up to 10 %)
+    v_lo = max(plan.limits.v_min_m_s,
+               max(p["AIRSPEED_MIN"] for p in params.values()) * (1.0 + EAS2TAS_ALLOWANCE))
+    v_hi = min(plan.limits.v_max_m_s, min(p["AIRSPEED_MAX"] for p in params.values()))
     try:
         epoch, laps = choose_epoch(now, [holdings[aid].to_exit_m(*here[aid]) for aid in ids],
                                    [holdings[aid].circumference_m for aid in ids], orbit_s,
-                                   v_lo_m_s=plan.limits.v_min_m_s,
-                                   v_hi_m_s=plan.limits.v_max_m_s, v_pref_m_s=prefs,
+                                   v_lo_m_s=v_lo, v_hi_m_s=v_hi, v_pref_m_s=prefs,
                                    lead_min_s=lead_min_s)
     except ValueError as exc:
         raise GroundTimingError(str(exc)) from None
@@ -144,9 +159,10 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
         sched = arc_schedule(holdings[aid], *here[aid], now, releases[aid], k).then(
             transit_schedule(by_id[aid], epoch))
         p = params[aid]
+        options = {"window_m": min(WINDOW_M, 0.5 * holdings[aid].circumference_m),
+                   **(keeper_options or {})}  # never a lap ahead on the holding circle
         keepers[aid] = ScheduleKeeper(sched, airspeed_min_m_s=p["AIRSPEED_MIN"],
-                                      airspeed_max_m_s=p["AIRSPEED_MAX"],
-                                      **(keeper_options or {}))
+                                      airspeed_max_m_s=p["AIRSPEED_MAX"], **options)
     keeper = FleetKeeper(fleet.channels, keepers, origin=plan.origin, clock=clock,
                          releases=releases, time_offsets_s=offsets)
     return GroundTimed(epoch, holdings, releases, dict(zip(ids, laps, strict=True)), keeper)

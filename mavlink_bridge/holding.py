@@ -3,7 +3,8 @@
 A fixed-wing cannot wait at its start pose, and ArduPlane's NAV_DELAY does not hold an armed
 plane. So before its release each aircraft holds in GUIDED on a circle whose exit is its start
 pose: MAV_CMD_DO_REPOSITION to the centre of the circle through the start pose tangent to the
-start heading, with its radius and direction (WP_LOITER_RAD's: > 0 clockwise). ArduPlane flies that
+start heading, with its radius and direction (WP_LOITER_RAD's, > 0 clockwise, unless that
+circle crosses a keep-out and the other side's less: `holding_direction`). ArduPlane flies that
 loiter on WP_LOITER_RAD scaled by its EAS2TAS², which the ground does not know: after a lap
 the ground fits the circle the vehicle flies (`fit_circle`) and moves the target so that the
 circle of the flown radius passes through the start pose.
@@ -27,6 +28,9 @@ import numpy as np
 
 from mavlink_bridge.schedule_keeper import Schedule
 
+#: how much wider than commanded ArduPlane flies a loiter, for the choice of side: SITL's plane
+#: flew 118–122 m for 105 m (its EAS2TAS² and the L1 loiter's outward bias)
+LOITER_WIDENING = 1.15
 #: holding arc sample spacing [rad]
 ARC_STEP_RAD = math.radians(2.0)
 
@@ -38,6 +42,30 @@ def holding_centre(start_m: tuple[float, float], heading_rad: float, radius_m: f
     side = 1.0 if clockwise else -1.0
     return (start_m[0] + side * radius_m * math.sin(heading_rad),
             start_m[1] - side * radius_m * math.cos(heading_rad))
+
+
+def holding_direction(start_m: tuple[float, float], heading_rad: float, radius_m: float,
+                      prefer_clockwise: bool, keepouts_m) -> bool:
+    """Whether to hold clockwise on the circle of `radius_m` [m] through the start pose: the
+    preferred direction unless its circle crosses a keep-out (polygons, local metres) and the
+    other's crosses less of them, or comes no closer. ArduPlane flies loiters wider than
+    commanded, so the circles compared are `radius_m` × LOITER_WIDENING."""
+    if not keepouts_m:
+        return prefer_clockwise
+    import shapely
+    from shapely.geometry import Point, Polygon
+
+    blocked = shapely.union_all([Polygon(k) for k in keepouts_m])
+    r = radius_m * LOITER_WIDENING
+
+    def badness(clockwise: bool) -> tuple[float, float]:
+        ring = Point(holding_centre(start_m, heading_rad, r, clockwise)).buffer(
+            r, quad_segs=32).exterior
+        return ring.intersection(blocked).length, -ring.distance(blocked)
+
+    preferred, other = badness(prefer_clockwise), badness(not prefer_clockwise)
+    return prefer_clockwise if preferred[0] == 0.0 or preferred <= other \
+        else not prefer_clockwise
 
 
 def fit_circle(x, y) -> tuple[float, float, float]:

@@ -76,11 +76,16 @@ MIN_RUN_S = 1.0
 #: Waypoint options that sample the planned path densely (sagitta 2 cm, legs at most 4 m and
 #: 10°): the path between the waypoints is then the plan's own to within centimetres.
 DENSE = {"sagitta_m": 0.02, "max_spacing_m": 4.0, "max_turn_deg": 10.0}
-#: Transit waypoints for the ground-timed release (`build_transit_mission`): few enough for
-#: ArduPlane's mission storage; param2 = 0 so ArduPlane's own turn distance anticipates each
-#: turn (L1 lags the plan's turns otherwise); a waypoint 200 m beyond the arrival point.
-GROUND_TIMED_WAYPOINTS = {"sagitta_m": 2.0, "max_spacing_m": 60.0, "max_turn_deg": 45.0,
-                          "acceptance_radius_m": 0.0, "extend_m": 200.0}
+def ground_timed_waypoints(plan: Plan) -> dict:
+    """Transit waypoint options for the ground-timed release (`build_transit_mission`), in
+    proportion to the plan's tightest turn radius R: sagitta R/50, legs at most 0.6 R and 45°
+    (for R = 105 m: 2.1 m, 63 m), few enough for ArduPlane's mission storage; param2 = 0 so
+    ArduPlane's own turn distance anticipates each turn (L1 lags the plan's turns otherwise);
+    a waypoint 2 R beyond the arrival point."""
+    r = plan.limits.min_turn_radius_m
+    return {"sagitta_m": r / 50.0, "max_spacing_m": 0.6 * r, "max_turn_deg": 45.0,
+            "acceptance_radius_m": 0.0, "extend_m": 2.0 * r}
+
 
 _FRAME_POS = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 _FRAME_CMD = mavlink.MAV_FRAME_MISSION

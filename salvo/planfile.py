@@ -103,10 +103,16 @@ class PlanAircraft:
 
 @dataclass(frozen=True)
 class SpeedLimits:
-    """Airframe speed limits [m/s]."""
+    """Airframe speed limits [m/s] and heading-rate limit [rad/s] the plan was made with."""
 
     v_min_m_s: float
     v_max_m_s: float
+    heading_rate_max_rad_s: float
+
+    @property
+    def min_turn_radius_m(self) -> float:
+        """The plan's tightest turn, R = v_max / θ̇max [m]."""
+        return self.v_max_m_s / self.heading_rate_max_rad_s
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,9 +175,9 @@ def parse_plan(data: Any, *, source: str = "<plan>") -> Plan:
     org = r.table(sc["origin"], "scenario.origin", ("lat_deg", "lon_deg", "alt_m"))
     origin = Origin(*(r.number(org[k], f"scenario.origin.{k}")
                       for k in ("lat_deg", "lon_deg", "alt_m")))
-    lim = r.table(sc["limits"], "scenario.limits", ("v_min_m_s", "v_max_m_s"))
-    limits = SpeedLimits(r.number(lim["v_min_m_s"], "scenario.limits.v_min_m_s"),
-                         r.number(lim["v_max_m_s"], "scenario.limits.v_max_m_s"))
+    names = ("v_min_m_s", "v_max_m_s", "heading_rate_max_rad_s")
+    lim = r.table(sc["limits"], "scenario.limits", names)
+    limits = SpeedLimits(*(r.number(lim[k], f"scenario.limits.{k}") for k in names))
     if not isinstance(data["aircraft"], list) or not data["aircraft"]:
         raise r.fail("aircraft", "expected a non-empty list")
     aircraft = tuple(_aircraft(r, a, f"aircraft[{i}]") for i, a in enumerate(data["aircraft"]))

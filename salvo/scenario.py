@@ -12,7 +12,7 @@ import importlib.resources
 import json
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +21,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from salvo.airframe import ArduPlaneParams, arduplane_params, check_arduplane_table
 from salvo.errors import ScenarioError
 
 FT = 0.3048
@@ -30,7 +31,7 @@ MITRE_LIMIT = 3.0
 
 _TOP_KEYS = {
     "name", "description", "units", "building_offset", "min_portal_width", "origin", "domain",
-    "target", "keepouts", "limits", "aircraft",
+    "target", "keepouts", "limits", "aircraft", "arduplane",
 }
 _REQUIRED_TOP = ("units", "origin", "domain", "target", "limits", "aircraft")
 _ORIGIN_KEYS = {"lat_deg", "lon_deg", "alt_m"}
@@ -105,6 +106,16 @@ class Scenario:
     limits: Limits
     aircraft: tuple[Aircraft, ...]
     warnings: tuple[str, ...] = ()
+    #: the `[arduplane]` table: ArduPlane parameters the aircraft fly with (`salvo.airframe`)
+    arduplane: dict = field(default_factory=dict)
+
+    def arduplane_params(self, aircraft: Aircraft) -> ArduPlaneParams:
+        """The ArduPlane parameters `aircraft` flies with: the table, the rest derived from
+        the limits (`salvo.airframe`)."""
+        lim = self.limits
+        return arduplane_params(self.arduplane, v_min_m_s=lim.v_min_m_s,
+                                v_max_m_s=lim.v_max_m_s, turn_radius_m=lim.min_turn_radius_m,
+                                cruise_m_s=aircraft.start_speed_m_s)
 
     @property
     def free_space(self) -> BaseGeometry:
@@ -275,6 +286,8 @@ def parse_scenario(data: dict, *, path: str = "<scenario>", base_dir: Path | Non
         footprints=footprints, keepouts=keepouts, keepout_union=union,
         building_offset_m=offset, min_portal_width_m=min_width, limits=limits,
         aircraft=aircraft, warnings=tuple(warns),
+        arduplane=check_arduplane_table(r.table(data.get("arduplane", {}), "arduplane",
+                                                set(data.get("arduplane", {}))), r.fail),
     )
 
 

@@ -19,7 +19,8 @@ g·tan φ / v, reached through a first-order roll response (ROLL_TAU_S); the tru
 follows the TECS demand first-order (TECS_SPEED_TAU_S). The first NAV target after entering
 AUTO is flown direct-to from where the vehicle is, later legs along the line from the previous
 target (a waypoint or a loiter's centre), as Plane::set_next_WP. The airframe
-(`airframe_limits`) is SITL's plane: true airspeed AIRSPEED_MIN..MAX × EAS2TAS, any
+(`airframe_limits`) is the vehicle's (its ArduPlane parameters, `salvo.airframe`, with SITL's
+plane's constants): true airspeed AIRSPEED_MIN..MAX × EAS2TAS, any
 roll-limited turn, heading acceleration and acceleration bounded by its constants here.
 """
 
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import math
 
+from salvo.airframe import ArduPlaneParams
 from salvo.scenario import Limits
 from sim.ap_mission import NAV_DELAY, NAV_LOITER_TURNS, NAV_WAYPOINT, Mission
 from sim.ap_nav import (
@@ -39,7 +41,7 @@ from sim.ap_nav import (
     roll_limited_rate,
     turn_distance,
 )
-from sim.ap_params import _AUTO, _CIRCLE, _GUIDED, _MANUAL, ARDUPLANE_SITL_PARAMS
+from sim.ap_params import _AUTO, _CIRCLE, _GUIDED, _MANUAL
 from sim.ap_speed import TECS_SPEED_TAU_S, sitl_eas2tas
 from sim.estimator import NavState
 
@@ -58,13 +60,13 @@ AIRFRAME_GAMMA_MAX_RAD_S2 = 1.5
 AIRFRAME_ACCEL_MAX_M_S2 = 2.0
 
 
-def airframe_limits(alt_amsl_m: float) -> Limits:
-    """The SITL plane's limits at an altitude [m AMSL]: true airspeed AIRSPEED_MIN..MAX ×
-    EAS2TAS, the roll-limited heading rate at the lowest speed, and the airframe constants."""
-    p = ARDUPLANE_SITL_PARAMS
+def airframe_limits(p: ArduPlaneParams, alt_amsl_m: float) -> Limits:
+    """The airframe's limits at an altitude [m AMSL] for its ArduPlane parameters: true
+    airspeed AIRSPEED_MIN..MAX × EAS2TAS, the roll-limited heading rate at the lowest speed,
+    and the airframe constants."""
     k = sitl_eas2tas(alt_amsl_m)
-    v_lo, v_hi = p["AIRSPEED_MIN"] * k, p["AIRSPEED_MAX"] * k
-    rate = G * math.tan(math.radians(p["ROLL_LIMIT_DEG"])) / v_lo
+    v_lo, v_hi = p.AIRSPEED_MIN * k, p.AIRSPEED_MAX * k
+    rate = G * math.tan(math.radians(p.ROLL_LIMIT_DEG)) / v_lo
     return Limits(v_min_m_s=v_lo, v_max_m_s=v_hi, heading_rate_max_rad_s=rate,
                   gamma_max_rad_s2=AIRFRAME_GAMMA_MAX_RAD_S2,
                   accel_max_m_s2=AIRFRAME_ACCEL_MAX_M_S2)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from salvo import cli_options as opt
+from salvo.airframe import ARDUPLANE_INTEGER_PARAMS, ARDUPLANE_RANGES, ArduPlaneParams
 from salvo.missionitem import mavlink
 from salvo.scenario import Limits
 
@@ -56,6 +57,8 @@ class ParamSpec:
     hi: float
     unit: str
     read_only: bool = False
+    #: stored as an integer (ArduPilot's AP_Int16): a set value is truncated as AP_Param does
+    integer: bool = False
 
 
 class Params:
@@ -80,6 +83,8 @@ class Params:
             return f"{name} is read-only ({self.values[name]:g} {spec.unit})"
         if not math.isfinite(value) or not spec.lo <= value <= spec.hi:
             return f"{name} {value:g} outside [{spec.lo:g}, {spec.hi:g}] {spec.unit}"
+        if spec.integer:  # AP_Param::set_float: + 0.01 towards the sign, then truncated
+            value = float(int(value + math.copysign(0.01, value)))
         err = self._inconsistency(name, float(value))
         if err is not None:
             return err
@@ -157,33 +162,21 @@ def default_params(limits: Limits, *, sysid: int, cruise_m_s: float) -> Params:
 #: track that keeps the mission's schedule: no real autopilot does this); "arduplane" —
 #: ArduPlane's semantics (`sim.ap_arduplane`). Named once, in the ground, for the commands too.
 AUTOPILOT_MODELS = opt.AUTOPILOT_MODELS
-#: ArduPlane SITL's plane (ArduPilot Tools/autotest/models/plane.parm, as flown for the
-#: recordings in tests/data/arduplane_sitl) and ArduPlane's own defaults where plane.parm
-#: sets none (WP_LOITER_RAD 60 m, NAVL1_DAMPING 0.75, MIN_GROUNDSPEED 0): m, m/s, s, deg.
-ARDUPLANE_SITL_PARAMS = {
-    "AIRSPEED_CRUISE": 22.0, "AIRSPEED_MIN": 10.0, "AIRSPEED_MAX": 30.0,
-    "WP_RADIUS": 90.0, "WP_LOITER_RAD": 60.0, "RTL_RADIUS": 0.0,
-    "NAVL1_PERIOD": 15.0, "NAVL1_DAMPING": 0.75, "ROLL_LIMIT_DEG": 65.0,
-    "MIN_GROUNDSPEED": 0.0,
-}
-
-
-def arduplane_params(limits: Limits, *, sysid: int) -> Params:
-    """Parameter table of the ArduPlane model: ArduPlane's names and SITL plane values
-    (ARDUPLANE_SITL_PARAMS); `limits` are the airframe's (`sim.ap_arduplane.airframe_limits`),
-    reported read-only as SIM_*."""
-    p = ARDUPLANE_SITL_PARAMS
+def arduplane_params(limits: Limits, values: ArduPlaneParams, *, sysid: int) -> Params:
+    """Parameter table of the ArduPlane model: ArduPlane's names with the vehicle's `values`
+    (the scenario's, `salvo.airframe`) in ArduPlane's ranges; `limits` are the airframe's
+    (`sim.ap_arduplane.airframe_limits`), reported read-only as SIM_*."""
+    r = ARDUPLANE_RANGES
     return Params({
         "SYSID_THISMAV": ParamSpec(sysid, 1, 255, "", read_only=True),
-        "AIRSPEED_CRUISE": ParamSpec(p["AIRSPEED_CRUISE"], 5.0, 100.0, "m/s"),
-        "AIRSPEED_MIN": ParamSpec(p["AIRSPEED_MIN"], 5.0, 100.0, "m/s"),
-        "AIRSPEED_MAX": ParamSpec(p["AIRSPEED_MAX"], 5.0, 100.0, "m/s"),
-        "MIN_GROUNDSPEED": ParamSpec(p["MIN_GROUNDSPEED"], 0.0, 100.0, "m/s"),
-        "WP_RADIUS": ParamSpec(p["WP_RADIUS"], 1.0, 32767.0, "m"),
-        "WP_LOITER_RAD": ParamSpec(p["WP_LOITER_RAD"], -32767.0, 32767.0, "m"),
-        "RTL_RADIUS": ParamSpec(p["RTL_RADIUS"], -32767.0, 32767.0, "m"),
-        "NAVL1_PERIOD": ParamSpec(p["NAVL1_PERIOD"], 1.0, 60.0, "s"),
-        "NAVL1_DAMPING": ParamSpec(p["NAVL1_DAMPING"], 0.6, 1.0, ""),
-        "ROLL_LIMIT_DEG": ParamSpec(p["ROLL_LIMIT_DEG"], 1.0, 90.0, "deg"),
+        **{name: ParamSpec(value, *r[name], _UNITS[name],
+                           integer=name in ARDUPLANE_INTEGER_PARAMS)
+           for name, value in values.as_dict().items()},
+        "RTL_RADIUS": ParamSpec(0.0, -32767.0, 32767.0, "m", integer=True),  # 0: WP_LOITER_RAD
         **_fence_and_airframe(limits),
     })
+
+
+_UNITS = {"AIRSPEED_MIN": "m/s", "AIRSPEED_CRUISE": "m/s", "AIRSPEED_MAX": "m/s",
+          "MIN_GROUNDSPEED": "m/s", "ROLL_LIMIT_DEG": "deg", "NAVL1_PERIOD": "s",
+          "NAVL1_DAMPING": "", "WP_RADIUS": "m", "WP_LOITER_RAD": "m"}

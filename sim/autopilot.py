@@ -52,6 +52,7 @@ import math
 import time
 from collections.abc import Callable
 
+from salvo.airframe import ArduPlaneParams
 from salvo.scenario import Limits, Origin
 from sim.ap_arduplane import ArduPlaneControl
 from sim.ap_guided import (
@@ -121,7 +122,8 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
     def __init__(self, *, limits: Limits, origin: Origin, sysid: int,
                  home: tuple[float, float], altitude_m: float, cruise_m_s: float,
                  hold: bool, epoch_utc_s: float,
-                 wall_clock: Callable[[], float] = time.monotonic, model: str = "ideal"):
+                 wall_clock: Callable[[], float] = time.monotonic, model: str = "ideal",
+                 arduplane: ArduPlaneParams | None = None):
         self.limits = limits
         self.origin = origin
         if model not in AUTOPILOT_MODELS:
@@ -138,7 +140,9 @@ class Autopilot(MissionStore, MissionExecutor, LoiterControl, GuidedControl, Spe
         self.radius_scale = baro_eas2tas(origin.alt_m + altitude_m, origin.alt_m) ** 2 \
             if self.arduplane else 1.0
         if self.arduplane:
-            self.params = arduplane_params(limits, sysid=sysid)
+            if arduplane is None:
+                raise ValueError("the arduplane model needs the vehicle's ArduPlane parameters")
+            self.params = arduplane_params(limits, arduplane, sysid=sysid)
             cruise_m_s = self.params["AIRSPEED_CRUISE"]
         else:
             self.params = default_params(limits, sysid=sysid, cruise_m_s=cruise_m_s)

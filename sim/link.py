@@ -490,8 +490,9 @@ class VehicleLink(TelemetryStreams, MissionProtocol):
     def _param_value(self, index: int):
         p = self.ap.params
         name = p.names[index]
-        return M.MAVLink_param_value_message(name.encode(), float(p[name]),
-                                             M.MAV_PARAM_TYPE_REAL32, len(p.names), index)
+        kind = M.MAV_PARAM_TYPE_INT16 if p.specs[name].integer else M.MAV_PARAM_TYPE_REAL32
+        return M.MAVLink_param_value_message(name.encode(), float(p[name]), kind,
+                                             len(p.names), index)
 
     def _on_param_list(self, msg) -> None:
         for i in range(len(self.ap.params.names)):

@@ -41,8 +41,8 @@ class SimOptions:
     """Disturbance and sensor options shared by all vehicles (SI units), and the autopilot
     model they fly: "ideal" (salvo's idealised autopilot — a NAV_DELAY holds the vehicle and
     the mission after its release is flown as a timed track that keeps the mission's
-    schedule, which no real autopilot does) or "arduplane" (ArduPlane's semantics on SITL's
-    plane airframe, `sim.ap_arduplane`)."""
+    schedule, which no real autopilot does) or "arduplane" (ArduPlane's semantics with the
+    scenario's ArduPlane parameters, `salvo.airframe`, `sim.ap_arduplane`)."""
 
     seed: int = 0
     hold: bool = False
@@ -70,8 +70,9 @@ class SimVehicle:
         x, y = aircraft.start_m
         self.start = (x, y, aircraft.start_heading_rad)
         limits = scenario.limits
-        if o.autopilot == "arduplane":  # the airframe is SITL's plane, not the plan's limits
-            limits = airframe_limits(scenario.origin.alt_m + aircraft.altitude_m)
+        ardu = scenario.arduplane_params(aircraft) if o.autopilot == "arduplane" else None
+        if ardu is not None:  # the airframe its ArduPlane parameters fly, not the plan's limits
+            limits = airframe_limits(ardu, scenario.origin.alt_m + aircraft.altitude_m)
         self.body = Unicycle(limits, x=x, y=y, heading=aircraft.start_heading_rad,
                              speed=aircraft.start_speed_m_s, altitude=aircraft.altitude_m)
         rw, rg, rc = self._generators(0)
@@ -86,7 +87,8 @@ class SimVehicle:
         self.autopilot = Autopilot(limits=limits, origin=scenario.origin, sysid=sysid,
                                    home=(x, y), altitude_m=aircraft.altitude_m,
                                    cruise_m_s=aircraft.start_speed_m_s, hold=o.hold,
-                                   epoch_utc_s=epoch_utc_s, model=o.autopilot)
+                                   epoch_utc_s=epoch_utc_s, model=o.autopilot,
+                                   arduplane=ardu)
         self.t = 0.0
         self.gps_period = 1.0 / o.gps_rate_hz
         self._next_gps = 0.0

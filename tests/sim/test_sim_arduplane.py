@@ -8,6 +8,7 @@ GUIDED) on paper_strike, and the option that picks the model."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -166,7 +167,9 @@ def test_transit_airspeed_as_recorded(replays, run, ident):
 
 # ----------------------------------------------------------------- semantics, one by one
 def _arduplane(scenario, **kw):
-    world = quiet_world(scenario, autopilot="arduplane", **kw)
+    """The map of `scenario` flown by SITL's plane (the recordings' ArduPlane parameters)."""
+    world = quiet_world(replace(scenario, arduplane=sitl_scenario().arduplane),
+                        autopilot="arduplane", **kw)
     world.run_for(3.0)
     return world
 
