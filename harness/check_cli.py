@@ -108,15 +108,20 @@ def run_config(args: argparse.Namespace, signing_key: bytes | None,
                      log_dir=None if args.no_logs or log_dir is None else str(log_dir))
 
 
-def make_plan(scenario, *, seed_only: bool, margin: float):
+def make_plan(scenario, *, seed_only: bool, margin: float,
+              autopilot: str = opt.DEFAULT_AUTOPILOT):
     """The plan to fly (optimal unless seed_only; the seed plan with its status when the
-    optimal stage fails), its plan.json document and the plan-file record read from it."""
+    optimal stage fails), its plan.json document and the plan-file record read from it. On
+    the ArduPlane model the plan keeps to the speeds ArduPlane holds
+    (`Scenario.held_by_arduplane`)."""
     from planner.plan import plan
     from planner.planjson import plan_to_dict
     from salvo.planfile import parse_plan
 
     if not 0.0 <= margin <= 1.0:
         raise CheckOptionError(f"--margin: expected a fraction in [0, 1], got {margin:g}")
+    if autopilot == "arduplane":
+        scenario = scenario.held_by_arduplane()
     result = plan(scenario, optimal=not seed_only, fallback="seed", margin=margin)
     doc = plan_to_dict(result)
     return result, doc, parse_plan(doc, source=scenario.path)
@@ -140,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
 
         signing = load_signing_key(args.signing_key)
     console = Console(stderr=True)
-    plan, doc, record = make_plan(scenario, seed_only=args.seed_only, margin=args.margin)
+    plan, doc, record = make_plan(scenario, seed_only=args.seed_only, margin=args.margin,
+                                  autopilot=args.autopilot)
     out = Path(args.out)
     write_atomic(out / "plan.json", dumps_plan_doc(doc))
     if plan.status != "ok":

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.verdict import Limits, Track, Verdict, judge
+from salvo.cli_options import DEFAULT_AUTOPILOT
 from salvo.errors import SalvoError
 from salvo.geodesy import geodetic_to_enu
 from salvo.history import StateHistory
@@ -76,10 +77,10 @@ class RunConfig:
     link_loss: float = 0.0
     timeout_s: float = 120.0
     log_dir: str | None = None
-    #: the simulator's autopilot model: "ideal" (salvo's idealised autopilot — NAV_DELAY hold
-    #: and timed track, which no real autopilot has; the default, which salvo's missions are
-    #: timed for) or "arduplane" (ArduPlane's semantics, `sim.ap_arduplane`)
-    autopilot: str = "ideal"
+    #: the simulator's autopilot model: "arduplane" (ArduPlane's semantics, `sim.ap_arduplane`;
+    #: the default, flown with the ground-timed release) or "ideal" (salvo's idealised
+    #: autopilot — NAV_DELAY hold and timed track, which no real autopilot has)
+    autopilot: str = DEFAULT_AUTOPILOT
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,10 +133,11 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
     from sim.world import World
 
     if config.mode == "stream" and config.autopilot == "arduplane":
-        raise CheckError("stream mode with --autopilot arduplane: not available (ArduPlane "
-                         "takes only the altitude from SET_POSITION_TARGET_GLOBAL_INT; a "
-                         "stream for ArduPlane would move a DO_REPOSITION target along the "
-                         "path with speed commands, not built yet)")
+        raise CheckError("stream mode on the ArduPlane model (the default autopilot): not "
+                         "built (ArduPlane takes only the altitude from "
+                         "SET_POSITION_TARGET_GLOBAL_INT; a stream for ArduPlane would move a "
+                         "DO_REPOSITION target along the path with speed commands); "
+                         "--autopilot ideal flies the stream on the idealised autopilot")
     wall0 = time.monotonic()
     wind = WindSpec(east_m_s=conditions.wind_m_s * math.cos(conditions.wind_to_rad),
                     north_m_s=conditions.wind_m_s * math.sin(conditions.wind_to_rad),

@@ -38,6 +38,11 @@ ARDUPLANE_INTEGER_PARAMS = frozenset({"AIRSPEED_MIN", "AIRSPEED_MAX", "WP_RADIUS
 ARDUPLANE_ROLL_LIMIT_DEG = 45.0
 ARDUPLANE_NAVL1_DAMPING = 0.75
 ARDUPLANE_WP_RADIUS_M = 90.0
+#: the slowest speed a plan for ArduPlane asks for, over the vehicles' AIRSPEED_MIN: true
+#: over equivalent airspeed (EAS2TAS, up to 10 %) and a reserve of 20 % for the ground's
+#: schedule keeper to slow down with in a tailwind (paper_strike in 1.5 m/s of wind from the
+#: north: arrival spread 1.23 s planned down to v_min = 3 m/s, 0.27 s down to 6.5 m/s)
+HELD_SPEED_FACTOR = 1.3
 
 
 @dataclass(frozen=True)

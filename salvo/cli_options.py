@@ -159,19 +159,23 @@ nonnegative_int = _bounded("an integer >= 0", lambda v: v >= 0, int)
 port = _bounded("a UDP port 1..65535", lambda v: 1 <= v <= 65535, int)
 
 
-#: The simulator's autopilot models, as every command names them (sim.ap_params flies them).
-AUTOPILOT_MODELS = ("ideal", "arduplane")
+#: The simulator's autopilot models, as every command names them (sim.ap_params flies them):
+#: "arduplane", ArduPlane's semantics (the default), and "ideal", salvo's idealised autopilot.
+AUTOPILOT_MODELS = ("arduplane", "ideal")
+DEFAULT_AUTOPILOT = "arduplane"
 
 
 def add_autopilot_option(parser: argparse.ArgumentParser) -> None:
     """--autopilot MODEL of the commands that fly the simulator (`salvo sim`, `check`)."""
-    parser.add_argument("--autopilot", choices=AUTOPILOT_MODELS, default="ideal",
-                        help="the simulated vehicles' autopilot: ideal (default) — salvo's "
-                             "idealised autopilot, which no real autopilot is: NAV_DELAY holds the "
-                             "vehicle and the mission after its release is flown as a timed track "
-                             "that keeps the mission's schedule; arduplane — ArduPlane's semantics "
-                             "(NAV_DELAY passes when armed, no schedule kept, L1, LOITER_TURNS and "
-                             "DO_CHANGE_SPEED as ArduPlane) on SITL's plane airframe")
+    parser.add_argument("--autopilot", choices=AUTOPILOT_MODELS, default=DEFAULT_AUTOPILOT,
+                        help="the simulated vehicles' autopilot: arduplane (default) — "
+                             "ArduPlane's semantics (NAV_DELAY passes when armed, no schedule "
+                             "kept, L1, LOITER_TURNS and DO_CHANGE_SPEED as ArduPlane) with the "
+                             "scenario's [arduplane] parameters, the rest derived from its "
+                             "limits; ideal — salvo's idealised autopilot, which no real "
+                             "autopilot is: NAV_DELAY holds the vehicle and the mission after "
+                             "its release is flown as a timed track that keeps the mission's "
+                             "schedule")
 
 
 def add_disturbance_options(parser: argparse.ArgumentParser, *, random_direction: bool,

@@ -8,6 +8,7 @@ geodetic `origin`, and scenario (0, 0) stays (0, 0).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.resources
 import json
 import math
@@ -21,7 +22,12 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from salvo.airframe import ArduPlaneParams, arduplane_params, check_arduplane_table
+from salvo.airframe import (
+    HELD_SPEED_FACTOR,
+    ArduPlaneParams,
+    arduplane_params,
+    check_arduplane_table,
+)
 from salvo.errors import ScenarioError
 
 FT = 0.3048
@@ -116,6 +122,26 @@ class Scenario:
         return arduplane_params(self.arduplane, v_min_m_s=lim.v_min_m_s,
                                 v_max_m_s=lim.v_max_m_s, turn_radius_m=lim.min_turn_radius_m,
                                 cruise_m_s=aircraft.start_speed_m_s)
+
+    def held_by_arduplane(self) -> Scenario:
+        """This scenario with the speeds its ArduPlanes hold on a ground-kept schedule: v_min
+        raised to HELD_SPEED_FACTOR × the slowest AIRSPEED_MIN (start speeds with it), for a
+        plan `salvo check` flies on the ArduPlane model; unchanged when already above.
+        ScenarioError when that leaves no speed band below v_max."""
+        lo = HELD_SPEED_FACTOR * max(self.arduplane_params(a).AIRSPEED_MIN
+                                     for a in self.aircraft)
+        lim = self.limits
+        if lo <= lim.v_min_m_s:
+            return self
+        if lo >= lim.v_max_m_s:
+            raise ScenarioError(self.path, "limits.v_max",
+                                f"ArduPlane holds no speed below v_max {lim.v_max_m_s:.2f} "
+                                f"m/s: its slowest held speed is {lo:.2f} m/s "
+                                f"({HELD_SPEED_FACTOR:g} x AIRSPEED_MIN)")
+        aircraft = tuple(dataclasses.replace(a, start_speed_m_s=max(a.start_speed_m_s, lo))
+                         for a in self.aircraft)
+        return dataclasses.replace(self, limits=dataclasses.replace(lim, v_min_m_s=lo),
+                                   aircraft=aircraft)
 
     @property
     def free_space(self) -> BaseGeometry:

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from salvo.cli_options import DEFAULT_AUTOPILOT
 from salvo.history import StateHistory
 from salvo.scenario import Aircraft, Scenario
 from sim.ap_arduplane import airframe_limits
@@ -39,10 +40,10 @@ class TruthLog(StateHistory):
 @dataclass(frozen=True)
 class SimOptions:
     """Disturbance and sensor options shared by all vehicles (SI units), and the autopilot
-    model they fly: "ideal" (salvo's idealised autopilot — a NAV_DELAY holds the vehicle and
-    the mission after its release is flown as a timed track that keeps the mission's
-    schedule, which no real autopilot does) or "arduplane" (ArduPlane's semantics with the
-    scenario's ArduPlane parameters, `salvo.airframe`, `sim.ap_arduplane`)."""
+    model they fly: "arduplane" (the default: ArduPlane's semantics with the scenario's
+    ArduPlane parameters, `salvo.airframe`, `sim.ap_arduplane`) or "ideal" (salvo's idealised
+    autopilot — a NAV_DELAY holds the vehicle and the mission after its release is flown as a
+    timed track that keeps the mission's schedule, which no real autopilot does)."""
 
     seed: int = 0
     hold: bool = False
@@ -52,7 +53,7 @@ class SimOptions:
     gps_latency_s: float = 0.1
     gps_rate_hz: float = 5.0
     heading_noise_rad: float = 0.01
-    autopilot: str = "ideal"
+    autopilot: str = DEFAULT_AUTOPILOT
 
 
 class SimVehicle:

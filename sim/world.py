@@ -43,6 +43,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
+from salvo.cli_options import DEFAULT_AUTOPILOT
 from salvo.errors import SalvoError
 from salvo.scenario import Scenario
 from sim.ap_params import AUTOPILOT_MODELS
@@ -101,7 +102,8 @@ class World:
                       epoch_utc_s: float | None = None,
                       signing_key: bytes | None = None,
                       clock_offsets_s: dict[str, float] | None = None,
-                      only: Sequence[int] | None = None, autopilot: str = "ideal") -> World:
+                      only: Sequence[int] | None = None,
+                      autopilot: str = DEFAULT_AUTOPILOT) -> World:
         """Vehicles at the scenario start poses (or `vehicles` copies of them, cycling).
 
         Vehicle i gets sysid i+1 and UDP port base_port+i: it sends there (a ground station
@@ -113,9 +115,9 @@ class World:
         `clock_offsets_s` {aircraft id: s}: that vehicle's UTC clock is behind by s seconds
         (its UTC is epoch + sim time − s), so its NAV_DELAY release and everything timed from
         it are s late; its telemetry time stamps (SYSTEM_TIME) follow its own clock.
-        `autopilot`: the autopilot model, "ideal" (salvo's idealised autopilot: NAV_DELAY
-        hold and timed track, which no real autopilot has) or "arduplane" (ArduPlane's
-        semantics; see `SimOptions`).
+        `autopilot`: the autopilot model, "arduplane" (ArduPlane's semantics, the default) or
+        "ideal" (salvo's idealised autopilot: NAV_DELAY hold and timed track, which no real
+        autopilot has); see `SimOptions`.
         `only`: simulate just these vehicle indices of the n (each exactly as in the whole
         world: id, sysid, port and seeds), as one worker of a `ProcessWorld` does.
         """

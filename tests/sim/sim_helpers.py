@@ -23,9 +23,11 @@ def free_base_port(n: int) -> int:
 
 
 def quiet_world(scenario, **kw) -> World:
-    """A world without sockets, as fast as possible, noise-free sensors (kw override)."""
+    """A world without sockets, as fast as possible, noise-free sensors, flying salvo's
+    idealised autopilot, whose semantics these tests check (kw override: the ArduPlane model's
+    tests pass autopilot="arduplane")."""
     opts = dict(seed=3, speedup=math.inf, telemetry=False, gps_noise_m=0.0,
-                gps_latency_s=0.0, heading_noise_rad=0.0)
+                gps_latency_s=0.0, heading_noise_rad=0.0, autopilot="ideal")
     opts.update(kw)
     return World.from_scenario(scenario, **opts)
 

@@ -363,16 +363,39 @@ def test_autopilot_option_is_checked():
         World.from_scenario(sitl_scenario(), telemetry=False, autopilot="px4")
 
 
-def test_ideal_is_the_default_and_named(scenario):
-    world = quiet_world(scenario)
-    assert world.vehicles[0].autopilot.model == "ideal"
-    ap = _arduplane(scenario).vehicles[0].autopilot
-    assert ap.model == "arduplane" and ap.params["WP_RADIUS"] == 90.0
+def test_arduplane_is_the_default_with_the_scenario_parameters(scenario):
+    """The default model is ArduPlane's; a scenario without an [arduplane] table flies the
+    parameters derived from its limits, read back over the parameter protocol's names."""
+    ap = World.from_scenario(scenario, telemetry=False).vehicles[0].autopilot
+    assert ap.model == "arduplane"
+    lim = scenario.limits  # paper_strike: 10..30 ft/s, 45 deg/s
+    assert ap.params["AIRSPEED_MIN"] == 5.0  # ArduPlane's floor above v_min = 3.05 m/s
+    assert ap.params["AIRSPEED_MAX"] == math.floor(lim.v_max_m_s)  # whole m/s, as stored
+    r = lim.min_turn_radius_m
+    assert ap.params["NAVL1_PERIOD"] == pytest.approx(math.pi * r / lim.v_max_m_s, abs=0.05)
+    assert ap.params["WP_LOITER_RAD"] == math.ceil(1.5 * r)
+    sitl = _arduplane(scenario).vehicles[0].autopilot
+    assert sitl.params["WP_RADIUS"] == 90.0 and sitl.params["ROLL_LIMIT_DEG"] == 65.0
+    assert quiet_world(scenario).vehicles[0].autopilot.model == "ideal"
+
+
+def test_integer_parameters_are_stored_as_arduplane_stores_them(scenario):
+    """AIRSPEED_MIN/MAX and the radii are AP_Int16 on ArduPlane: a set value is truncated
+    (after ArduPilot's 0.01 rounding allowance), and PARAM_VALUE says INT16."""
+    ap = World.from_scenario(scenario, telemetry=False).vehicles[0].autopilot
+    assert ap.params.set("WP_LOITER_RAD", 25.7) is None
+    assert ap.params["WP_LOITER_RAD"] == 25.0
+    assert ap.params.set("WP_LOITER_RAD", 25.995) is None
+    assert ap.params["WP_LOITER_RAD"] == 26.0
+    assert ap.params.set("NAVL1_PERIOD", 4.25) is None
+    assert ap.params["NAVL1_PERIOD"] == 4.25  # a float on ArduPlane
+    assert ap.params.specs["AIRSPEED_MAX"].integer and not ap.params.specs[
+        "AIRSPEED_CRUISE"].integer
 
 
 def test_command_lines_name_the_models():
-    """`salvo sim` and `salvo check` take --autopilot with the simulator's models, ideal by
-    default, and their help calls the ideal one idealised."""
+    """`salvo sim` and `salvo check` take --autopilot with the simulator's models, arduplane
+    by default, and their help calls the ideal one idealised."""
     import argparse
 
     from harness import check_cli
@@ -380,6 +403,6 @@ def test_command_lines_name_the_models():
     for configure in (sim_cli.configure, check_cli.configure):
         parser = argparse.ArgumentParser()
         configure(parser)
-        assert parser.parse_args(["x.toml"]).autopilot == "ideal"
-        assert parser.parse_args(["x.toml", "--autopilot", "arduplane"]).autopilot == "arduplane"
+        assert parser.parse_args(["x.toml"]).autopilot == "arduplane"
+        assert parser.parse_args(["x.toml", "--autopilot", "ideal"]).autopilot == "ideal"
         assert "idealised" in parser.format_help()

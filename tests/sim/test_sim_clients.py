@@ -21,7 +21,8 @@ BIN = Path(sys.executable).parent
 
 def test_mavsdk_mission_flow(scenario):
     base = free_base_port(1)
-    world = World.from_scenario(scenario, seed=1, speedup=4.0, base_port=base, vehicles=1)
+    world = World.from_scenario(scenario, autopilot="ideal", seed=1, speedup=4.0,
+                                base_port=base, vehicles=1)
     lat, lon, _ = enu_to_geodetic(scenario.origin, 0.0, 0.0, 0.0)
     try:
         world.start()
@@ -49,7 +50,8 @@ def _waypoints_file(scenario, path: Path) -> None:
 
 def test_mavproxy_headless_loads_arms_and_flies_auto(scenario, tmp_path):
     base = free_base_port(1)
-    world = World.from_scenario(scenario, seed=1, speedup=2.0, base_port=base, vehicles=1)
+    world = World.from_scenario(scenario, seed=1, speedup=2.0, base_port=base, vehicles=1,
+                                autopilot="ideal")
     wps = tmp_path / "m.waypoints"
     _waypoints_file(scenario, wps)
     ap = world.vehicles[0].autopilot
@@ -99,7 +101,7 @@ def test_mavproxy_headless_loads_arms_and_flies_auto(scenario, tmp_path):
 @pytest.mark.slow
 def test_mavsdk_three_vehicles(scenario):
     base = free_base_port(3)
-    world = World.from_scenario(scenario, seed=1, speedup=4.0, base_port=base)
+    world = World.from_scenario(scenario, autopilot="ideal", seed=1, speedup=4.0, base_port=base)
     lat, lon, _ = enu_to_geodetic(scenario.origin, 0.0, 0.0, 0.0)
     world.start()
     try:

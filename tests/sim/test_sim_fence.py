@@ -134,7 +134,8 @@ def test_refused_fence_upload_keeps_the_old_one_over_mavlink(scenario):
     from sim_helpers import Gcs, free_base_port
 
     base = free_base_port(1)
-    world = World.from_scenario(scenario, seed=2, speedup=5.0, base_port=base, vehicles=1)
+    world = World.from_scenario(scenario, seed=2, speedup=5.0, base_port=base, vehicles=1,
+                                autopilot="ideal")
     gcs = Gcs(base)
     world.start()
     try:

@@ -16,7 +16,7 @@ RATE_HZ = 10.0
 def guided_world(scenario) -> World:
     world = World.from_scenario(scenario, seed=5, speedup=math.inf, telemetry=False, hold=True,
                                 gps_noise_m=0.0, gps_latency_s=0.0, heading_noise_rad=0.0,
-                                vehicles=1)
+                                vehicles=1, autopilot="ideal")
     ap = world.vehicles[0].autopilot
     ap.estimator_ok = ap.armed = True
     ap.wall_clock = lambda: 0.0

@@ -41,7 +41,7 @@ def rig(scenario):
     def open_(speedup: float = 10.0, converge: bool = True, **kw):
         base = free_base_port(1)
         world = World.from_scenario(scenario, seed=2, speedup=speedup, base_port=base,
-                                    vehicles=1, **kw)
+                                    vehicles=1, **kw, autopilot="ideal")
         gcs = Gcs(base)
         opened.append((world, gcs))
         world.start()
@@ -116,7 +116,7 @@ def test_heartbeat_armed_flag_custom_mode_and_rate(rig):
 def test_sys_status_health_follows_estimator_and_gps(rig, scenario):
     # before any step there is no GPS fix: GPS (and navigation) health clear
     offline = World.from_scenario(scenario, seed=2, speedup=5.0, base_port=free_base_port(1),
-                                  vehicles=1)
+                                  vehicles=1, autopilot="ideal")
     try:
         _, args = offline.links[0]._sys_status()
         present, enabled, health = args[:3]
@@ -294,7 +294,8 @@ def test_first_datagram_is_mavlink2(scenario):
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", base))
     sock.settimeout(5.0)
-    world = World.from_scenario(scenario, seed=2, speedup=5.0, base_port=base, vehicles=1)
+    world = World.from_scenario(scenario, seed=2, speedup=5.0, base_port=base, vehicles=1,
+                                autopilot="ideal")
     try:
         world.start()
         data, _ = sock.recvfrom(65535)

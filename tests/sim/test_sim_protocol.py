@@ -163,7 +163,8 @@ def test_every_command_acked(rig, scenario):
 
 def test_arming_refused_before_estimator_converges(scenario):
     base = free_base_port(1)
-    world = World.from_scenario(scenario, seed=2, speedup=1.0, base_port=base, vehicles=1)
+    world = World.from_scenario(scenario, seed=2, speedup=1.0, base_port=base, vehicles=1,
+                                autopilot="ideal")
     gcs = Gcs(base)
     try:
         world.start()
@@ -240,7 +241,8 @@ def test_malformed_and_hostile_traffic_is_counted_and_ignored(rig):
 
 def test_three_vehicles_and_listen_mode(scenario):
     base = free_base_port(3)
-    world = World.from_scenario(scenario, seed=1, speedup=5.0, base_port=base, listen=True)
+    world = World.from_scenario(scenario, seed=1, speedup=5.0, base_port=base, listen=True,
+                                autopilot="ideal")
     from pymavlink import mavutil
     conns = [mavutil.mavlink_connection(f"udpout:127.0.0.1:{base + i}", source_system=255)
              for i in range(3)]
