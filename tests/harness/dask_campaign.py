@@ -23,7 +23,8 @@ def main(scenario: str, plan_json: str, ranges_json: str, seed: str, runs: str,
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster:
         campaign = run_campaign(scenario, load_plan(plan_json), runs=int(runs), seed=int(seed),
-                                ranges=ranges, config=RunConfig(speedup=float(speedup)),
+                                ranges=ranges, config=RunConfig(speedup=float(speedup),
+                                                                autopilot="ideal"),
                                 cluster=cluster)
     print(json.dumps(campaign.to_dict()))
 

@@ -1,7 +1,8 @@
-"""Closed loop: the paper_strike optimal plan (the `salvo check` default timing margin) flown
-as MAVLink missions in the accelerated built-in simulator — simultaneous arrival calm and in
-wind, a skewed start caught by the verdict, and the `salvo check` CLI's exit codes and
-reports."""
+"""Closed loop: the paper_strike optimal plan (the `salvo check` default timing margin, within
+the speeds ArduPlane holds) flown as MAVLink missions in the accelerated built-in simulator on
+the default ArduPlane model (the ground-timed flow) — simultaneous arrival calm and in wind —,
+a skewed start caught by the verdict on the idealised autopilot (whose NAV_DELAY release
+follows the vehicle's clock), and the `salvo check` CLI's exit codes and reports."""
 
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def record(scenario):
-    return plan_record(plan(scenario, margin=DEFAULT_MARGIN))
+    return plan_record(plan(scenario.held_by_arduplane(), margin=DEFAULT_MARGIN))
 
 
 def test_calm_arrival_within_a_tenth_of_a_second(scenario, record):
@@ -52,7 +53,7 @@ def test_wind_and_gps_noise_within_half_a_second(scenario, record, wind_to_deg, 
 
 def test_start_skew_is_caught_and_names_the_aircraft(scenario, record):
     run = fly(scenario, record, conditions=Conditions(start_skew_s={"A1": 5.0}),
-              config=CONFIG)
+              config=RunConfig(mode="mission", speedup=40.0, autopilot="ideal"))
     v = run.verdict
     assert not v.passed
     assert "arrival spread" in v.reason and "A1 late by" in v.reason, v.reason

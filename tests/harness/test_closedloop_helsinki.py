@@ -1,5 +1,7 @@
 """Closed loop on helsinki_block (4 aircraft through real streets): calm air, and wind with GPS
-noise, in both modes."""
+noise; missions on the default ArduPlane model (the plan `salvo check` makes for it: within the
+speeds ArduPlane holds), streams on the idealised autopilot (a stream for the ArduPlane model
+is not built)."""
 
 from __future__ import annotations
 
@@ -8,23 +10,27 @@ import math
 import pytest
 
 from factories import HELSINKI
-from harness.check_cli import DEFAULT_MARGIN
+from harness.check_cli import DEFAULT_MARGIN, make_plan
 from harness.closedloop import Conditions, RunConfig, fly
-from planner.plan import plan
 from salvo.scenario import load_scenario
-from truth_check import assert_flown_together, plan_record
+from truth_check import assert_flown_together
+
+#: the autopilot model each mode flies
+AUTOPILOT = {"mission": "arduplane", "stream": "ideal"}
 
 
 @pytest.fixture(scope="module")
 def helsinki():
     sc = load_scenario(HELSINKI)
-    return sc, plan_record(plan(sc, margin=DEFAULT_MARGIN))
+    return sc, {model: make_plan(sc, seed_only=False, margin=DEFAULT_MARGIN,
+                                 autopilot=model)[2] for model in ("arduplane", "ideal")}
 
 
 @pytest.mark.parametrize("mode", ["mission", pytest.param("stream", marks=pytest.mark.slow)])
 def test_helsinki_calm_arrival(helsinki, mode):
-    sc, record = helsinki
-    run = fly(sc, record, config=RunConfig(mode=mode))
+    sc, records = helsinki
+    record = records[AUTOPILOT[mode]]
+    run = fly(sc, record, config=RunConfig(mode=mode, autopilot=AUTOPILOT[mode]))
     assert run.verdict.passed, run.verdict.reason
     assert_flown_together(run, record, sc, spread_s=0.1, position_m=1.5)
 
@@ -39,9 +45,11 @@ def test_helsinki_in_wind(helsinki, mode, wind_to_deg):
     """5 ft/s (1.52 m/s) of wind, GPS σ 1 m: every aircraft through its street on time (the
     stream cases are the directions that cut a building corner before the start headings
     of A3 and A4 avoided an S-bend after their orbits)."""
-    sc, record = helsinki
+    sc, records = helsinki
+    record = records[AUTOPILOT[mode]]
     cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(wind_to_deg), gps_noise_m=1.0,
                       seed=3)
-    run = fly(sc, record, conditions=cond, config=RunConfig(mode=mode))
+    run = fly(sc, record, conditions=cond,
+              config=RunConfig(mode=mode, autopilot=AUTOPILOT[mode]))
     assert run.verdict.passed, run.verdict.reason
     assert_flown_together(run, record, sc, spread_s=0.5)

@@ -1,5 +1,7 @@
 """Closed loop in stream mode (GUIDED setpoint streams) on paper_strike: calm air, and wind
-with GPS noise.
+with GPS noise, on the idealised autopilot (`--autopilot ideal`: its GUIDED mode tracks a
+setpoint stream; ArduPlane's takes only the altitude from it, and a stream for the ArduPlane
+model is not built).
 
 Stream mode runs the player on the simulator's clock in this process, so its timing depends on
 wall-clock jitter and is not bit-reproducible (measured: calm 0.009-0.016 s, wind 5 ft/s from
@@ -33,7 +35,7 @@ def strike():
 def test_stream_mode_calm_arrives_together(strike, kind):
     sc, record = strike
     run = fly(sc, record, config=RunConfig(mode="stream", stream_kind=kind,
-                                           speedup=STREAM_SPEEDUP))
+                                           speedup=STREAM_SPEEDUP, autopilot="ideal"))
     assert run.verdict.passed, run.verdict.reason
     assert_flown_together(run, record, sc, spread_s=0.1, position_m=1.5)
 
@@ -46,6 +48,6 @@ def test_stream_mode_wind_and_gps_noise_within_half_a_second(strike, wind_to_deg
     cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(wind_to_deg), gps_noise_m=1.0,
                       seed=seed)
     run = fly(sc, record, conditions=cond,
-              config=RunConfig(mode="stream", speedup=STREAM_SPEEDUP))
+              config=RunConfig(mode="stream", speedup=STREAM_SPEEDUP, autopilot="ideal"))
     assert run.verdict.passed, run.verdict.reason
     assert_flown_together(run, record, sc, spread_s=0.5)

@@ -1,4 +1,8 @@
-"""Monte Carlo: seeded disturbances; a Dask LocalCluster gives the same figures as processes."""
+"""Monte Carlo: seeded disturbances; a Dask LocalCluster gives the same figures as processes.
+
+The comparison flies the idealised autopilot, whose runs are lockstep and a function of their
+seed alone; the ArduPlane model's ground-timed flow runs its keeper on the wall clock (as the
+stream mode does), so its figures vary by milliseconds between two runs of one seed."""
 
 import pytest
 
@@ -36,7 +40,7 @@ def test_local_cluster_matches_local_processes(paper_plan, record, tmp_path):
     from planner.planjson import plan_to_dict
     from salvo.planfile import dumps_plan_doc
 
-    config = RunConfig(speedup=40.0)
+    config = RunConfig(speedup=40.0, autopilot="ideal")
     local = run_campaign(PAPER, record, runs=2, seed=5, ranges=RANGES,
                          config=replace(config, log_dir=str(tmp_path)), workers=2)
     for run in ("run0000", "run0001"):

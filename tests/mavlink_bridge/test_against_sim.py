@@ -35,7 +35,7 @@ def _fleet(backend, endpoints):
 def test_upload_start_and_fly_against_the_simulator(backend):
     sc = load_scenario(PAPER)
     bridge_plan = parse_plan(plan_to_dict(plan_heuristic(sc)))
-    world = World.from_scenario(sc, seed=2, speedup=SPEEDUP, hold=True,
+    world = World.from_scenario(sc, seed=2, speedup=SPEEDUP, hold=True, autopilot="ideal",
                                 base_port=free_udp_ports(len(sc.aircraft)))
     world.start()
     try:

@@ -124,7 +124,7 @@ def test_fence_uploads_verified_and_the_planned_flight_never_trips_it(paper):
     fence = build_fence(plan)
     items = fence_items(fence, plan)
     speedup = 20.0
-    world = World.from_scenario(sc, seed=2, speedup=speedup, hold=True,
+    world = World.from_scenario(sc, seed=2, speedup=speedup, hold=True, autopilot="ideal",
                                 base_port=free_udp_ports(len(sc.aircraft)))
     world.start()
     try:

@@ -12,7 +12,14 @@ import numpy as np
 import pytest
 
 from mavlink_bridge import wire
-from mavlink_bridge.holding import Holding, arc_schedule, choose_epoch, fit_circle, holding_centre
+from mavlink_bridge.holding import (
+    Holding,
+    arc_schedule,
+    choose_epoch,
+    fit_circle,
+    holding_centre,
+    holding_direction,
+)
 from mavlink_bridge.keeper_link import FleetKeeper
 from mavlink_bridge.link import Telemetry
 from mavlink_bridge.schedule_keeper import Schedule, ScheduleKeeper
@@ -31,6 +38,39 @@ def test_holding_circle_passes_through_the_start_pose_along_its_heading(clockwis
     rx, ry = start[0] - cx, start[1] - cy
     tx, ty = (ry, -rx) if clockwise else (-ry, rx)
     assert math.atan2(ty, tx) == pytest.approx(math.remainder(heading, 2 * math.pi), abs=1e-9)
+
+
+def _circle_inside_m(centre, r, polygons) -> float:
+    """Length [m] of the circle (centre, r) inside any of `polygons` (sampled every 0.1°)."""
+    from shapely import contains_xy
+    from shapely.geometry import Polygon
+
+    ang = np.linspace(0.0, 2.0 * math.pi, 3600, endpoint=False)
+    x, y = centre[0] + r * np.cos(ang), centre[1] + r * np.sin(ang)
+    inside = np.zeros(len(ang), bool)
+    for p in polygons:
+        inside |= contains_xy(Polygon(p), x, y)
+    return float(inside.mean() * 2.0 * math.pi * r)
+
+
+def test_holding_side_avoids_a_keepout_on_the_preferred_side():
+    """helsinki_block's A4 starts beside a building on its right: the clockwise circle of
+    WP_LOITER_RAD (ArduPlane's default side) runs through it, the other side is clear; with
+    both clear the preference stands."""
+    from salvo.scenario import load_scenario
+
+    sc = load_scenario("helsinki_block")
+    a4 = next(a for a in sc.aircraft if a.id == "A4")
+    r = 1.15 * sc.arduplane_params(a4).WP_LOITER_RAD  # as ArduPlane flies it, wider
+    keepouts = [np.asarray(k.exterior.coords) for k in sc.keepouts]
+    inside = {cw: _circle_inside_m(holding_centre(a4.start_m, a4.start_heading_rad, r, cw), r,
+                                   keepouts) for cw in (True, False)}
+    assert inside[True] > 10.0 and inside[False] == 0.0
+    chosen = holding_direction(a4.start_m, a4.start_heading_rad, r / 1.15, True, keepouts)
+    assert chosen is False
+    assert holding_direction(a4.start_m, a4.start_heading_rad, r / 1.15, False, keepouts) \
+        is False
+    assert holding_direction((0.0, 0.0), 0.0, 50.0, True, []) is True
 
 
 def test_fit_circle_recovers_the_flown_radius():
