@@ -14,9 +14,10 @@ working one and every repeat runs both back to back (order alternating), so a sh
 machine slows both alike: each figure is then reported with the baseline's and the median of
 the per-repeat ratios.
 
-With `--autopilot MODEL` the working tree's vehicles fly that autopilot model ("ideal", the
-default, or "arduplane"); a baseline flies its own default (so `--autopilot arduplane
---baseline HEAD` is the ArduPlane model's speed against today's autopilot in the same run).
+With `--autopilot MODEL` the working tree's vehicles fly that autopilot model ("arduplane",
+the simulator's default, or "ideal"); a baseline flies its own default (so `--baseline
+04a9044`, whose default was the ideal model, is the ArduPlane model's speed against that
+autopilot in the same run).
 
 Usage: python bench/sim_speed.py [--repeats N] [--sim-seconds S] [--baseline REV]
        [--autopilot MODEL]
@@ -38,6 +39,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from salvo.cli_options import AUTOPILOT_MODELS, DEFAULT_AUTOPILOT
 from salvo.scenario import load_scenario
 from sim.world import World
 from sim.world_parallel import ProcessWorld
@@ -168,9 +170,7 @@ def _report(label: str, unit: str, ours: list[float], theirs: list[float], rev: 
 
 
 def with_autopilot(model: str) -> type[World]:
-    """World whose vehicles fly autopilot `model` (the working tree's World for "ideal")."""
-    if model == "ideal":
-        return World
+    """World whose vehicles fly autopilot `model`."""
 
     class ModelWorld(World):
         @classmethod
@@ -186,8 +186,9 @@ def main() -> None:
     ap.add_argument("--sim-seconds", type=float, default=120.0)
     ap.add_argument("--base-port", type=int, default=27400)
     ap.add_argument("--baseline", metavar="REV", help="also run git revision REV's sim/")
-    ap.add_argument("--autopilot", choices=("ideal", "arduplane"), default="ideal",
-                    help="autopilot model of the working tree's vehicles (default ideal)")
+    ap.add_argument("--autopilot", choices=AUTOPILOT_MODELS, default=DEFAULT_AUTOPILOT,
+                    help="autopilot model of the working tree's vehicles (default "
+                         f"{DEFAULT_AUTOPILOT})")
     args = ap.parse_args()
     work = with_autopilot(args.autopilot)
     rev = args.baseline

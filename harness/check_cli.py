@@ -15,9 +15,11 @@ from salvo.errors import SalvoError
 
 #: timing margin a closed-loop check plans with (fraction of the longest transit)
 DEFAULT_MARGIN = 0.3
-#: the arrival position limit [m] with --autopilot arduplane: ArduPlane's L1 (NAVL1_PERIOD
-#: 15 on SITL's plane) cuts the plan's last turn by metres — 3.5–4.8 m calm on sitl_strike
-ARDUPLANE_POSITION_ERROR_M = 8.0
+#: the arrival position limit on the ArduPlane model, as a fraction of the plan's tightest
+#: turn radius R (never below the ideal model's limit): ArduPlane's L1 (its distance 0.75 R,
+#: `salvo.airframe`) cuts the plan's last turn by metres — 3.2–4.8 m calm on sitl_strike
+#: (R = 105 m: limit 7.9 m); paper_strike and helsinki_block miss by under 0.5 m
+ARDUPLANE_POSITION_ERROR_PER_R = 0.075
 
 
 class CheckOptionError(SalvoError):
@@ -48,9 +50,10 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                         help="largest allowed arrival spread [s] (default 0.5)")
     parser.add_argument("--position-tolerance", type=opt.positive, default=None, metavar="L",
                         help="largest allowed distance of an arrival from its planned point, "
-                             "in the scenario's units (default 1.5 m; with --autopilot "
-                             f"arduplane {ARDUPLANE_POSITION_ERROR_M:g} m: ArduPlane's L1 "
-                             "does not fly the plan's last turn to the metre)")
+                             "in the scenario's units (default 1.5 m, with --autopilot "
+                             f"arduplane at least {ARDUPLANE_POSITION_ERROR_PER_R:g} x the "
+                             "plan's turn radius: ArduPlane's L1 does not fly the plan's last "
+                             "turn to the metre)")
     parser.add_argument("--speedup", type=opt.positive, default=40.0, metavar="K",
                         help="simulator acceleration, sim seconds per wall second (default "
                              "40)")
@@ -88,9 +91,9 @@ def parse_skews(items: list[str], ids: list[str]) -> dict[str, float]:
 
 
 def run_config(args: argparse.Namespace, signing_key: bytes | None,
-               log_dir: Path | None = None, scale: float = 1.0):
+               log_dir: Path | None = None, scale: float = 1.0, turn_radius_m: float = 0.0):
     """The RunConfig of the shared run options, validated (`log_dir` unless --no-logs;
-    `scale` metres per scenario unit)."""
+    `scale` metres per scenario unit; `turn_radius_m` the plan's tightest turn)."""
     from harness.closedloop import RunConfig
     from harness.verdict import Limits
 
@@ -98,7 +101,8 @@ def run_config(args: argparse.Namespace, signing_key: bytes | None,
     if position is not None:
         position *= scale
     elif args.autopilot == "arduplane":
-        position = ARDUPLANE_POSITION_ERROR_M
+        position = max(Limits().position_error_m,
+                       ARDUPLANE_POSITION_ERROR_PER_R * turn_radius_m)
     else:
         position = Limits().position_error_m
     return RunConfig(mode=args.mode, speedup=args.speedup,
@@ -156,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
                             gust_sigma_m_s=args.gusts.si(scale),
                             gps_noise_m=args.gps_noise.si(scale), start_skew_s=skews,
                             seed=args.seed)
-    config = run_config(args, signing, out / "logs", scale)
+    config = run_config(args, signing, out / "logs", scale, scenario.limits.min_turn_radius_m)
     with _Progress(console, record) as progress:
         flown = fly(scenario, record, conditions=conditions, config=config, progress=progress)
     verdict = flown.verdict

@@ -52,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
 
         signing = load_signing_key(args.signing_key)
     # each run keeps its logs in OUT/logs/runNNNN/ (on the worker's disk with --scheduler)
-    config = run_config(args, signing, Path(args.out) / "logs", scale)
+    config = run_config(args, signing, Path(args.out) / "logs", scale,
+                        scenario.limits.min_turn_radius_m)
     _, _, record = make_plan(scenario, seed_only=args.seed_only, margin=args.margin,
                              autopilot=args.autopilot)
     console = Console(stderr=True)

@@ -18,7 +18,7 @@ import pytest
 import shapely
 from shapely.geometry import LineString
 
-from harness.check_cli import ARDUPLANE_POSITION_ERROR_M, DEFAULT_MARGIN
+from harness.check_cli import DEFAULT_MARGIN
 from harness.closedloop import Conditions, RunConfig, fly
 from harness.verdict import Limits
 from planner.plan import plan
@@ -27,8 +27,11 @@ from salvo.scenario import load_scenario
 from truth_check import assert_flown_together, plan_record
 
 SITL_STRIKE = Path(__file__).resolve().parents[2] / "scenarios" / "sitl_strike.toml"
+#: the arrival position limit: sitl_strike's arrivals miss their points by 3.2–4.8 m calm
+#: (ArduPlane's L1 cuts the last turn of R = 105 m)
+POSITION_M = 8.0
 CONFIG = RunConfig(mode="mission", speedup=10.0, autopilot="arduplane",
-                   limits=Limits(spread_s=0.2, position_error_m=ARDUPLANE_POSITION_ERROR_M))
+                   limits=Limits(spread_s=0.2, position_error_m=POSITION_M))
 #: what the truth must show (calm): the brief's target
 SPREAD_S = 0.2
 
@@ -58,7 +61,7 @@ def test_scenario_is_flyable_by_the_sitl_plane(scenario, record):
 def test_calm_arrivals_together_from_the_truth(run, scenario, record):
     assert run.verdict.passed, run.verdict.reason
     times = assert_flown_together(run, record, scenario, spread_s=SPREAD_S,
-                                  position_m=ARDUPLANE_POSITION_ERROR_M)
+                                  position_m=POSITION_M)
     for a in record.aircraft:  # and on time, not merely together
         assert abs(times[a.id] - a.arrival_time_s) <= SPREAD_S, (a.id, times[a.id])
 
@@ -101,7 +104,7 @@ def test_steady_wind_arrivals_together_from_the_truth(scenario, record):
                 conditions=Conditions(wind_m_s=5.0, wind_to_rad=0.0, seed=1))
     assert windy.verdict.passed, windy.verdict.reason
     assert_flown_together(windy, record, scenario, spread_s=SPREAD_S,
-                          position_m=ARDUPLANE_POSITION_ERROR_M)
+                          position_m=POSITION_M)
 
 
 @pytest.mark.slow
@@ -112,7 +115,7 @@ def test_lossy_links_arrivals_together_from_the_truth(scenario, record):
     lossy = fly(scenario, record, config=dataclasses.replace(CONFIG, link_loss=0.1))
     assert lossy.verdict.passed, lossy.verdict.reason
     assert_flown_together(lossy, record, scenario, spread_s=SPREAD_S,
-                          position_m=ARDUPLANE_POSITION_ERROR_M)
+                          position_m=POSITION_M)
     for v in lossy.ground.keeper.vehicles.values():
         assert v.missing > 0 and v.release_acked_s is not None
 
