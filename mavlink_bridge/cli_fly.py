@@ -5,7 +5,11 @@
 --autopilot arduplane` runs in the loop): transit-only missions, the vehicles armed in GUIDED
 and held on circles through their start poses, released into AUTO there at the common epoch,
 and kept on time by the schedule keeper's airspeed commands until after the arrival. Its clock
-is UTC: each vehicle's GLOBAL_POSITION_INT time_boot is put on UTC with its SYSTEM_TIME."""
+is this computer's UTC: each vehicle's GLOBAL_POSITION_INT time_boot is put on it with its
+SYSTEM_TIME, less the vehicle's UTC offset from ours (on ArduPlane SITL 1.8–3.2 s, different per
+instance: its GPS clock starts at a whole second and stands still until the first connection;
+releases timed off the vehicles' own UTC were 1.3–3.0 s early at the start poses). Positions
+are asked for at 10 Hz (ArduPlane streams them at 1 Hz unless told)."""
 
 from __future__ import annotations
 
@@ -13,6 +17,9 @@ import argparse
 
 from mavlink_bridge import cli_upload
 from salvo import cli_options as opt
+
+#: message rates `--ground-timed` asks each vehicle for (SET_MESSAGE_INTERVAL) [Hz]
+STREAM_RATES_HZ = {33: 10.0, 2: 1.0, 168: 1.0}  # GLOBAL_POSITION_INT, SYSTEM_TIME, WIND
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -68,8 +75,10 @@ def run_ground_timed(args) -> int:
     import time
 
     from mavlink_bridge.fleet import Fleet, parse_connect
-    from mavlink_bridge.ground_timing import prepare
+    from mavlink_bridge.ground_timing import host_clock_offset_s, prepare
     from mavlink_bridge.mission import build_transit_mission, ground_timed_waypoints
+    from mavlink_bridge.protocol import command
+    from mavlink_bridge.wire import mavlink
     from salvo.errors import SalvoError
     from salvo.planfile import load_plan
     from salvo.signing import load_signing_key
@@ -80,15 +89,22 @@ def run_ground_timed(args) -> int:
     key = None if args.signing_key is None else load_signing_key(args.signing_key)
     with Fleet([parse_connect(c) for c in args.connect],
                heartbeat_timeout_s=args.heartbeat_timeout, signing_key=key) as fleet:
+        # ArduPlane streams GLOBAL_POSITION_INT at SRn_POSITION (1 Hz by default) unless asked:
+        # the keeper ticks on positions (2 Hz), so ask for 10 Hz, and SYSTEM_TIME / WIND at 1 Hz
+        for aid, ch in fleet.channels.items():
+            for msg_id, hz in STREAM_RATES_HZ.items():
+                command(ch, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz),
+                        aircraft_id=aid)
         fleet.upload({aid: build_transit_mission(plan, aid, **ground_timed_waypoints(plan))
                       for aid in fleet.channels})
         fleet.start(mode="GUIDED", release_by_command=False)
         deadline = time.monotonic() + 10.0
-        while any(ch.telemetry.boot_to_unix_s is None for ch in fleet.channels.values()):
+        while any(ch.telemetry.boot_to_unix_s is None or ch.telemetry.clock_offset_s is None
+                  for ch in fleet.channels.values()):
             if time.monotonic() > deadline:
                 raise SalvoError("--ground-timed: no SYSTEM_TIME from every vehicle in 10 s")
             time.sleep(0.05)
-        offsets = {aid: ch.telemetry.boot_to_unix_s for aid, ch in fleet.channels.items()}
+        offsets = {aid: host_clock_offset_s(ch.telemetry) for aid, ch in fleet.channels.items()}
         timed = prepare(fleet, plan, clock=time.time, time_offsets_s=offsets)
         print(f"release epoch {timed.epoch_s:.1f} (UTC s), in {timed.epoch_s - time.time():.1f} s; "
               + ", ".join(f"{aid} exits its hold at +{t - timed.epoch_s:.1f} s "

@@ -3,10 +3,11 @@
 `prepare` takes a fleet whose vehicles are armed in GUIDED with the transit missions
 (`mission.build_transit_mission`) uploaded, and runs the holding of `mavlink_bridge.holding`:
 it reads each vehicle's WP_LOITER_RAD, AIRSPEED_MIN and AIRSPEED_MAX (PARAM_REQUEST_READ),
-sends its holding circle as MAV_CMD_DO_REPOSITION (centre, radius, direction), fits the circle
-flown after a lap and moves the target onto the flown radius, chooses the release epoch, and
-returns a `keeper_link.FleetKeeper` (not yet started) whose schedules are holding arc + transit
-and whose releases switch each vehicle to AUTO at its start pose. What `salvo check` runs in
+sends its holding circle as MAV_CMD_DO_REPOSITION (centre, radius, direction), waits until
+every vehicle flies on its circle, fits the circle flown after a lap and moves the target onto
+the flown radius, chooses the release epoch, and returns a `keeper_link.FleetKeeper` (not yet
+started) whose schedules are holding arc + transit and whose releases switch each vehicle to
+AUTO at its start pose. What `salvo check` runs in
 the loop is exactly this.
 
 Times are one clock for the fleet [s] (`clock()`): each vehicle's GLOBAL_POSITION_INT
@@ -43,6 +44,9 @@ LEAD_MIN_S = 20.0
 #: how far ArduPlane's true airspeed may exceed its equivalent airspeed (EAS2TAS − 1) for the
 #: slowest holding speed a vehicle is asked for: 1.06–1.07 at SITL's altitudes
 EAS2TAS_ALLOWANCE = 0.1
+#: a vehicle is on its holding circle within this fraction of the radius of it (ArduPlane
+#: flies loiters up to 15 % wider than commanded)
+CAPTURE_BAND = 0.35
 #: laps flown on the nominal circle before its radius is fitted (the fit uses the last one)
 FIT_LAPS = 1.5
 
@@ -61,6 +65,16 @@ class GroundTimed:
     releases_s: dict[str, float]
     laps: dict[str, int]
     keeper: FleetKeeper
+
+
+def host_clock_offset_s(telemetry) -> float:
+    """What puts a vehicle's GLOBAL_POSITION_INT time_boot [s] on this computer's UTC clock
+    (`time.time`, which also times the releases, the epoch and the silence checks): the
+    vehicle's boot-to-UTC offset (SYSTEM_TIME) less the offset of its UTC from ours. A vehicle
+    clock off ours would otherwise shift its release off its schedule by as much (ArduPlane
+    SITL's GPS clock starts at a whole second and stands still until the first connection:
+    1.8–3.2 s behind, different per instance)."""
+    return telemetry.boot_to_unix_s - telemetry.clock_offset_s
 
 
 def _local(plan: Plan, pos: wire.GlobalPosition) -> tuple[float, float]:
@@ -98,6 +112,35 @@ def _collect(fleet, plan: Plan, clock, until_s: float, timeout_s: float, tracks:
         time.sleep(0.002)
 
 
+def _await_capture(fleet, plan: Plan, nominal: dict, clock, hold_s: float,
+                   timeout_s: float) -> float:
+    """Wait until every vehicle has flown on its nominal holding circle (within
+    CAPTURE_BAND of its radius) for `hold_s` [s]; the clock then [s]. A vehicle sent to its
+    circle from far away (after take-off) would otherwise be fitted, and scheduled, off it."""
+    deadline = time.monotonic() + timeout_s
+    since: dict = {}
+    while True:
+        now = clock()
+        far = {}
+        for aid, ch in fleet.channels.items():
+            pos, h = ch.telemetry.position, nominal[aid]
+            off = math.inf if pos is None else abs(math.dist(_local(plan, pos), h.centre_m)
+                                                   - h.radius_m)
+            if off > CAPTURE_BAND * h.radius_m:
+                since.pop(aid, None)
+                far[aid] = off
+            else:
+                since.setdefault(aid, now)
+        if not far and all(now - t >= hold_s for t in since.values()):
+            return now
+        if time.monotonic() > deadline:
+            worst = max(far or {a: 0.0 for a in since}, key=lambda a: far.get(a, 0.0))
+            raise GroundTimingError(f"{worst}: not on its holding circle within "
+                                    f"{timeout_s:.0f} s wall time ({far.get(worst, 0.0):.0f} m "
+                                    "off it)")
+        time.sleep(0.02)
+
+
 def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float = 120.0,
             lead_min_s: float = LEAD_MIN_S, keeper_options: dict | None = None,
             time_offsets_s: dict | None = None) -> GroundTimed:
@@ -107,7 +150,6 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
     for aid, ch in fleet.channels.items():
         params[aid] = {name: read_param(ch, name, aircraft_id=aid, retries=10)
                        for name in ("WP_LOITER_RAD", "AIRSPEED_MIN", "AIRSPEED_MAX")}
-    t_set = clock()
     offsets = dict(time_offsets_s or {})
     nominal = {}
     for aid, ch in fleet.channels.items():
@@ -119,6 +161,7 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
         send_target(ch, plan, nominal[aid].centre_m, abs(r), cw, a.altitude_m, aircraft_id=aid)
     v_typ = max(a.start_speed_m_s for a in plan.aircraft)
     lap_s = max(h.circumference_m for h in nominal.values()) * 1.3 / v_typ
+    t_set = _await_capture(fleet, plan, nominal, clock, 0.25 * lap_s, timeout_s)
     tracks: dict = {}
     _collect(fleet, plan, clock, t_set + FIT_LAPS * lap_s, timeout_s, tracks, offsets)
     holdings = {}

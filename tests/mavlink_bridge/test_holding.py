@@ -219,3 +219,20 @@ def test_release_is_sent_early_by_the_measured_latency_and_resent_until_acked():
     fk2, ch2, clock2 = driver(release_at=3.0)
     run(fk2, ch2, clock2, 5.0, ack=False)
     assert len(ch2.commands(mavlink.MAV_CMD_DO_SET_MODE)) == 5  # 3.0, 3.5, … 5.0: none acked
+
+
+def test_vehicle_positions_go_onto_this_computers_clock_whatever_the_vehicles_utc():
+    """A vehicle whose UTC is 2.5 s behind ours (ArduPlane SITL: 1.8–3.2 s) has its
+    time_boot mapped onto our clock, not its own UTC: a position stamped now is now."""
+    import dataclasses
+    import time
+
+    from mavlink_bridge.ground_timing import host_clock_offset_s
+
+    host = time.time()
+    boot_s, behind_s = 100.0, 2.5
+    vehicle_utc = host - behind_s  # what its SYSTEM_TIME says at boot time boot_s
+    t = dataclasses.replace(Telemetry(), clock_offset_s=vehicle_utc - host,
+                            boot_to_unix_s=vehicle_utc - boot_s)
+    assert boot_s + host_clock_offset_s(t) == pytest.approx(host, abs=1e-6)
+    assert boot_s + t.boot_to_unix_s == pytest.approx(host - behind_s)  # its own UTC: late

@@ -375,7 +375,7 @@ def test_arduplane_is_the_default_with_the_scenario_parameters(scenario):
     assert ap.params["NAVL1_PERIOD"] == pytest.approx(math.pi * r / lim.v_max_m_s, abs=0.05)
     assert ap.params["WP_LOITER_RAD"] == math.ceil(1.5 * r)
     sitl = _arduplane(scenario).vehicles[0].autopilot
-    assert sitl.params["WP_RADIUS"] == 90.0 and sitl.params["ROLL_LIMIT_DEG"] == 65.0
+    assert sitl.params["WP_RADIUS"] == 50.0 and sitl.params["ROLL_LIMIT_DEG"] == 65.0
     assert quiet_world(scenario).vehicles[0].autopilot.model == "ideal"
 
 
