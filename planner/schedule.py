@@ -6,8 +6,9 @@ fixed radius r (the minimum turn radius at v_max, so any orbit speed is flyable)
 start pose: k is the smallest count with k·ct(v_max) ≤ td_n ≤ k·ct(v_min), ct(v) = 2πr/v, and
 the orbit speed is k·2πr/td_n. Fallback where no k fits (td_n < ct(v_max), or a gap when
 v_min > v_max/2): the largest k with k·ct(v_max) ≤ td_n flown at v_max, and the remainder
-absorbed by flying the transit slower, v = L/(L/v_max + rest) ≥ v_min; if even that fails the
-slot's status says so. The orbit side (left/ccw or right/cw) is the one whose circle lies in
+absorbed by flying the transit slower, v = L/(L/v_max + rest) ≥ v_min; if even that fails,
+k orbits on a wider circle at mid speed where one is free (`_wide_slot`), else the slot's
+status says so. The orbit side (left/ccw or right/cw) is the one whose circle lies in
 free space and the domain; where both do, the side the transit first turns to (the aircraft
 leaves the orbit still turning that way, so it need not reverse its turn at once).
 """
@@ -120,6 +121,28 @@ def _slot(scenario: Scenario, a: Aircraft, length: float, t_min: float, T: float
     orbit_time = k * ct_fast
     transit_time = T - orbit_time
     speed = length / transit_time
-    status = "slow_transit" if speed >= lim.v_min_m_s - 1e-9 else "infeasible"
-    orbit = Orbit(k, orbit_time, center, radius, direction, lim.v_max_m_s)
-    return Slot(a.id, orbit, length, transit_time, speed, T, status)
+    if speed >= lim.v_min_m_s - 1e-9:
+        orbit = Orbit(k, orbit_time, center, radius, direction, lim.v_max_m_s)
+        return Slot(a.id, orbit, length, transit_time, speed, T, "slow_transit")
+    return _wide_slot(scenario, a, length, t_min, T, max(k, 1), prefer) \
+        or Slot(a.id, Orbit(k, orbit_time, center, radius, direction, lim.v_max_m_s), length,
+                transit_time, speed, T, "infeasible")
+
+
+def _wide_slot(scenario: Scenario, a: Aircraft, length: float, t_min: float, T: float,
+               k: int, prefer: str) -> Slot | None:
+    """A slack no count of minimum-radius orbits nor a slower transit absorbs (a narrow speed
+    band, v_min > v_max / 2): k orbits on a wider circle flown at mid speed, r' = td·v/(2πk)
+    (wider than r wherever k orbits at v_min are too short), where such a circle is free;
+    None where it is not or the slack is shorter than one orbit at v_max."""
+    lim = scenario.limits
+    slack = T - t_min
+    v = 0.5 * (lim.v_min_m_s + lim.v_max_m_s)
+    radius = slack * v / (2 * math.pi * k)
+    if radius < lim.min_turn_radius_m:
+        return None
+    direction, center = orbit_side(scenario, a, radius, prefer)
+    if direction == "none":
+        return None
+    return Slot(a.id, Orbit(k, slack, center, radius, direction, v), length, t_min,
+                length / t_min, T)

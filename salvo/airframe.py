@@ -39,10 +39,12 @@ ARDUPLANE_ROLL_LIMIT_DEG = 45.0
 ARDUPLANE_NAVL1_DAMPING = 0.75
 ARDUPLANE_WP_RADIUS_M = 90.0
 #: the slowest speed a plan for ArduPlane asks for, over the vehicles' AIRSPEED_MIN: true
-#: over equivalent airspeed (EAS2TAS, up to 10 %) and a reserve of 20 % for the ground's
-#: schedule keeper to slow down with in a tailwind (paper_strike in 1.5 m/s of wind from the
-#: north: arrival spread 1.23 s planned down to v_min = 3 m/s, 0.27 s down to 6.5 m/s)
-HELD_SPEED_FACTOR = 1.3
+#: over equivalent airspeed (EAS2TAS, up to 10 %) and a reserve of 35 % for the ground's
+#: schedule keeper to slow down with in a tailwind (paper_strike, wind 5 ft/s from a random
+#: direction, gusts up to 1 ft/s, GPS σ 1 m: arrival spread p95 0.62 s over 200 runs planned
+#: down to 1.3 x, 0.38 s over 60 runs down to 1.45 x; in 1.5 m/s from the north 1.23 s
+#: planned down to v_min = 3 m/s)
+HELD_SPEED_FACTOR = 1.45
 
 
 @dataclass(frozen=True)

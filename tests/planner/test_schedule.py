@@ -55,3 +55,33 @@ def test_forced_later_arrival(paper_scenario):
                           arrival_time_s=80.0)
     assert sched.arrival_time_s == 80.0
     assert all(s.orbit.time_s + s.transit_time_s == pytest.approx(80.0) for s in sched.slots)
+
+
+def test_a_slack_in_the_gap_of_a_narrow_speed_band_is_burnt_on_a_wider_circle(paper_scenario):
+    """v in [6, 9] m/s (v_min > v_max / 2): one minimum-radius orbit lasts 8.1–12.2 s, two
+    16.2–24.3 s, so a 14 s slack fits neither, and a 40 m transit slowed by what one fast
+    orbit leaves is below v_min. One orbit on a wider circle, free of the keep-outs, at mid
+    speed burns it exactly."""
+    import dataclasses
+
+    from shapely.geometry import Point
+
+    lim = dataclasses.replace(paper_scenario.limits, v_min_m_s=6.0)
+    sc = dataclasses.replace(paper_scenario, limits=lim)
+    r = lim.min_turn_radius_m
+    ct_fast, ct_slow = 2 * math.pi * r / lim.v_max_m_s, 2 * math.pi * r / lim.v_min_m_s
+    slack = 14.0
+    assert ct_slow < slack < 2 * ct_fast  # the gap between one and two orbits
+    lengths = {"A1": 40.0 + slack * lim.v_max_m_s, "A2": 40.0, "A3": 100.0}
+    rest = slack - ct_fast  # after one fast orbit, for a transit of 40 m at >= v_min
+    assert 40.0 / (40.0 / lim.v_max_m_s + rest) < lim.v_min_m_s
+    a2 = make_schedule(sc, lengths).slot("A2")
+    o = a2.orbit
+    assert a2.status == "ok" and o.count == 1 and o.radius_m > r
+    assert o.time_s == pytest.approx(slack)
+    assert 2 * math.pi * o.radius_m / o.speed_m_s == pytest.approx(slack)  # flown at its speed
+    assert lim.v_min_m_s <= o.speed_m_s <= lim.v_max_m_s
+    disk = Point(o.center_m).buffer(o.radius_m * (1 - 1e-9))
+    assert sc.domain.contains(disk) and not disk.intersects(sc.keepout_union)
+    start = next(a for a in sc.aircraft if a.id == "A2").start_m
+    assert math.dist(o.center_m, start) == pytest.approx(o.radius_m)  # through the start

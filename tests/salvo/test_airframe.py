@@ -8,6 +8,7 @@ import math
 
 import pytest
 
+from salvo.airframe import HELD_SPEED_FACTOR
 from salvo.errors import ScenarioError
 from salvo.scenario import load_scenario
 
@@ -41,11 +42,14 @@ def test_derived_airspeeds_are_whole_and_inside_the_limits(name):
 def test_held_speeds_raise_v_min_above_airspeed_min_only_where_needed():
     paper = load_scenario("paper_strike")  # v_min 10 ft/s = 3.05 m/s, AIRSPEED_MIN 5
     held = paper.held_by_arduplane()
-    assert held.limits.v_min_m_s == pytest.approx(1.3 * 5.0)
+    assert held.limits.v_min_m_s == pytest.approx(HELD_SPEED_FACTOR * 5.0)
     assert held.limits.v_max_m_s == paper.limits.v_max_m_s
     assert all(a.start_speed_m_s >= held.limits.v_min_m_s for a in held.aircraft)
-    sitl = load_scenario("sitl_strike")  # v_min 14 above 1.3 x 10
-    assert sitl.held_by_arduplane() is sitl
+    sitl = load_scenario("sitl_strike")  # v_min 14, AIRSPEED_MIN 10
+    assert sitl.held_by_arduplane().limits.v_min_m_s == pytest.approx(
+        max(14.0, HELD_SPEED_FACTOR * 10.0))
+    slower = dataclasses.replace(sitl, arduplane={**sitl.arduplane, "AIRSPEED_MIN": 9.0})
+    assert HELD_SPEED_FACTOR * 9.0 < 14.0 and slower.held_by_arduplane() is slower
     slow = dataclasses.replace(paper, limits=dataclasses.replace(paper.limits, v_max_m_s=6.0))
     with pytest.raises(ScenarioError, match="ArduPlane holds no speed below v_max"):
         slow.held_by_arduplane()
