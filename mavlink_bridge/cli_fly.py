@@ -75,7 +75,12 @@ def run_ground_timed(args) -> int:
     import time
 
     from mavlink_bridge.fleet import Fleet, parse_connect
-    from mavlink_bridge.ground_timing import host_clock_offset_s, prepare
+    from mavlink_bridge.ground_timing import (
+        check_real_time,
+        clock_mark,
+        host_clock_offset_s,
+        prepare,
+    )
     from mavlink_bridge.mission import build_transit_mission, ground_timed_waypoints
     from mavlink_bridge.protocol import command
     from mavlink_bridge.wire import mavlink
@@ -105,7 +110,9 @@ def run_ground_timed(args) -> int:
                 raise SalvoError("--ground-timed: no SYSTEM_TIME from every vehicle in 10 s")
             time.sleep(0.05)
         offsets = {aid: host_clock_offset_s(ch.telemetry) for aid, ch in fleet.channels.items()}
+        marks = {aid: clock_mark(ch.telemetry) for aid, ch in fleet.channels.items()}
         timed = prepare(fleet, plan, clock=time.time, time_offsets_s=offsets)
+        check_real_time(marks, {aid: ch.telemetry for aid, ch in fleet.channels.items()})
         print(f"release epoch {timed.epoch_s:.1f} (UTC s), in {timed.epoch_s - time.time():.1f} s; "
               + ", ".join(f"{aid} exits its hold at +{t - timed.epoch_s:.1f} s "
                           f"after {timed.laps[aid]} laps" for aid, t in timed.releases_s.items()))

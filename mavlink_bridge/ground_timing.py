@@ -77,6 +77,28 @@ def host_clock_offset_s(telemetry) -> float:
     return telemetry.boot_to_unix_s - telemetry.clock_offset_s
 
 
+def clock_mark(telemetry) -> tuple[float, float] | None:
+    """(vehicle time_boot [s], local monotonic time it arrived [s]) of the last position."""
+    pos = telemetry.position
+    return None if pos is None else (pos.time_boot_s, telemetry.position_at)
+
+
+def check_real_time(marks: dict, telemetry: dict, *, tolerance: float = 0.01) -> None:
+    """GroundTimingError naming the first vehicle whose clock ran off real time by more than
+    `tolerance` (a fraction) between its `marks` (`clock_mark` then) and now: the ground flow
+    puts vehicle times on this computer's clock with one offset, so a simulator run faster
+    (SITL --speedup 2) would be released off its start poses without it."""
+    for aid, mark in marks.items():
+        now = clock_mark(telemetry[aid])
+        if mark is None or now is None or now[1] - mark[1] < 5.0:
+            continue
+        rate = (now[0] - mark[0]) / (now[1] - mark[1])
+        if abs(rate - 1.0) > tolerance:
+            raise GroundTimingError(f"{aid}: its clock runs {rate:.2f}x real time (a "
+                                    "simulator's speedup?); --ground-timed needs vehicles in "
+                                    "real time")
+
+
 def _local(plan: Plan, pos: wire.GlobalPosition) -> tuple[float, float]:
     e, n, _ = geodetic_to_enu(plan.origin, pos.lat_e7 * 1e-7, pos.lon_e7 * 1e-7)
     return float(e), float(n)

@@ -117,7 +117,10 @@ class FleetKeeper:
             if v.silent:
                 v.silent = False
                 self.events.append(f"{aid}: heard again at {now:.1f} s")
-            if v.next_tick_s is None or t_pos >= v.next_tick_s - 1e-9:
+            # the schedule ends at the arrival: after it ArduPlane flies its mission's end
+            # (RTL) and refuses airspeed commands, so none is sent
+            if (v.next_tick_s is None or t_pos >= v.next_tick_s - 1e-9) \
+                    and t_pos <= v.keeper.schedule.end_s:
                 self._tick(ch, v, pos, t_pos)
         elif v.last_pos_s is not None and not v.silent and now - v.last_pos_s > self.silent_s:
             v.silent = True

@@ -187,6 +187,16 @@ def run(fk, ch, clock, until, *, ack=True, rtt=0.04, speaks=lambda t: True):
             due += [(t + rtt, m.command) for m in ch.sent[n:]]
 
 
+def test_driver_stops_commanding_at_the_end_of_the_schedule():
+    """The schedule ends at the arrival (100 s here); ArduPlane then flies its mission's end
+    (RTL on SITL) and refuses airspeed commands, so the driver sends none after it."""
+    fk, ch, clock = driver()
+    run(fk, ch, clock, 104.0)
+    speeds = ch.commands(mavlink.MAV_CMD_DO_CHANGE_SPEED)
+    assert len(speeds) == pytest.approx(2 * 100, abs=2)  # 2 Hz up to the arrival
+    assert fk.vehicles["A"].last_pos_s > 103.0  # still heard after it
+
+
 def test_driver_commands_airspeed_at_two_hertz_and_counts_acks():
     fk, ch, clock = driver()
     run(fk, ch, clock, 10.0)
@@ -236,3 +246,26 @@ def test_vehicle_positions_go_onto_this_computers_clock_whatever_the_vehicles_ut
                             boot_to_unix_s=vehicle_utc - boot_s)
     assert boot_s + host_clock_offset_s(t) == pytest.approx(host, abs=1e-6)
     assert boot_s + t.boot_to_unix_s == pytest.approx(host - behind_s)  # its own UTC: late
+
+
+@pytest.mark.parametrize("rate, refused", [(1.0, False), (1.004, False), (2.0, True),
+                                           (0.5, True)])
+def test_a_vehicle_clock_off_real_time_is_refused_naming_it(rate, refused):
+    """SITL at --speedup 2 was released 30–194 m off its start poses, unnoticed: the ground
+    flow now measures each vehicle's time_boot against this computer's clock over the
+    holding and refuses a vehicle off real time by more than 1 %."""
+    import dataclasses
+
+    from mavlink_bridge.ground_timing import GroundTimingError, check_real_time, clock_mark
+
+    def at(boot_s, local_s):
+        return dataclasses.replace(Telemetry(), position=wire.GlobalPosition(
+            boot_s, 0, 0, 100.0, 0.0, 0.0, 0.0), position_at=local_s)
+
+    marks = {"A1": clock_mark(at(10.0, 500.0)), "A2": clock_mark(at(20.0, 500.0))}
+    later = {"A1": at(70.0, 560.0), "A2": at(20.0 + 60.0 * rate, 560.0)}
+    if refused:
+        with pytest.raises(GroundTimingError, match=rf"A2: its clock runs {rate:.2f}x real"):
+            check_real_time(marks, later)
+    else:
+        check_real_time(marks, later)
