@@ -140,8 +140,11 @@ class Scenario:
                                 f"({HELD_SPEED_FACTOR:g} x AIRSPEED_MIN)")
         aircraft = tuple(dataclasses.replace(a, start_speed_m_s=max(a.start_speed_m_s, lo))
                          for a in self.aircraft)
+        # the same ArduPlanes: their parameters as derived from the limits before the change
+        flown = {k: v for k, v in self.arduplane_params(self.aircraft[0]).as_dict().items()
+                 if k != "AIRSPEED_CRUISE"}
         return dataclasses.replace(self, limits=dataclasses.replace(lim, v_min_m_s=lo),
-                                   aircraft=aircraft)
+                                   aircraft=aircraft, arduplane={**flown, **self.arduplane})
 
     @property
     def free_space(self) -> BaseGeometry:

@@ -45,6 +45,10 @@ def test_held_speeds_raise_v_min_above_airspeed_min_only_where_needed():
     assert held.limits.v_min_m_s == pytest.approx(HELD_SPEED_FACTOR * 5.0)
     assert held.limits.v_max_m_s == paper.limits.v_max_m_s
     assert all(a.start_speed_m_s >= held.limits.v_min_m_s for a in held.aircraft)
+    for a, b in zip(paper.aircraft, held.aircraft, strict=True):  # the same ArduPlanes
+        p, q = paper.arduplane_params(a), held.arduplane_params(b)
+        assert dataclasses.replace(p, AIRSPEED_CRUISE=0) == dataclasses.replace(
+            q, AIRSPEED_CRUISE=0)
     sitl = load_scenario("sitl_strike")  # v_min 14, AIRSPEED_MIN 10
     assert sitl.held_by_arduplane().limits.v_min_m_s == pytest.approx(
         max(14.0, HELD_SPEED_FACTOR * 10.0))
