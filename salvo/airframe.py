@@ -31,6 +31,10 @@ ARDUPLANE_RANGES = {
     "ROLL_LIMIT_DEG": (0.0, 90.0), "NAVL1_PERIOD": (1.0, 60.0), "NAVL1_DAMPING": (0.6, 1.0),
     "WP_RADIUS": (1.0, 32767.0), "WP_LOITER_RAD": (-32767.0, 32767.0),
 }
+#: their units
+ARDUPLANE_UNITS = {"AIRSPEED_MIN": "m/s", "AIRSPEED_CRUISE": "m/s", "AIRSPEED_MAX": "m/s",
+                   "MIN_GROUNDSPEED": "m/s", "ROLL_LIMIT_DEG": "deg", "NAVL1_PERIOD": "s",
+                   "NAVL1_DAMPING": "", "WP_RADIUS": "m", "WP_LOITER_RAD": "m"}
 #: the parameters ArduPlane stores as integers (AP_Int16: whole m/s and m)
 ARDUPLANE_INTEGER_PARAMS = frozenset({"AIRSPEED_MIN", "AIRSPEED_MAX", "WP_RADIUS",
                                       "WP_LOITER_RAD"})

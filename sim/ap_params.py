@@ -11,7 +11,12 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from salvo import cli_options as opt
-from salvo.airframe import ARDUPLANE_INTEGER_PARAMS, ARDUPLANE_RANGES, ArduPlaneParams
+from salvo.airframe import (
+    ARDUPLANE_INTEGER_PARAMS,
+    ARDUPLANE_RANGES,
+    ARDUPLANE_UNITS,
+    ArduPlaneParams,
+)
 from salvo.missionitem import mavlink
 from salvo.scenario import Limits
 
@@ -169,14 +174,10 @@ def arduplane_params(limits: Limits, values: ArduPlaneParams, *, sysid: int) -> 
     r = ARDUPLANE_RANGES
     return Params({
         "SYSID_THISMAV": ParamSpec(sysid, 1, 255, "", read_only=True),
-        **{name: ParamSpec(value, *r[name], _UNITS[name],
+        **{name: ParamSpec(value, *r[name], ARDUPLANE_UNITS[name],
                            integer=name in ARDUPLANE_INTEGER_PARAMS)
            for name, value in values.as_dict().items()},
         "RTL_RADIUS": ParamSpec(0.0, -32767.0, 32767.0, "m", integer=True),  # 0: WP_LOITER_RAD
         **_fence_and_airframe(limits),
     })
 
-
-_UNITS = {"AIRSPEED_MIN": "m/s", "AIRSPEED_CRUISE": "m/s", "AIRSPEED_MAX": "m/s",
-          "MIN_GROUNDSPEED": "m/s", "ROLL_LIMIT_DEG": "deg", "NAVL1_PERIOD": "s",
-          "NAVL1_DAMPING": "", "WP_RADIUS": "m", "WP_LOITER_RAD": "m"}
