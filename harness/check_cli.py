@@ -73,16 +73,6 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                              "(OUT/logs/)")
 
 
-def refuse_unbuilt(args: argparse.Namespace) -> None:
-    """CheckOptionError, before any planning, for a combination not built: the stream mode on
-    the ArduPlane model (`harness.closedloop.fly` says why)."""
-    if args.mode == "stream" and args.autopilot == "arduplane":
-        raise CheckOptionError("--mode stream: not built on the ArduPlane model (the default "
-                               "autopilot: ArduPlane takes only the altitude from "
-                               "SET_POSITION_TARGET_GLOBAL_INT); add --autopilot ideal for the "
-                               "idealised autopilot's stream")
-
-
 def parse_skews(items: list[str], ids: list[str]) -> dict[str, float]:
     out = {}
     for item in items:
@@ -150,7 +140,6 @@ def run(args: argparse.Namespace) -> int:
     from salvo.planfile import dumps_plan_doc
     from salvo.scenario import UNIT_TO_M, load_scenario
 
-    refuse_unbuilt(args)
     scenario = load_scenario(args.scenario)
     scale = UNIT_TO_M[scenario.units]
     skews = parse_skews(args.start_skew, [a.id for a in scenario.aircraft])

@@ -132,12 +132,6 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
     from sim.vehicle import WindSpec
     from sim.world import World
 
-    if config.mode == "stream" and config.autopilot == "arduplane":
-        raise CheckError("stream mode on the ArduPlane model (the default autopilot): not "
-                         "built (ArduPlane takes only the altitude from "
-                         "SET_POSITION_TARGET_GLOBAL_INT; a stream for ArduPlane would move a "
-                         "DO_REPOSITION target along the path with speed commands); "
-                         "--autopilot ideal flies the stream on the idealised autopilot")
     wall0 = time.monotonic()
     wind = WindSpec(east_m_s=conditions.wind_m_s * math.cos(conditions.wind_to_rad),
                     north_m_s=conditions.wind_m_s * math.sin(conditions.wind_to_rad),
@@ -164,7 +158,7 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
                     ch.start_tlog(Path(config.log_dir) / f"{aid}.tlog")
             late = max([0.0, *(float(s) for s in conditions.start_skew_s.values())])
             ground = None
-            if config.mode == "mission" and config.autopilot == "arduplane":
+            if config.autopilot == "arduplane":
                 release, end, ground = _fly_ground_timed(world, fleet, plan, scenario, recorded,
                                                  config, late, progress)
             elif config.mode == "mission":
@@ -203,17 +197,21 @@ def _fly_ground_timed(world, fleet, plan: Plan, scenario, recorded, config: RunC
                       late: float, progress):
     """ArduPlane as it is (`mavlink_bridge.ground_timing`, what `salvo fly` runs): transit
     missions, armed in GUIDED, held on circles through the start poses, synchronised, released
-    into AUTO at the start poses and kept on time by the schedule keeper. Returns (release
-    epoch [sim s], end [sim s], the `ground_timing.GroundTimed`)."""
+    into AUTO at the start poses and kept on time by the schedule keeper; in stream mode no
+    mission, released along a GUIDED target moved on the path. Returns (release epoch [sim s],
+    end [sim s], the `ground_timing.GroundTimed`)."""
     from mavlink_bridge.ground_timing import prepare
     from mavlink_bridge.mission import build_transit_mission, ground_timed_waypoints
 
+    stream = config.mode == "stream"
     world.set_speedup(PREPARE_SPEEDUP)
-    fleet.upload({a.id: build_transit_mission(plan, a.id, **ground_timed_waypoints(plan))
-                  for a in plan.aircraft})
+    if not stream:
+        fleet.upload({a.id: build_transit_mission(plan, a.id, **ground_timed_waypoints(plan))
+                      for a in plan.aircraft})
     _start(fleet, "GUIDED", config.timeout_s)
     world.set_speedup(min(config.speedup, GROUND_TIMED_MAX_SPEEDUP))
-    timed = prepare(fleet, plan, clock=lambda: world.sim_time, timeout_s=config.timeout_s)
+    timed = prepare(fleet, plan, clock=lambda: world.sim_time, timeout_s=config.timeout_s,
+                    stream=stream)
     release = timed.epoch_s
     end = release + plan.arrival_time_s + config.margin_s + late
     thread = timed.keeper.start(end)
@@ -235,7 +233,10 @@ def ground_dict(ground) -> dict:
             "release_s": ground.releases_s[aid] - ground.epoch_s, "laps": ground.laps[aid],
             "holding_radius_m": ground.holdings[aid].radius_m, "commands_sent": v.sent,
             "commands_acked": v.accepted, "commands_refused": v.refused,
-            "release_acked": v.release_acked_s is not None, "latency_s": v.latency_s}
+            "release_acked": v.release_acked_s is not None, "latency_s": v.latency_s,
+            **({} if v.carrot is None else {"targets_sent": v.targets_sent,
+                                             "targets_acked": v.targets_accepted,
+                                             "targets_refused": v.targets_refused})}
     out["events"] = list(ground.keeper.events)
     return out
 

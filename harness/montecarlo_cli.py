@@ -10,7 +10,7 @@ import argparse
 import json
 from pathlib import Path
 
-from harness.check_cli import add_run_options, make_plan, refuse_unbuilt, run_config
+from harness.check_cli import add_run_options, make_plan, run_config
 from salvo import cli_options as opt
 
 
@@ -41,7 +41,6 @@ def run(args: argparse.Namespace) -> int:
     from salvo.atomic import write_atomic
     from salvo.scenario import UNIT_TO_M, load_scenario
 
-    refuse_unbuilt(args)
     scenario = load_scenario(args.scenario)
     scale = UNIT_TO_M[scenario.units]
     ranges = Ranges(wind_m_s=args.wind.speed_m_s(scale), wind_from_deg=args.wind.from_deg,

@@ -4,7 +4,9 @@
 `--ground-timed` flies ArduPlane as it is (`mavlink_bridge.ground_timing`, what `salvo check
 --autopilot arduplane` runs in the loop): transit-only missions, the vehicles armed in GUIDED
 and held on circles through their start poses, released into AUTO there at the common epoch,
-and kept on time by the schedule keeper's airspeed commands until after the arrival. Its clock
+and kept on time by the schedule keeper's airspeed commands until after the arrival; with
+`--stream` no mission is uploaded and each vehicle is released along a GUIDED target moved on
+its path (`mavlink_bridge.carrot`). Its clock
 is this computer's UTC: each vehicle's GLOBAL_POSITION_INT time_boot is put on it with its
 SYSTEM_TIME, less the vehicle's UTC offset from ours (on ArduPlane SITL 1.8–3.2 s, different per
 instance: its GPS clock starts at a whole second and stands still until the first connection;
@@ -31,6 +33,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="ArduPlane as it is: hold on circles through the start poses, "
                              "release into AUTO there from the ground and keep the schedule "
                              "with airspeed commands (DO_CHANGE_SPEED) at 2 Hz")
+    parser.add_argument("--stream", action="store_true",
+                        help="with --ground-timed: no mission; after the hold each vehicle "
+                             "follows its path as a GUIDED target moved along it "
+                             "(DO_REPOSITION at 5 Hz), the airspeed commanded as above")
 
 
 def run(args) -> int:
@@ -43,6 +49,11 @@ def run(args) -> int:
 
     if args.ground_timed:
         return run_ground_timed(args)
+    if args.stream:
+        from salvo.errors import SalvoError
+
+        raise SalvoError("--stream: needs --ground-timed (ArduPlane's stream flies from the "
+                         "holding)")
     plan, missions, fleet = cli_upload.upload(args)
     with fleet:
         first = next(iter(missions.values()))
@@ -100,8 +111,9 @@ def run_ground_timed(args) -> int:
             for msg_id, hz in STREAM_RATES_HZ.items():
                 command(ch, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz),
                         aircraft_id=aid)
-        fleet.upload({aid: build_transit_mission(plan, aid, **ground_timed_waypoints(plan))
-                      for aid in fleet.channels})
+        if not args.stream:
+            fleet.upload({aid: build_transit_mission(plan, aid, **ground_timed_waypoints(plan))
+                          for aid in fleet.channels})
         fleet.start(mode="GUIDED", release_by_command=False)
         deadline = time.monotonic() + 10.0
         while any(ch.telemetry.boot_to_unix_s is None or ch.telemetry.clock_offset_s is None
@@ -111,7 +123,8 @@ def run_ground_timed(args) -> int:
             time.sleep(0.05)
         offsets = {aid: host_clock_offset_s(ch.telemetry) for aid, ch in fleet.channels.items()}
         marks = {aid: clock_mark(ch.telemetry) for aid, ch in fleet.channels.items()}
-        timed = prepare(fleet, plan, clock=time.time, time_offsets_s=offsets)
+        timed = prepare(fleet, plan, clock=time.time, time_offsets_s=offsets,
+                        stream=args.stream)
         check_real_time(marks, {aid: ch.telemetry for aid, ch in fleet.channels.items()})
         print(f"release epoch {timed.epoch_s:.1f} (UTC s), in {timed.epoch_s - time.time():.1f} s; "
               + ", ".join(f"{aid} exits its hold at +{t - timed.epoch_s:.1f} s "

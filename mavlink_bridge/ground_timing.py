@@ -7,8 +7,9 @@ sends its holding circle as MAV_CMD_DO_REPOSITION (centre, radius, direction), w
 every vehicle flies on its circle, fits the circle flown after a lap and moves the target onto
 the flown radius, chooses the release epoch, and returns a `keeper_link.FleetKeeper` (not yet
 started) whose schedules are holding arc + transit and whose releases switch each vehicle to
-AUTO at its start pose. What `salvo check` runs in
-the loop is exactly this.
+AUTO at its start pose — or, in stream mode (`stream=True`, no mission needed), move each
+vehicle's GUIDED target off its holding circle along its path from its start pose on
+(`mavlink_bridge.carrot`). What `salvo check` runs in the loop is exactly this.
 
 Times are one clock for the fleet [s] (`clock()`): each vehicle's GLOBAL_POSITION_INT
 time_boot plus its `time_offsets_s` entry (see `keeper_link`); positions are local ENU metres
@@ -23,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from mavlink_bridge import wire
+from mavlink_bridge.carrot import Carrot
 from mavlink_bridge.holding import (
     Holding,
     arc_schedule,
@@ -165,13 +167,16 @@ def _await_capture(fleet, plan: Plan, nominal: dict, clock, hold_s: float,
 
 def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float = 120.0,
             lead_min_s: float = LEAD_MIN_S, keeper_options: dict | None = None,
-            time_offsets_s: dict | None = None) -> GroundTimed:
-    """Hold every aircraft on its circle, fit it, choose the epoch; the keeper to run."""
+            time_offsets_s: dict | None = None, stream: bool = False) -> GroundTimed:
+    """Hold every aircraft on its circle, fit it, choose the epoch; the keeper to run
+    (releases into AUTO, or with `stream` along a moving GUIDED target)."""
     by_id = {a.id: a for a in plan.aircraft}
+    names = ("WP_LOITER_RAD", "AIRSPEED_MIN", "AIRSPEED_MAX") \
+        + (("NAVL1_PERIOD", "NAVL1_DAMPING") if stream else ())
     params = {}
     for aid, ch in fleet.channels.items():
         params[aid] = {name: read_param(ch, name, aircraft_id=aid, retries=10)
-                       for name in ("WP_LOITER_RAD", "AIRSPEED_MIN", "AIRSPEED_MAX")}
+                       for name in names}
     offsets = dict(time_offsets_s or {})
     nominal = {}
     for aid, ch in fleet.channels.items():
@@ -228,6 +233,12 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
                    **(keeper_options or {})}  # never a lap ahead on the holding circle
         keepers[aid] = ScheduleKeeper(sched, airspeed_min_m_s=p["AIRSPEED_MIN"],
                                       airspeed_max_m_s=p["AIRSPEED_MAX"], **options)
+    carrots = None
+    if stream:
+        keepouts = () if plan.geometry is None else plan.geometry.keepouts_m
+        carrots = {aid: Carrot.of(by_id[aid], epoch, period_s=params[aid]["NAVL1_PERIOD"],
+                                  damping=params[aid]["NAVL1_DAMPING"], keepouts_m=keepouts)
+                   for aid in ids}
     keeper = FleetKeeper(fleet.channels, keepers, origin=plan.origin, clock=clock,
-                         releases=releases, time_offsets_s=offsets)
+                         releases=releases, time_offsets_s=offsets, carrots=carrots)
     return GroundTimed(epoch, holdings, releases, dict(zip(ids, laps, strict=True)), keeper)

@@ -1,9 +1,12 @@
 """The schedule keeper's MAVLink driver: one loop for a fleet that feeds every vehicle's
 GLOBAL_POSITION_INT and WIND to its `ScheduleKeeper`, sends the airspeed it wants as
 COMMAND_LONG DO_CHANGE_SPEED (param1 = 0, param2 = m/s, param3 = -1) once per `period_s` of
-the vehicle's clock, checks the COMMAND_ACKs, and releases each vehicle into AUTO at its
-release instant — the DO_SET_MODE sent early by the measured one-way link latency (half the
-median ACK round trip of its speed commands).
+the vehicle's clock, checks the COMMAND_ACKs, and releases each vehicle at its release
+instant, early by the measured one-way link latency (half the median ACK round trip of its
+speed commands): into AUTO (DO_SET_MODE) for the mission, or, for the stream (`carrots`), by
+moving its GUIDED target off the holding circle along its path (`mavlink_bridge.carrot`: a
+DO_REPOSITION every `carrot.CARROT_PERIOD_S` from then on, for the last position extrapolated
+to when the target takes effect).
 
 ArduPlane forgets a DO_CHANGE_SPEED airspeed on every mode change (Mode::enter), so the
 airspeed is commanded again with the first position after the release is acknowledged.
@@ -26,11 +29,12 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 from mavlink_bridge import wire
+from mavlink_bridge.carrot import Carrot
 from mavlink_bridge.fleet import mode_params
 from mavlink_bridge.link import Channel
 from mavlink_bridge.schedule_keeper import KeeperOutput, ScheduleKeeper
 from mavlink_bridge.wire import mavlink
-from salvo.geodesy import geodetic_to_enu
+from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
 
 #: tick period of the airspeed commands [s, vehicle clock] (≥ 1 Hz as required: 2 Hz)
 PERIOD_S = 0.5
@@ -38,6 +42,8 @@ PERIOD_S = 0.5
 SILENT_S = 3.0
 #: an unacknowledged release is re-sent after this [s]
 RESEND_S = 0.5
+#: sends of the stream mode's target beyond the path's end (against loss)
+FINAL_SENDS = 3
 #: wall-clock poll interval of the loop [s]
 POLL_S = 0.002
 
@@ -46,10 +52,17 @@ POLL_S = 0.002
 class VehicleState:
     """What the driver keeps per vehicle: its keeper, its release instant [s] (None: none),
     counts of commands sent / accepted / refused / left unacknowledged, ACK round trips [s],
-    the last output, and the release: when it was sent and acknowledged [s]."""
+    the last output, and the release: when it was sent and acknowledged [s]; with a carrot
+    (stream mode), the targets sent / accepted / refused and when the next is due [s]."""
 
     keeper: ScheduleKeeper
     release_at_s: float | None = None
+    carrot: Carrot | None = None
+    targets_sent: int = 0
+    targets_accepted: int = 0
+    targets_refused: int = 0
+    next_target_s: float | None = None
+    final_sent: int = 0
     sent: int = 0
     accepted: int = 0
     refused: int = 0
@@ -77,14 +90,17 @@ class FleetKeeper:
                  *, origin, clock: Callable[[], float],
                  releases: Mapping[str, float] | None = None, period_s: float = PERIOD_S,
                  silent_s: float = SILENT_S, release_mode: str = "AUTO",
-                 time_offsets_s: Mapping[str, float] | None = None):
+                 time_offsets_s: Mapping[str, float] | None = None,
+                 carrots: Mapping[str, Carrot] | None = None):
         self.channels = dict(channels)
         self.origin = origin
         self.clock = clock
         self.period_s, self.silent_s = period_s, silent_s
         self.release_mode = release_mode
         releases = dict(releases or {})
-        self.vehicles = {aid: VehicleState(k, releases.get(aid)) for aid, k in keepers.items()}
+        carrots = dict(carrots or {})
+        self.vehicles = {aid: VehicleState(k, releases.get(aid), carrots.get(aid))
+                         for aid, k in keepers.items()}
         self.offsets = {aid: float((time_offsets_s or {}).get(aid, 0.0)) for aid in keepers}
         self.events: list[str] = []
         self._stop = threading.Event()
@@ -126,13 +142,37 @@ class FleetKeeper:
             v.silent = True
             self.events.append(f"{aid}: silent since {v.last_pos_s:.1f} s (no position "
                                f"for {now - v.last_pos_s:.1f} s)")
-        if v.release_at_s is not None and v.release_acked_s is None \
-                and now >= v.release_at_s - v.latency_s \
+        if v.release_at_s is None or now < v.release_at_s - v.latency_s:
+            return
+        if v.carrot is not None:
+            # the target beyond the path's end is sent FINAL_SENDS times, then left there
+            if pos is not None and v.final_sent < FINAL_SENDS \
+                    and (v.next_target_s is None or now >= v.next_target_s):
+                self._target(ch, v, pos, t_pos, now)
+        elif v.release_acked_s is None \
                 and (v.release_sent_s is None or now - v.release_sent_s >= RESEND_S):
             v.release_sent_s = now
             params = mode_params(ch, self.release_mode, aircraft_id=aid)
             ch.send(wire.command_long_message(mavlink.MAV_CMD_DO_SET_MODE, params, 0,
                                               ch.sysid, ch.compid))
+
+    def _target(self, ch: Channel, v: VehicleState, pos: wire.GlobalPosition, t_pos: float,
+                now: float) -> None:
+        """Move the vehicle's GUIDED target (the first one is its release)."""
+        v.next_target_s = now + v.carrot.carrot_period_s if v.next_target_s is None \
+            else max(v.next_target_s + v.carrot.carrot_period_s, now)
+        e, n, _ = geodetic_to_enu(self.origin, pos.lat_e7 * 1e-7, pos.lon_e7 * 1e-7)
+        tg = v.carrot.target(float(e), float(n), pos.ve_m_s, pos.vn_m_s,
+                             max(0.0, now - t_pos) + v.latency_s)
+        lat, lon, _ = enu_to_geodetic(self.origin, tg.x_m, tg.y_m)
+        if v.release_sent_s is None:
+            v.release_sent_s = now
+        v.targets_sent += 1
+        v.final_sent += tg.final
+        ch.send(wire.command_int_message(
+            mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            (-1, 0, tg.radius_m, 1 if tg.ccw else 0), deg_e7(lat), deg_e7(lon),
+            v.carrot.alt_m, ch.sysid, ch.compid))
 
     def _tick(self, ch: Channel, v: VehicleState, pos: wire.GlobalPosition, t: float) -> None:
         v.next_tick_s = t + self.period_s if v.next_tick_s is None \
@@ -167,6 +207,15 @@ class FleetKeeper:
                     self.events.append(f"{aid}: DO_CHANGE_SPEED refused "
                                        f"({wire.command_result_name(rec.result)})")
                 v.pending_s = None
+            elif rec.command == mavlink.MAV_CMD_DO_REPOSITION and v.release_sent_s is not None:
+                if ok:
+                    v.targets_accepted += 1
+                    if v.release_acked_s is None:
+                        v.release_acked_s = now
+                else:
+                    v.targets_refused += 1
+                    self.events.append(f"{aid}: DO_REPOSITION refused "
+                                       f"({wire.command_result_name(rec.result)})")
             elif rec.command == mavlink.MAV_CMD_DO_SET_MODE and v.release_sent_s is not None:
                 if ok:
                     v.release_acked_s = now

@@ -97,6 +97,27 @@ def transit_schedule(a: PlanAircraft, release_s: float) -> Schedule:
     return Schedule.of(t[keep] + release_s, x[keep], y[keep])
 
 
+def nearest(sch: Schedule, x: float, y: float, k0: int, s0: float,
+            window_m: float) -> tuple[float, float, int]:
+    """(along-track s [m], cross-track [m, > 0 left of the path], segment) of the point
+    (x, y) [m] on `sch`: the nearest point of the segments from segment k0 (progress s0 [m])
+    to `window_m` beyond s0, and never behind s0 — a monotone search, so a path that passes a
+    point twice (a holding circle flown for several laps) is never matched a lap off."""
+    k1 = int(np.searchsorted(sch.s_m, s0 + window_m, side="right"))
+    k1 = min(max(k1, k0 + 1), len(sch.s_m) - 1)
+    ax, ay = sch.x_m[k0:k1], sch.y_m[k0:k1]
+    dx, dy = sch.x_m[k0 + 1:k1 + 1] - ax, sch.y_m[k0 + 1:k1 + 1] - ay
+    seg2 = np.maximum(dx * dx + dy * dy, 1e-12)
+    u = np.clip(((x - ax) * dx + (y - ay) * dy) / seg2, 0.0, 1.0)
+    px, py = ax + u * dx, ay + u * dy
+    d2 = (x - px) ** 2 + (y - py) ** 2
+    i = int(np.argmin(d2))
+    k = k0 + i
+    s = float(sch.s_m[k] + u[i] * math.sqrt(seg2[i]))
+    cross = float((dx[i] * (y - ay[i]) - dy[i] * (x - ax[i])) / math.sqrt(seg2[i]))
+    return max(s, s0), cross, k
+
+
 @dataclass(frozen=True)
 class KeeperOutput:
     """One tick: airspeed command [m/s, as ArduPlane's airspeed: indicated], whether it was
@@ -130,25 +151,9 @@ class ScheduleKeeper:
         self._t: float | None = None
 
     def project(self, x: float, y: float) -> tuple[float, float, int]:
-        """(along-track s [m], cross-track [m, > 0 left], segment) of the point (x, y) [m]:
-        the nearest point of the segments from the last match to `window_m` beyond it."""
-        sch = self.schedule
-        k0 = self._k
-        k1 = int(np.searchsorted(sch.s_m, self._s + self.window_m, side="right"))
-        k1 = min(max(k1, k0 + 1), len(sch.s_m) - 1)
-        ax, ay = sch.x_m[k0:k1], sch.y_m[k0:k1]
-        dx, dy = sch.x_m[k0 + 1:k1 + 1] - ax, sch.y_m[k0 + 1:k1 + 1] - ay
-        seg2 = np.maximum(dx * dx + dy * dy, 1e-12)
-        u = np.clip(((x - ax) * dx + (y - ay) * dy) / seg2, 0.0, 1.0)
-        px, py = ax + u * dx, ay + u * dy
-        d2 = (x - px) ** 2 + (y - py) ** 2
-        i = int(np.argmin(d2))
-        k = k0 + i
-        s = float(sch.s_m[k] + u[i] * math.sqrt(seg2[i]))
-        cross = float((dx[i] * (y - ay[i]) - dy[i] * (x - ax[i])) / math.sqrt(seg2[i]))
-        if s < self._s:  # monotone: never behind the last match
-            s = self._s
-        return s, cross, k
+        """(along-track s [m], cross-track [m, > 0 left], segment) of the point (x, y) [m]
+        (`nearest` from the last match, never behind it)."""
+        return nearest(self.schedule, x, y, self._k, self._s, self.window_m)
 
     def tangent(self, k: int) -> tuple[float, float]:
         """Unit tangent of segment k of the path."""

@@ -244,12 +244,16 @@ class GuidedControl:
                    change_mode: bool) -> tuple[int, str | None]:
         """MAV_CMD_DO_REPOSITION (ArduPlane model, as GCS_MAVLINK_Plane): in GUIDED, or
         switching to it with the change-mode flag, fly to (x, y) [m] (alt [m] or NaN) and
-        loiter there, on `radius_m` > 0 (else WP_LOITER_RAD) clockwise unless `ccw`."""
-        from sim.ap_params import _GUIDED, R_ACCEPTED, R_FAILED
+        loiter there, on `radius_m` > 0 (else WP_LOITER_RAD) clockwise unless `ccw`. With the
+        polygon fence enabled, a destination inside an exclusion zone (or outside the inclusion
+        zones) is denied (AC_Fence::check_destination_within_fence)."""
+        from sim.ap_params import _GUIDED, R_ACCEPTED, R_DENIED, R_FAILED
         from sim.ap_speed import CMD_UNSUPPORTED
 
         if not self.arduplane:
             return CMD_UNSUPPORTED, None
+        if self.fence.active and self.fence.zones.breached(x, y):
+            return R_DENIED, "DO_REPOSITION destination outside the fence"
         if self.mode != _GUIDED:
             if not change_mode:
                 return R_FAILED, "DO_REPOSITION refused outside GUIDED (no change-mode flag)"

@@ -47,6 +47,7 @@ CORPUS = {
         (["--timeout", "-5"], "argument --timeout: must be >= 0, got '-5'"),
         (["--timeout", "inf"], "argument --timeout: expected a finite number, got 'inf'"),
         (["--release", "+x"], "--release '+x': expected +SECONDS"),
+        (["--stream"], "--stream: needs --ground-timed"),
     ]),
     "sim": ([SCN, "--duration", "1"], [
         (["--wind", "1,0"], "argument --wind: expected SPEED@DIR"),
@@ -85,7 +86,6 @@ CORPUS = {
         (["--start-skew", "A1=x"], "--start-skew: expected ID=SECONDS, got 'A1=x'"),
         (["--start-skew", "A7=1"], "--start-skew: no aircraft 'A7'"),
         (["--signing-key", "{tmp}/missing.key"], "missing.key"),
-        (["--mode", "stream"], "--mode stream: not built on the ArduPlane model"),
     ]),
     "montecarlo": ([SCN, "-o", "{tmp}", "--runs", "2"], [
         (["--runs", "0"], "argument --runs: must be an integer >= 1, got '0'"),
@@ -99,7 +99,6 @@ CORPUS = {
         (["--workers", "0"], "argument --workers: must be an integer >= 1, got '0'"),
         (["--seed", "-3"], "argument --seed: must be an integer >= 0, got '-3'"),
         (["--tolerance", "0"], "argument --tolerance: must be > 0, got '0'"),
-        (["--mode", "stream"], "--mode stream: not built on the ArduPlane model"),
     ]),
     "linkem": (["--listen", "127.0.0.1:0", "--forward", "127.0.0.1:9"], [
         (["--loss", "2"], "argument --loss: must be within [0, 1], got '2'"),

@@ -149,10 +149,3 @@ def test_cli_check_passes_judged_from_its_truth_logs(tmp_path, scenario):
     spread = max(times.values()) - min(times.values())
     assert spread <= SPREAD_S, times
     assert report["arrival_spread_s"] == pytest.approx(spread, abs=0.02)
-
-
-def test_stream_mode_on_arduplane_is_refused_at_once(scenario, record):
-    from harness.closedloop import CheckError
-
-    with pytest.raises(CheckError, match="only the altitude"):
-        fly(scenario, record, config=dataclasses.replace(CONFIG, mode="stream"))

@@ -159,3 +159,21 @@ def test_refused_fence_upload_keeps_the_old_one_over_mavlink(scenario):
     finally:
         world.stop()
         gcs.close()
+
+
+def test_reposition_into_an_exclusion_zone_is_denied_while_the_fence_is_enabled(scenario):
+    """AC_Fence::check_destination_within_fence: an ArduPlane with its polygon fence enabled
+    denies a DO_REPOSITION destination inside an exclusion zone and keeps its target."""
+    world = quiet_world(scenario, seed=11, vehicles=1, hold=False, autopilot="arduplane")
+    ap = world.vehicles[0].autopilot
+    fence = polygon_items(scenario, box_corners(BOX), EXCL)
+    assert ap.commit_mission(M.MAV_MISSION_TYPE_FENCE, tuple(fence)) == M.MAV_MISSION_ACCEPTED
+    ap.arm(True, force=False)
+    inside, outside = (130.0, 20.0), (300.0, 20.0)
+    kw = dict(radius_m=0.0, ccw=False, change_mode=True)
+    assert ap.reposition(*inside, 100.0, **kw)[0] == ACCEPTED  # fence not enabled yet
+    assert ap.params.set("FENCE_ENABLE", 1.0) is None
+    assert ap.reposition(*outside, 100.0, **kw)[0] == ACCEPTED
+    result, text = ap.reposition(*inside, 100.0, **kw)
+    assert result == M.MAV_RESULT_DENIED and "fence" in text
+    assert (ap._guided.x, ap._guided.y) == outside
