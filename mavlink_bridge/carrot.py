@@ -53,6 +53,10 @@ GROUND_L1_FACTOR = 2.0
 #: sim.ap_arduplane.ROLL_TAU_S); without it helsinki_block's seed plan arrived 1.6 m off
 #: its edge points, with it within 0.8 m
 TURN_LEAD_S = 0.3
+#: the cross-track integral's time constant, in the ground loop's L1 time (L1 / v), and its
+#: bound (as sin ν of the ground loop)
+INTEGRAL_L1 = 4.0
+INTEGRAL_MAX = 0.3
 #: how far ahead of the vehicle the projection searches [m]
 WINDOW_M = 150.0
 #: the target after the path's end lies this far beyond it on the final course [m]
@@ -86,6 +90,7 @@ class Carrot:
         self.carrot_period_s = carrot_period_s
         self._keepouts = [prep(Polygon(ring)) for ring in keepouts_m if len(ring) >= 3]
         self._k, self._s = 0, 0.0
+        self._integral = 0.0
 
     @classmethod
     def of(cls, a: PlanAircraft, release_s: float, **kwargs) -> Carrot:
@@ -137,8 +142,14 @@ class Carrot:
         nu = math.remainder(chi_p - chi_f, 2.0 * math.pi) \
             - math.asin(max(-1.0, min(1.0, cross_f / l1_fb)))
         nu = max(-0.5 * math.pi, min(0.5 * math.pi, nu))
+        # a cross-track bias (a turn ArduPlane flies wider than asked) integrated away, only
+        # near the path and bounded
+        if abs(cross_f) < 0.5 * l1_fb:
+            step = self.carrot_period_s / (INTEGRAL_L1 * l1_fb / v)
+            self._integral = max(-INTEGRAL_MAX, min(INTEGRAL_MAX,
+                                                    self._integral - cross_f / l1_fb * step))
         # the turn wanted, as ArduPlane's sin ν: path following + curvature feed-forward
-        sin_wanted = l1 / l1_fb * math.sin(nu) + kappa * l1 / k_l1
+        sin_wanted = l1 / l1_fb * (math.sin(nu) + self._integral) + kappa * l1 / k_l1
         dist = CARROT_RADIUS_M + CARROT_L1 * l1
         g = v * (k_l1 / l1 - 1.0 / dist) * self.carrot_period_s
         sin_nu = max(-1.0, min(1.0, sin_wanted * g / -math.expm1(-g)))
