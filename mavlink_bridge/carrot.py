@@ -47,16 +47,18 @@ CARROT_L1 = 1.5
 #: the ground loop's L1 period in NAVL1_PERIODs: slower than ArduPlane's own by the link's
 #: latency and the target held between moves (at the vehicle's own period the small
 #: airframes of helsinki_block, NAVL1_PERIOD 4 s, oscillated ±10 m about their path)
-GROUND_L1_FACTOR = 2.0
+GROUND_L1_FACTOR = 1.5
 #: the curvature is fed forward this much earlier [s]: ArduPlane's turn follows its demand
 #: with the lag of its roll (0.3 s fitted to SITL's recorded AUTO starts,
 #: sim.ap_arduplane.ROLL_TAU_S); without it helsinki_block's seed plan arrived 1.6 m off
 #: its edge points, with it within 0.8 m
 TURN_LEAD_S = 0.3
 #: the cross-track integral's time constant, in the ground loop's L1 time (L1 / v), and its
-#: bound (as sin ν of the ground loop)
-INTEGRAL_L1 = 4.0
+#: bound (as sin ν of the ground loop); it integrates only within INTEGRAL_BAND ground-loop L1
+#: of the path (a bias, not the join onto the path)
+INTEGRAL_L1 = 2.0
 INTEGRAL_MAX = 0.3
+INTEGRAL_BAND = 0.15
 #: how far ahead of the vehicle the projection searches [m]
 WINDOW_M = 150.0
 #: the target after the path's end lies this far beyond it on the final course [m]
@@ -144,7 +146,7 @@ class Carrot:
         nu = max(-0.5 * math.pi, min(0.5 * math.pi, nu))
         # a cross-track bias (a turn ArduPlane flies wider than asked) integrated away, only
         # near the path and bounded
-        if abs(cross_f) < 0.5 * l1_fb:
+        if abs(cross_f) < INTEGRAL_BAND * l1_fb:
             step = self.carrot_period_s / (INTEGRAL_L1 * l1_fb / v)
             self._integral = max(-INTEGRAL_MAX, min(INTEGRAL_MAX,
                                                     self._integral - cross_f / l1_fb * step))

@@ -46,8 +46,10 @@ def carrot_on(x, y, chi, kappa, **kw):
                   damping=DAMPING, **kw)
 
 
-def fly(carrot, x0, y0, chi0, *, latency_s=0.05, age_s=0.1, duration_s=None, dt=0.02):
-    """The vehicle's flight (positions, and per target: when it took effect, the target, the
+def fly(carrot, x0, y0, chi0, *, latency_s=0.05, age_s=0.1, duration_s=None, dt=0.02,
+        turn_efficiency=1.0):
+    """The vehicle's flight (its turn rate `turn_efficiency` × that of a coordinated turn at
+    its bank) (positions, and per target: when it took effect, the target, the
     vehicle's course and position then; whether the L1 controller was ever in its circle
     mode)."""
     x, y, chi, rate = x0, y0, chi0, 0.0
@@ -80,7 +82,7 @@ def fly(carrot, x0, y0, chi0, *, latency_s=0.05, age_s=0.1, duration_s=None, dt=
             acc, on_circle, last_nu = l1_loiter_accel(nav, circle, period=PERIOD,
                                                       damping=DAMPING, last_nu=last_nu)
             on_circle_ever |= on_circle and not active.final
-        omega = roll_limited_rate(acc, V, BANK_RAD)
+        omega = turn_efficiency * roll_limited_rate(acc, V, BANK_RAD)
         rate += (omega - rate) / ROLL_TAU_S * dt
         chi += rate * dt
         x += V * math.cos(chi) * dt
@@ -89,20 +91,23 @@ def fly(carrot, x0, y0, chi0, *, latency_s=0.05, age_s=0.1, duration_s=None, dt=
     return np.array(history), targets, on_circle_ever
 
 
-@pytest.mark.parametrize("latency_s, age_s", [(0.05, 0.1), (0.3, 0.3)])
-def test_a_vehicle_steering_to_the_targets_flies_the_path(latency_s, age_s):
+@pytest.mark.parametrize("latency_s, age_s, efficiency, max_m", [
+    (0.05, 0.1, 1.0, 0.6), (0.3, 0.3, 1.0, 0.6), (0.05, 0.1, 0.75, 1.0)])
+def test_a_vehicle_steering_to_the_targets_flies_the_path(latency_s, age_s, efficiency, max_m):
     """Released 3 m off the path and 11° off its course; the link's latency and the
-    position's age as measured on the simulator, and six times that."""
+    position's age as measured on the simulator, and six times that; and an airframe that
+    turns at 75 % of the coordinated rate for its bank (ArduPlane SITL's plane at the
+    small banks of sitl_strike's turns: 0.75 of g·tan φ / v in the recorded stream flights)."""
     x, y, chi, kappa = s_curve()
     carrot = carrot_on(x, y, chi, kappa)
     hist, targets, on_circle = fly(carrot, x[0], y[0] - 3.0, 0.2, latency_s=latency_s,
-                                   age_s=age_s)
+                                   age_s=age_s, turn_efficiency=efficiency)
     path = LineString(np.c_[x, y])
     t_end = path.length / V
     after = hist[(hist[:, 0] > 5.0) & (hist[:, 0] < t_end - 0.5)]
     off = np.array([path.distance(Point(px, py)) for px, py in after[:, 1:3]])
-    assert off.max() < 0.6, f"cross-track up to {off.max():.2f} m"
-    assert float(np.sqrt(np.mean(off ** 2))) < 0.2
+    assert off.max() < max_m, f"cross-track up to {off.max():.2f} m"
+    assert float(np.sqrt(np.mean(off ** 2))) < max_m / 3
     assert not on_circle  # ArduPlane stays in its capture mode: the bearing steers
     # the loiter direction is opposite to the turn the target asks for
     for _, tg, course, vx, vy in targets:
