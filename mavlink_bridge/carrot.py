@@ -10,9 +10,11 @@ L1 = ζ·NAVL1_PERIOD·v/π. The bearing of a target far enough away therefore s
 
 - the lateral acceleration wanted is L1 path following (ν = the course error to the path plus
   asin(cross-track / L1), as AP_L1_Control::update_waypoint, at GROUND_L1_FACTOR times the
-  vehicle's period: this loop runs through the link) plus the path's curvature κ as
-  feed-forward (v²κ), evaluated where the vehicle will be when the target takes effect
-  (`lead_s` ahead: the link's latency and the age of the position);
+  vehicle's period: this loop runs through the link) with a bounded integral of the
+  cross-track error near the path (an airframe that turns less than asked: SITL's plane turns
+  at 0.75 of the coordinated rate for its bank), plus the path's curvature κ as feed-forward
+  (v²κ), evaluated where the vehicle will be when the target takes effect (`lead_s` ahead: the
+  link's latency and the age of the position);
 - the target is held until the next one, and ArduPlane turns towards it meanwhile, so ν decays
   (dν/dt = −v·sin ν·(4ζ²/L1 − 1/D)); ν is raised so that the turn over the period is the
   one wanted;
@@ -21,7 +23,7 @@ L1 = ζ·NAVL1_PERIOD·v/π. The bearing of a target far enough away therefore s
   direction opposite to the turn, so ArduPlane stays in its capture mode: the circle mode takes
   over only within r + L1·cos ν of the target.
 
-After the path's end the target is the point `end_m` beyond it on the final course, with the
+After the path's end the target is the point END_M beyond it on the final course, with the
 vehicle's own loiter radius (WP_LOITER_RAD).
 """
 
@@ -44,9 +46,10 @@ CARROT_PERIOD_S = 0.2
 CARROT_RADIUS_M = 2.0
 #: distance of the target beyond its loiter radius, in L1 distances
 CARROT_L1 = 1.5
-#: the ground loop's L1 period in NAVL1_PERIODs: slower than ArduPlane's own by the link's
+#: the ground loop's L1 period in NAVL1_PERIODs: slower than ArduPlane's own for the link's
 #: latency and the target held between moves (at the vehicle's own period the small
-#: airframes of helsinki_block, NAVL1_PERIOD 4 s, oscillated ±10 m about their path)
+#: airframes of helsinki_block, NAVL1_PERIOD 4 s, oscillated ±10 m about their path; at 2 the
+#: SITL plane flew its turns up to 5.7 m wide)
 GROUND_L1_FACTOR = 1.5
 #: the curvature is fed forward this much earlier [s]: ArduPlane's turn follows its demand
 #: with the lag of its roll (0.3 s fitted to SITL's recorded AUTO starts,
