@@ -18,10 +18,10 @@ L1 = ζ·NAVL1_PERIOD·v/π. The bearing of a target far enough away therefore s
 - the target is held until the next one, and ArduPlane turns towards it meanwhile, so ν decays
   (dν/dt = −v·sin ν·(4ζ²/L1 − 1/D)); ν is raised so that the turn over the period is the
   one wanted;
-- the target lies D = r + 1.5·L1 away, further along the bearing when that point is inside a
-  keep-out (a fence refuses a destination inside it). Its loiter radius r is small and its
-  direction opposite to the turn, so ArduPlane stays in its capture mode: the circle mode takes
-  over only within r + L1·cos ν of the target.
+- the target lies D = r + max(1.5·L1, 3 s of flight) away, further along the bearing when
+  that point is inside a keep-out (a fence refuses a destination inside it). Its loiter radius
+  r is small and its direction opposite to the turn, so ArduPlane stays in its capture mode:
+  the circle mode takes over only within r + L1·cos ν of the target.
 
 After the path's end the target is the point END_M beyond it on the final course, with the
 vehicle's own loiter radius (WP_LOITER_RAD).
@@ -44,8 +44,12 @@ from salvo.planfile import PlanAircraft
 CARROT_PERIOD_S = 0.2
 #: the target's loiter radius [m] (DO_REPOSITION param3; ≤ 1 would mean WP_LOITER_RAD)
 CARROT_RADIUS_M = 2.0
-#: distance of the target beyond its loiter radius, in L1 distances
+#: distance of the target beyond its loiter radius: at least CARROT_L1 L1 distances (so
+#: ArduPlane stays in its capture mode) and CARROT_HOLD_S of flight [s] (so a vehicle whose
+#: next target is late does not reach this one and circle it: on a loaded machine the
+#: simulated vehicles, 10x faster than the wall clock, looped about such targets)
 CARROT_L1 = 1.5
+CARROT_HOLD_S = 3.0
 #: the ground loop's L1 period in NAVL1_PERIODs: slower than ArduPlane's own for the link's
 #: latency and the target held between moves (at the vehicle's own period the small
 #: airframes of helsinki_block, NAVL1_PERIOD 4 s, oscillated ±10 m about their path; at 2 the
@@ -155,7 +159,7 @@ class Carrot:
                                                     self._integral - cross_f / l1_fb * step))
         # the turn wanted, as ArduPlane's sin ν: path following + curvature feed-forward
         sin_wanted = l1 / l1_fb * (math.sin(nu) + self._integral) + kappa * l1 / k_l1
-        dist = CARROT_RADIUS_M + CARROT_L1 * l1
+        dist = CARROT_RADIUS_M + max(CARROT_L1 * l1, v * CARROT_HOLD_S)
         g = v * (k_l1 / l1 - 1.0 / dist) * self.carrot_period_s
         sin_nu = max(-1.0, min(1.0, sin_wanted * g / -math.expm1(-g)))
         bearing = chi_f + math.asin(sin_nu)
