@@ -61,7 +61,8 @@ def test_stream_mode_wind_and_gps_noise_within_half_a_second(strike, wind_to_deg
 
 def crosstrack_m(run, record) -> dict[str, float]:
     """Per aircraft the largest distance [m] of its true path from its planned transit, from
-    2 s after it leaves its hold to its arrival."""
+    5 s after it leaves its hold (the join from the holding circle, which drifts in wind) to
+    its arrival."""
     g = run.ground
     out = {}
     for a in record.aircraft:
@@ -71,18 +72,19 @@ def crosstrack_m(run, record) -> dict[str, float]:
         path = LineString(np.c_[tr.x_m[keep], tr.y_m[keep]])
         truth = run.tracks[a.id].truth
         t_rel = g.releases_s[a.id] - g.epoch_s
-        sel = (truth.t_s >= t_rel + 2.0) & (truth.t_s <= a.arrival_time_s)
+        sel = (truth.t_s >= t_rel + 5.0) & (truth.t_s <= a.arrival_time_s)
         out[a.id] = max(path.distance(Point(x, y))
                         for x, y in zip(truth.x_m[sel], truth.y_m[sel], strict=True))
     return out
 
 
 @pytest.mark.parametrize("wind_m_s, wind_to_deg, spread_s, off_m", [
-    (0.0, 0.0, 0.1, 1.5), (1.524, 180.0, 0.5, 3.0)])
+    (0.0, 0.0, 0.1, 1.0), (1.524, 180.0, 0.5, 2.0)])
 def test_arduplane_stream_follows_the_path_and_arrives_together(strike, wind_m_s, wind_to_deg,
                                                                  spread_s, off_m):
     """Calm, and 5 ft/s towards the west with GPS σ 1 m: together, on the path (measured
-    calm ≤ 0.8 m, 2 Hz airspeed and 5 Hz targets all accepted)."""
+    from 5 s after the release calm ≤ 0.4 m, in wind ≤ 1.2 m; 2 Hz airspeed and 5 Hz targets
+    all accepted)."""
     sc, _ = strike
     record = plan_record(plan(sc.held_by_arduplane(), margin=DEFAULT_MARGIN))
     cond = Conditions(wind_m_s=wind_m_s, wind_to_rad=math.radians(wind_to_deg),
