@@ -34,10 +34,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from shapely import Point, Polygon
+from shapely import Point, Polygon, union_all
 from shapely.prepared import prep
 
-from mavlink_bridge.schedule_keeper import Schedule, nearest
+from mavlink_bridge.schedule_keeper import Schedule, nearest, transit_schedule
 from salvo.planfile import PlanAircraft
 
 #: how often a vehicle's target is moved [s, vehicle clock]
@@ -97,15 +97,14 @@ class Carrot:
         self.kappa = np.asarray(curvature_per_m, dtype=float)
         self.alt_m, self.l1_period, self.damping = alt_m, period_s, damping
         self.carrot_period_s = carrot_period_s
-        self._keepouts = [prep(Polygon(ring)) for ring in keepouts_m if len(ring) >= 3]
+        rings = [Polygon(ring) for ring in keepouts_m if len(ring) >= 3]
+        self._keepouts = prep(union_all(rings)) if rings else None
         self._k, self._s = 0, 0.0
         self._integral = 0.0
 
     @classmethod
     def of(cls, a: PlanAircraft, release_s: float, **kwargs) -> Carrot:
         """The carrot of a plan aircraft's transit (`transit_schedule` samples)."""
-        from mavlink_bridge.schedule_keeper import transit_schedule
-
         path = transit_schedule(a, release_s)
         tr = a.trajectory
         k = np.searchsorted(tr.t_s, path.t_s - release_s - 1e-9)
@@ -172,6 +171,6 @@ class Carrot:
         c, s = math.cos(bearing), math.sin(bearing)
         for f in (1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 6.0, 8.0):
             qx, qy = px + f * dist * c, py + f * dist * s
-            if not any(k.contains(Point(qx, qy)) for k in self._keepouts):
+            if self._keepouts is None or not self._keepouts.contains(Point(qx, qy)):
                 return qx, qy
         return px + dist * c, py + dist * s
