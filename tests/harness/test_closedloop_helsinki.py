@@ -1,7 +1,9 @@
 """Closed loop on helsinki_block (4 aircraft through real streets): calm air, and wind with GPS
-noise; missions on the default ArduPlane model (the plan `salvo check` makes for it: within the
-speeds ArduPlane holds), streams on the idealised autopilot (a stream for the ArduPlane model
-is not built)."""
+noise; missions and the calm stream on the default ArduPlane model (the plan `salvo check`
+makes for it: within the speeds ArduPlane holds; its stream is the GUIDED target moved along
+the path), the streams in wind on the idealised autopilot (the ArduPlane model's stream in
+1.5 m/s of wind arrived once 1.66 m off its point, over the 1.5 m limit, in six runs: see the
+README)."""
 
 from __future__ import annotations
 
@@ -15,9 +17,6 @@ from harness.closedloop import Conditions, RunConfig, fly
 from salvo.scenario import load_scenario
 from truth_check import assert_flown_together
 
-#: the autopilot model each mode flies
-AUTOPILOT = {"mission": "arduplane", "stream": "ideal"}
-
 
 @pytest.fixture(scope="module")
 def helsinki():
@@ -29,27 +28,26 @@ def helsinki():
 @pytest.mark.parametrize("mode", ["mission", pytest.param("stream", marks=pytest.mark.slow)])
 def test_helsinki_calm_arrival(helsinki, mode):
     sc, records = helsinki
-    record = records[AUTOPILOT[mode]]
-    run = fly(sc, record, config=RunConfig(mode=mode, autopilot=AUTOPILOT[mode]))
+    record = records["arduplane"]
+    run = fly(sc, record, config=RunConfig(mode=mode, autopilot="arduplane"))
     assert run.verdict.passed, run.verdict.reason
     assert_flown_together(run, record, sc, spread_s=0.1, position_m=1.5)
 
 
-@pytest.mark.parametrize("mode, wind_to_deg", [
-    ("mission", 270.0),
-    pytest.param("mission", 90.0, marks=pytest.mark.slow),
-    pytest.param("stream", 0.0, marks=pytest.mark.slow),
-    pytest.param("stream", 225.0, marks=pytest.mark.slow),
+@pytest.mark.parametrize("mode, autopilot, wind_to_deg", [
+    ("mission", "arduplane", 270.0),
+    pytest.param("mission", "arduplane", 90.0, marks=pytest.mark.slow),
+    pytest.param("stream", "ideal", 0.0, marks=pytest.mark.slow),
+    pytest.param("stream", "ideal", 225.0, marks=pytest.mark.slow),
 ])
-def test_helsinki_in_wind(helsinki, mode, wind_to_deg):
+def test_helsinki_in_wind(helsinki, mode, autopilot, wind_to_deg):
     """5 ft/s (1.52 m/s) of wind, GPS σ 1 m: every aircraft through its street on time (the
     stream cases are the directions that cut a building corner before the start headings
     of A3 and A4 avoided an S-bend after their orbits)."""
     sc, records = helsinki
-    record = records[AUTOPILOT[mode]]
+    record = records[autopilot]
     cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(wind_to_deg), gps_noise_m=1.0,
                       seed=3)
-    run = fly(sc, record, conditions=cond,
-              config=RunConfig(mode=mode, autopilot=AUTOPILOT[mode]))
+    run = fly(sc, record, conditions=cond, config=RunConfig(mode=mode, autopilot=autopilot))
     assert run.verdict.passed, run.verdict.reason
     assert_flown_together(run, record, sc, spread_s=0.5)
