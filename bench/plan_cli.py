@@ -59,10 +59,13 @@ def cli_module(code: Path) -> str:
     return "harness.cli" if (code / "harness" / "cli.py").exists() else "salvo.cli"
 
 
-def run_plan(code: Path | None, scenario: Path, extra: list[str], out: Path) -> dict:
-    """One fresh `salvo plan` (`python -m` its CLI module, of code, else the working tree):
-    wall time [s], exit code, sha256 and arrival time of plan.json."""
+def run_plan(code: Path | None, scenario: Path, extra: list[str], out: Path,
+             cache: Path) -> dict:
+    """One fresh `salvo plan` (`python -m` its CLI module, of code, else the working tree)
+    with the solver cache folder `cache`: wall time [s], exit code, sha256 and arrival time of
+    plan.json."""
     env = dict(os.environ)
+    env["SALVO_SOLVER_CACHE"] = str(cache)
     env["PYTHONPATH"] = os.pathsep.join(
         [str(code if code is not None else ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     t0 = time.perf_counter()
@@ -83,13 +86,18 @@ def run_plan(code: Path | None, scenario: Path, extra: list[str], out: Path) -> 
 
 def compare(name: str, scenario: Path, extra: list[str], repeats: int, base: Path | None,
             scratch: Path) -> dict:
-    """repeats fresh runs of the working tree (and the baseline, order alternating)."""
+    """repeats fresh runs of the working tree (and the baseline, order alternating). Each code
+    keeps its own solver cache under scratch/.. (empty at the start of the benchmark), so a
+    solver one builds is never loaded by the other: the first run of a scenario pays its
+    solver construction, as a user's first plan of a new map does, and later ones load it."""
     ours, theirs = [], []
     for k in range(repeats):
         runs = [(None, ours)] + ([(base, theirs)] if base is not None else [])
         for code, sink in runs if k % 2 == 0 else runs[::-1]:
             code = OURS if sink is ours else code
-            sink.append(run_plan(code, scenario, extra, scratch / str(len(ours) + len(theirs))))
+            cache = scratch.parent / ("solvers-ours" if sink is ours else "solvers-baseline")
+            sink.append(run_plan(code, scenario, extra, scratch / str(len(ours) + len(theirs)),
+                                 cache))
     line = {"name": name, "ours": ours, "theirs": theirs}
     med = statistics.median(r["wall_s"] for r in ours)
     walls = ", ".join(f"{r['wall_s']:.2f}" for r in ours)

@@ -6,8 +6,9 @@ schedule → trajectory → plan.
 Seed choice per aircraft: the corridor + funnel seed (the paper's); the search of
 planner.search replaces it when there is none, or when the search's path is shorter than the
 corridor seed / SEARCH_GAIN (the search runs only when a lower bound on any flyable path —
-Dubins length, then the grid distance around obstacles — leaves room for such a gain). Either
-way the seed's polyline becomes the triangle chain the optimal stage solves over.
+Dubins length and the mesh's bottleneck bound, then the grid distance around obstacles —
+leaves room for such a gain). Either way the seed's polyline becomes the triangle chain the
+optimal stage solves over.
 """
 
 from __future__ import annotations
@@ -154,12 +155,12 @@ def _searched_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, found: Seed | st
     corridor = found if isinstance(found, Seed) else None
     gain = 0.0 if force else SEARCH_GAIN
     if corridor is not None and corridor.length_m <= gain * lower_bound_m(
-            None, start, arrival, radius):
+            start, arrival, radius, mesh=mesh):
         return found
     if not grid:
         grid.append(free_grid(mesh.free_space, scenario.keepout_union))
     if corridor is not None and corridor.length_m <= gain * lower_bound_m(
-            grid[0], start, arrival, radius):
+            start, arrival, radius, grid=grid[0]):
         return found
     result = find_path(grid[0], a.id, start, arrival, radius_m=radius,
                        v_max_m_s=scenario.limits.v_max_m_s,

@@ -23,11 +23,11 @@ all have a bound ≥ `clearance_m` + half a cell: the swept path, not only its e
 `clearance_m`. The final straight into the target edge is checked exactly with shapely, and so
 is the whole returned seed. Heuristic: max(Dubins length ignoring obstacles, a 16-connected
 grid distance around obstacles scaled to stay below the true length) + R; both are lower
-bounds, and `lower_bound_m` offers them to the caller to skip searches that cannot win. The
-heuristic is weighted by `WEIGHT` (paths within that factor of the lattice's best; the
-shortcuts take most of it back) and the search runs in `PASSES` of finer visited-table cells
-until one finds a path (coarse cells are fast and reach long detours; fine ones the tight
-places). Deterministic: ties break by f, h, then creation order.
+bounds, and `lower_bound_m` offers them, and the mesh's bottleneck bound, to the caller to skip
+searches that cannot win. The heuristic is weighted by `WEIGHT` (paths within that factor of
+the lattice's best; the shortcuts take most of it back) and the search runs in `PASSES` of
+finer visited-table cells until one finds a path (coarse cells are fast and reach long
+detours; fine ones the tight places). Deterministic: ties break by f, h, then creation order.
 
 No path: when the start's reachable poses run out near it ("leaves the pocket at (x, y)");
 when the goal pose flown backwards (a reversed path has the same curvature) runs out
@@ -213,12 +213,15 @@ class _Checker:
         return bool(self.points_ok(p[:, 0], p[:, 1]).all())
 
 
-def lower_bound_m(grid: FreeGrid | None, start_pose, arrival_pose, radius_m: float) -> float:
+def lower_bound_m(start_pose, arrival_pose, radius_m: float, *, mesh=None,
+                  grid: FreeGrid | None = None) -> float:
     """A lower bound [m] on any flyable path from start_pose to arrival_pose (x, y, heading)
-    ending on a straight of ≥ radius_m: Dubins length, and with a grid its obstacle-avoiding
-    distance."""
+    ending on a straight of ≥ radius_m: Dubins length, with a mesh (planner.mesh.Mesh) its
+    bottleneck bound round the obstacles, with a grid its grid distance round them."""
     goal = _goal_pose(arrival_pose, radius_m)
     lb = dubins_length(start_pose, goal, radius_m)
+    if mesh is not None:
+        lb = max(lb, mesh.distance_bound_m(start_pose[:2], goal[:2]))
     if grid is not None:
         iy, ix = grid.cells(np.array([start_pose[0]]), np.array([start_pose[1]]))
         lb = max(lb, float(grid.distances_to(goal[:2])[iy[0] // COARSE, ix[0] // COARSE]))

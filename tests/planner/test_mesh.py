@@ -89,3 +89,59 @@ def test_frames_hold_each_triangle_vertex_edges_and_determinant(paper_plan):
         np.testing.assert_allclose([[ax, ay], [ax + bx, ay + by], [ax + cx, ay + cy]], tri,
                                    atol=1e-9)
         assert det == pytest.approx(2 * shapely.Polygon(tri).area)
+
+
+def _shortest_free_path_m(free, a, b) -> float:
+    """The exact shortest path [m] from a to b inside `free` (polygon): Dijkstra over the
+    visibility graph of its boundary vertices and the two points (the shortest path bends
+    only at boundary vertices)."""
+    from scipy.sparse.csgraph import dijkstra
+
+    rings = [free.exterior, *free.interiors]
+    nodes = np.vstack([a, b, *[np.asarray(r.coords)[:-1] for r in rings]])
+    i, j = np.triu_indices(len(nodes), k=1)
+    lines = shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1))
+    grown = free.buffer(1e-6, quad_segs=1)
+    shapely.prepare(grown)
+    seen = shapely.covers(grown, lines)
+    w = np.zeros((len(nodes), len(nodes)))
+    w[i[seen], j[seen]] = np.linalg.norm(nodes[i[seen]] - nodes[j[seen]], axis=1)
+    return float(dijkstra(w, directed=False, indices=0)[1])
+
+
+def test_distance_bound_never_exceeds_the_shortest_free_path_and_is_tight(paper_plan):
+    """The mesh's bottleneck bound (the search's cheap pruning) against the exact shortest
+    path: a true lower bound for every pair, most of the detour round buildings seen."""
+    mesh = paper_plan.mesh
+    free = mesh.free_space
+    rng = np.random.default_rng(7)
+    x0, y0, x1, y1 = free.bounds
+    pairs = []
+    while len(pairs) < 40:
+        p, q = rng.uniform((x0, y0), (x1, y1), size=(2, 2))
+        if free.contains(shapely.points(p)) and free.contains(shapely.points(q)):
+            pairs.append((p, q))
+    ratios, detours = [], 0
+    for p, q in pairs:
+        exact = _shortest_free_path_m(free, p, q)
+        bound = mesh.distance_bound_m(p, q)
+        assert math.dist(p, q) - 1e-9 <= bound <= exact + 1e-6
+        if exact > 1.02 * math.dist(p, q):  # blocked: the straight line crosses a keep-out
+            detours += 1
+            ratios.append((bound - math.dist(p, q)) / (exact - math.dist(p, q)))
+    assert detours >= 10
+    assert np.median(ratios) >= 0.8, ratios  # measured 0.93: most of a detour is seen
+
+
+def test_distance_bound_is_inf_between_unconnected_components():
+    from factories import craft, open_scenario
+    from salvo.scenario import parse_scenario
+
+    # a wall across the whole domain; one aircraft starts on either side, so both are meshed
+    wall = [[-100, 140], [300, 140], [300, 160], [-100, 160]]
+    sc = parse_scenario(open_scenario(target=[[0, 100], [-10, 80], [10, 80]], keepouts=[wall],
+                                      aircraft=[craft("A1", (0, 0), 90, 1),
+                                                craft("A2", (0, 250), 270, 2)]))
+    mesh = triangulate(sc)
+    assert mesh.distance_bound_m((0, 0), (0, 250)) == math.inf
+    assert mesh.distance_bound_m((0, 0), (50, 0)) == pytest.approx(50.0)

@@ -92,10 +92,12 @@ def test_table_and_figure(seed_runs):
 
 
 def test_seed_only_without_figures_imports_neither_casadi_nor_matplotlib(tmp_path):
+    """Nor scipy's raster and graph modules: on paper_strike the mesh's bound shows that no
+    search could beat a corridor seed, so the search's raster is never built."""
     code = ("import sys; from harness.cli import main; "
             f"main(['plan', {str(PAPER)!r}, '-o', {str(tmp_path)!r}, '--seed-only', "
-            "'--no-figures']); print(sorted(m for m in ('casadi', 'matplotlib') "
-            "if m in sys.modules))")
+            "'--no-figures']); print(sorted(m for m in ('casadi', 'matplotlib', "
+            "'scipy.ndimage', 'scipy.sparse') if m in sys.modules))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
