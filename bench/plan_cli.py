@@ -11,6 +11,10 @@ baseline's median, the median of the per-repeat ratios, and whether plan.json ca
 byte-identical (else the largest difference of the common arrival time).
 
     python bench/plan_cli.py [--repeats 5] [--cases 10] [--baseline REV] [--city-repeats 1]
+
+Solver caches: each code keeps its own, empty at the start, so the city summary gives the
+first run of each case (its solvers built: a user's first plan of a new map) and the later
+runs (`--city-repeats` ≥ 2: loaded, as when re-planning it) apart.
 """
 
 from __future__ import annotations
@@ -157,16 +161,22 @@ def run_all(args, base: Path | None) -> None:
             lines = [compare(p.stem, p, [], args.city_repeats, base, scratch / p.stem)
                      for p in cases]
             for who in ("ours", "theirs"):
-                walls = [statistics.median(r["wall_s"] for r in ln[who]) for ln in lines
-                         if ln[who]]
-                if walls:
-                    label = (f"rev {args.rev}" if args.rev else "working tree") if who == "ours" \
-                        else f"baseline {args.baseline}"
-                    failed = sum(ln[who][0]["code"] != 0 for ln in lines)
-                    print(f"city, {len(walls)} cases, {label}: median "
-                          f"{statistics.median(walls):.2f} s, max {max(walls):.2f} s, "
-                          f"{failed} exit non-zero"
-                          + ("; targets median <= 3 s, max <= 8 s" if who == "ours" else ""))
+                if not any(ln[who] for ln in lines):
+                    continue
+                label = (f"rev {args.rev}" if args.rev else "working tree") if who == "ours" \
+                    else f"baseline {args.baseline}"
+                failed = sum(ln[who][0]["code"] != 0 for ln in lines)
+                # the first run of a case builds its solvers; later ones load them
+                for kind, pick in (("first run", lambda runs: runs[:1]),
+                                   ("later runs", lambda runs: runs[1:])):
+                    walls = [statistics.median(r["wall_s"] for r in pick(ln[who]))
+                             for ln in lines if pick(ln[who])]
+                    if walls:
+                        print(f"city, {len(walls)} cases, {label}, {kind}: median "
+                              f"{statistics.median(walls):.2f} s, max {max(walls):.2f} s, "
+                              f"{failed} exit non-zero"
+                              + ("; targets median <= 3 s, max <= 8 s" if who == "ours"
+                                 else ""))
 
 
 if __name__ == "__main__":

@@ -1,8 +1,8 @@
 """`salvo plan SCENARIO [-o DIR]`: plan.json, plan.png and the paper's table.
 
 plan.json is written first; the figures come after it, drawn by planner.render's workers
-(forked before the scenario is read, so their matplotlib import overlaps the solve).
-`--seed-only` imports neither CasADi nor, with `--no-figures`, matplotlib."""
+(forked before planning, so their matplotlib import overlaps the solve). `--seed-only`
+imports neither CasADi nor, with `--no-figures`, matplotlib."""
 
 from __future__ import annotations
 
@@ -45,16 +45,30 @@ def seed_table(plan) -> str:
                      for r in rows)
 
 
+def clearance_table(plan) -> str:
+    """Each planned path's closest approach to a footprint against the tracking margin, and a
+    warning line per aircraft that does not keep it (planner.clearance)."""
+    from planner.clearance import clearances
+
+    found = clearances(plan)
+    margin = plan.scenario.tracking_margin_m
+    cells = ", ".join(f"{c.aircraft_id} {'-' if c.footprint_m is None else f'{c.footprint_m:.2f}'}"
+                      for c in found)
+    lines = [f"closest to a footprint [m] (tracking margin {margin:.2f} m): {cells}"]
+    return "\n".join(lines + [f"warning: {c.warning()}" for c in found if not c.held])
+
+
 def run(args: argparse.Namespace) -> int:
+    from salvo.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    for warning in scenario.warnings:
+        print(f"warning: {warning}")
+
     from planner.render import Renderer
 
     jobs = () if args.no_figures else ("plan",) if args.seed_only else ("plan", "optimal")
-    with Renderer(jobs) as renderer:  # first: its matplotlib import overlaps all that follows
-        from salvo.scenario import load_scenario
-
-        scenario = load_scenario(args.scenario)
-        for warning in scenario.warnings:
-            print(f"warning: {warning}")
+    with Renderer(jobs) as renderer:
         from planner.plan import plan
         from planner.planjson import dumps_plan
         from salvo.atomic import write_atomic
@@ -69,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
 
             print()
             print(ocp.table(result))
+        print()
+        print(clearance_table(result))
         sys.stdout.flush()
         written = [out / "plan.json", *renderer.draw(result, out)]
     print(f"{result.stage} plan, common arrival {result.arrival_time_s:.3f} s; wrote "

@@ -27,7 +27,14 @@ from planner.funnel import string_pull
 from planner.mesh import Mesh, triangulate
 from planner.planrecord import AircraftPlan, Plan
 from planner.schedule import first_turn_of, make_schedule, orbit_side
-from planner.search import FreeGrid, find_path, free_grid, lower_bound_m
+from planner.search import (
+    CLEARANCE_M,
+    PASSES,
+    FreeGrid,
+    find_path,
+    free_grid,
+    lower_bound_m,
+)
 from planner.trajectory import seed_trajectory
 from salvo.errors import ScenarioError
 from salvo.scenario import Aircraft, Scenario, assign_edge, auto_edges
@@ -35,8 +42,12 @@ from salvo.scenario import Aircraft, Scenario, assign_edge, auto_edges
 #: A* portal-width penalties in turn radii (0 = the paper's plain length metric), in tiers: a
 #: tier is searched only when the ones before it gave no flyable seed.
 WIDTH_WEIGHTS = ((0.0, 1.0), (2.0,))
-#: the search's path replaces a corridor seed longer than this factor times it
+#: the search's path replaces a corridor seed longer than this factor times it (and one that
+#: keeps the tracking margin's clearance replaces a path that does not, up to this factor)
 SEARCH_GAIN = 1.15
+#: the search for a path keeping the tracking margin's clearance, after one that does not:
+#: one coarse pass on a small budget (state cell [m], expansions)
+MARGIN_PASSES = ((3.0, 20_000),)
 
 
 class _Stopwatch:
@@ -162,9 +173,18 @@ def _searched_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, found: Seed | st
     if corridor is not None and corridor.length_m <= gain * lower_bound_m(
             start, arrival, radius, grid=grid[0]):
         return found
-    result = find_path(grid[0], a.id, start, arrival, radius_m=radius,
-                       v_max_m_s=scenario.limits.v_max_m_s,
-                       edge_name=f"target edge {a.target_edge}", first_turn=first_turn)
+    def search(clearance_m: float, passes=PASSES):
+        return find_path(grid[0], a.id, start, arrival, radius_m=radius,
+                         v_max_m_s=scenario.limits.v_max_m_s, clearance_m=clearance_m,
+                         passes=passes, edge_name=f"target edge {a.target_edge}",
+                         first_turn=first_turn)
+
+    result = search(CLEARANCE_M)
+    wanted = scenario.extra_clearance_m  # the tracking margin's share
+    if result.seed is not None and result.seed.min_clearance_m < wanted - 1e-6:
+        wide = search(wanted, MARGIN_PASSES)
+        if wide.seed is not None and wide.seed.length_m <= SEARCH_GAIN * result.seed.length_m:
+            result = wide
     if result.seed is None:
         return found if corridor is not None else result.why
     if corridor is None or force or result.seed.length_m < corridor.length_m / SEARCH_GAIN:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.clearance import Clearance, clearances
 from planner.planrecord import AircraftPlan, Plan
 from planner.trajectory import ARRAYS, Trajectory
 from salvo.planfile import LENGTH_DECIMALS as _M
@@ -41,13 +42,15 @@ def plan_to_dict(plan: Plan) -> dict:
                        ("v_min_m_s", "v_max_m_s", "heading_rate_max_rad_s", "gamma_max_rad_s2",
                         "accel_max_m_s2")},
             "building_offset_m": float(_r(sc.building_offset_m, _M)),
+            "tracking_margin_m": float(_r(sc.tracking_margin_m, _M)),
             "target_m": _ring(sc.target),
             # the geometry the fences and GIS exports need (the bridge never reads scenarios)
             "domain_m": _ring(sc.domain),
             "footprints_m": [_ring(p) for p in sc.footprints],
             "keepouts_m": [_ring(p) for p in sc.keepouts],
         },
-        "aircraft": [_aircraft(ap) for ap in plan.aircraft],
+        "aircraft": [_aircraft(ap, c) for ap, c in zip(plan.aircraft, clearances(plan),
+                                                          strict=True)],
     }
 
 
@@ -56,7 +59,7 @@ def _ring(poly) -> list:
     return _list(np.asarray(poly.exterior.coords)[:-1], _M)
 
 
-def _aircraft(ap: AircraftPlan) -> dict:
+def _aircraft(ap: AircraftPlan, clearance: Clearance) -> dict:
     a, seed, slot, orbit = ap.aircraft, ap.seed, ap.slot, ap.slot.orbit
     poses, s = seed.sample()
     poses[-1, :2] = a.arrival_point_m
@@ -95,6 +98,11 @@ def _aircraft(ap: AircraftPlan) -> dict:
         },
         "corridor": {"triangles_m": _list(ap.corridor.coords_m, _M)},
         "trajectory": _trajectory(ap.trajectory),
+        "clearance": {
+            "footprint_m": None if clearance.footprint_m is None
+            else float(_r(clearance.footprint_m, _M)),
+            "point_m": None if clearance.point_m is None else _list(clearance.point_m, _M),
+            "tracking_margin_held": clearance.held},
     }
 
 

@@ -7,14 +7,17 @@ start pose: k is the smallest count with k·ct(v_max) ≤ td_n ≤ k·ct(v_min),
 the orbit speed is k·2πr/td_n. Fallback where no k fits (td_n < ct(v_max), or a gap when
 v_min > v_max/2): the largest k with k·ct(v_max) ≤ td_n flown at v_max, and the remainder
 absorbed by flying the transit slower, v = L/(L/v_max + rest) ≥ v_min; if even that fails,
-k orbits on a wider circle at mid speed where one is free (`_wide_slot`), else the slot's
-status says so. The orbit side (left/ccw or right/cw) is the one whose circle lies in
-free space and the domain; where both do, the side the transit first turns to (the aircraft
-leaves the orbit still turning that way, so it need not reverse its turn at once).
+k orbits on a wider circle at mid speed where one is free (`_wide_slot`), else the k orbits at
+v_min and the transit flown in the smaller rest (a narrow band, e.g. the speeds ArduPlane
+holds, in a city where no wider circle fits), else the slot's status says so. The orbit side
+(left/ccw or right/cw) is the one whose circle lies in free space and the domain; where both
+do, the side the transit first turns to (the aircraft leaves the orbit still turning that way,
+so it need not reverse its turn at once).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -118,15 +121,23 @@ def _slot(scenario: Scenario, a: Aircraft, length: float, t_min: float, T: float
         orbit = Orbit(k_lo, slack, center, radius, direction, k_lo * circle / slack)
         return Slot(a.id, orbit, length, t_min, length / t_min, T)
     k = math.floor(slack / ct_fast + 1e-12) if direction != "none" else 0
-    orbit_time = k * ct_fast
-    transit_time = T - orbit_time
-    speed = length / transit_time
-    if speed >= lim.v_min_m_s - 1e-9:
-        orbit = Orbit(k, orbit_time, center, radius, direction, lim.v_max_m_s)
-        return Slot(a.id, orbit, length, transit_time, speed, T, "slow_transit")
-    return _wide_slot(scenario, a, length, t_min, T, max(k, 1), prefer) \
-        or Slot(a.id, Orbit(k, orbit_time, center, radius, direction, lim.v_max_m_s), length,
-                transit_time, speed, T, "infeasible")
+    slow = _slow_transit(a, length, T, k, ct_fast, lim.v_max_m_s, center, radius, direction)
+    if slow.transit_speed_m_s >= lim.v_min_m_s - 1e-9:
+        return slow
+    # a narrow speed band: k orbits on a wider circle, else the k orbits as slow as v_min so
+    # that the transit is left less of the slack (in a city a wider circle seldom fits)
+    slowest = _slow_transit(a, length, T, k, ct_slow, lim.v_min_m_s, center, radius, direction)
+    return _wide_slot(scenario, a, length, t_min, T, max(k, 1), prefer) or (
+        slowest if k and slowest.transit_speed_m_s >= lim.v_min_m_s - 1e-9
+        else dataclasses.replace(slow, status="infeasible"))
+
+
+def _slow_transit(a: Aircraft, length: float, T: float, k: int, circle_time_s: float,
+                  orbit_speed_m_s: float, center, radius: float, direction: str) -> Slot:
+    """k orbits of circle_time_s each at orbit_speed_m_s, the transit flown in the rest."""
+    transit_time = T - k * circle_time_s
+    orbit = Orbit(k, k * circle_time_s, center, radius, direction, orbit_speed_m_s)
+    return Slot(a.id, orbit, length, transit_time, length / transit_time, T, "slow_transit")
 
 
 def _wide_slot(scenario: Scenario, a: Aircraft, length: float, t_min: float, T: float,

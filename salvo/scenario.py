@@ -34,10 +34,13 @@ FT = 0.3048
 UNIT_TO_M = {"ft": FT, "m": 1.0}
 #: Mitre limit for the building offset: sharp footprint corners are bevelled past 3 offsets.
 MITRE_LIMIT = 3.0
+#: default `tracking_margin` [m]: the cross-track error a plan must absorb without the flown
+#: path entering a footprint (see README, "Tracking margin", for where the figure comes from)
+TRACKING_MARGIN_M = 3.0
 
 _TOP_KEYS = {
-    "name", "description", "units", "building_offset", "min_portal_width", "origin", "domain",
-    "target", "keepouts", "limits", "aircraft", "arduplane",
+    "name", "description", "units", "building_offset", "min_portal_width", "tracking_margin",
+    "origin", "domain", "target", "keepouts", "limits", "aircraft", "arduplane",
 }
 _REQUIRED_TOP = ("units", "origin", "domain", "target", "limits", "aircraft")
 _ORIGIN_KEYS = {"lat_deg", "lon_deg", "alt_m"}
@@ -114,6 +117,14 @@ class Scenario:
     warnings: tuple[str, ...] = ()
     #: the `[arduplane]` table: ArduPlane parameters the aircraft fly with (`salvo.airframe`)
     arduplane: dict = field(default_factory=dict)
+    #: cross-track error [m] the plan must absorb without the flown path entering a footprint
+    tracking_margin_m: float = TRACKING_MARGIN_M
+
+    @property
+    def extra_clearance_m(self) -> float:
+        """Clearance [m] the plan keeps beyond the offset keep-outs: what of the tracking
+        margin the building offset does not already cover (0 when it covers it all)."""
+        return max(0.0, self.tracking_margin_m - self.building_offset_m)
 
     def arduplane_params(self, aircraft: Aircraft) -> ArduPlaneParams:
         """The ArduPlane parameters `aircraft` flies with: the table, the rest derived from
@@ -302,6 +313,10 @@ def parse_scenario(data: dict, *, path: str = "<scenario>", base_dir: Path | Non
     min_width = r.number(data.get("min_portal_width", 0.0), "min_portal_width") * s
     if min_width < 0:
         raise r.fail("min_portal_width", f"must be >= 0, got {_fmt(min_width / s)}")
+    tracking = (r.number(data["tracking_margin"], "tracking_margin") * s
+                if "tracking_margin" in data else TRACKING_MARGIN_M)
+    if tracking < 0:
+        raise r.fail("tracking_margin", f"must be >= 0, got {_fmt(tracking / s)}")
 
     footprints = _read_keepouts(r, data.get("keepouts", {}), s, origin, base_dir)
     keepouts = tuple(_grow(p, offset) for p in footprints)
@@ -314,7 +329,7 @@ def parse_scenario(data: dict, *, path: str = "<scenario>", base_dir: Path | Non
         name=name, path=path, units=units, origin=origin, domain=domain, target=target,
         footprints=footprints, keepouts=keepouts, keepout_union=union,
         building_offset_m=offset, min_portal_width_m=min_width, limits=limits,
-        aircraft=aircraft, warnings=tuple(warns),
+        aircraft=aircraft, warnings=tuple(warns), tracking_margin_m=tracking,
         arduplane=check_arduplane_table(r.table(data.get("arduplane", {}), "arduplane",
                                                 set(data.get("arduplane", {}))), r.fail),
     )

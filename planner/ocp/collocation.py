@@ -322,8 +322,11 @@ def _build(structure: Structure) -> tuple[ca.Function, Layout]:
 #: IPOPT options of a solve started from a converged solution of a coarser mesh (mesh
 #: refinement): the barrier parameter starts near where that solve ended, not at 0.1. On the
 #: city cases this saved 40 % of the refinement iterations (1e-5, 1e-6, with or without
-#: smaller bound pushes: the same); the answers moved by about 1e-6 s of arrival time.
-WARM_IPOPT = {"mu_init": 1e-4}
+#: smaller bound pushes: the same); the answers moved by about 1e-6 s of arrival time. Such
+#: solves converged in 10–32 iterations on the ten bench city cases and helsinki_block; one
+#: that has not by max_iter goes to the cold solve (planner.ocp.transit) instead of running
+#: on (bench city_04: 612 iterations, 5.4 s, to "infeasible").
+WARM_IPOPT = {"mu_init": 1e-4, "max_iter": 80}
 
 
 def status_of(ipopt_word: str) -> str:

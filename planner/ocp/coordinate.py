@@ -30,7 +30,7 @@ import numpy as np
 
 from planner.ocp import collocation
 from planner.ocp.parallel import fork_map, workers
-from planner.ocp.problem import orbit_problem, transit_problem
+from planner.ocp.problem import WALL_MARGIN_M, orbit_problem, transit_problem
 from planner.ocp.transit import Leg, orbit_leg, transit_leg
 from planner.planrecord import Plan
 from planner.schedule import Orbit, Slot, first_turn_of, make_schedule, orbit_side
@@ -158,13 +158,14 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     by_id = {ap.aircraft.id: ap for ap in heuristic.aircraft}
     problems, fastest, turning, tried, held = {}, {}, {}, {}, {}
     margin = heuristic.schedule.margin
+    wall = max(WALL_MARGIN_M, sc.extra_clearance_m)  # the tracking margin's share
 
     def exit_of(i, orbit):
         return exit_speed(by_id[i].aircraft, orbit, margin, sc.limits)
 
     def solve_straight(i):
         problems[i] = transit_problem(by_id[i].aircraft, by_id[i].corridor, by_id[i].seed,
-                                      sc.limits, mesh=heuristic.mesh)
+                                      sc.limits, mesh=heuristic.mesh, wall_margin_m=wall)
         fastest[i] = transit_leg(problems[i], **opts)
         if not fastest[i].ok and i not in wanted and i not in held:
             orbit = _holding_orbit(sc, by_id[i])
@@ -178,9 +179,11 @@ def _min_time_legs(heuristic: Plan, opts: dict):
         sign = 1.0 if orbit.direction == "ccw" else -1.0
         v = exit_of(i, orbit)
         problem = transit_problem(ap.aircraft, ap.corridor, ap.seed, sc.limits,
-                                  mesh=heuristic.mesh, start_heading_rate_rad_s=sign * v
-                                  / orbit.radius_m, start_speed_m_s=v)
-        same = i in problems and np.array_equal(problem.triangles_m, problems[i].triangles_m)
+                                  mesh=heuristic.mesh, wall_margin_m=wall,
+                                  start_heading_rate_rad_s=sign * v / orbit.radius_m,
+                                  start_speed_m_s=v)
+        # a held aircraft's straight leg is dropped (`fastest`), its problem kept: no warm
+        same = i in fastest and np.array_equal(problem.triangles_m, problems[i].triangles_m)
         leg = transit_leg(problem, warm=fastest[i].solution if same else None, **opts)
         tried[i] = v
         if leg.ok:

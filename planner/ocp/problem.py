@@ -180,7 +180,8 @@ def transit_problem(aircraft: Aircraft, corridor: Corridor, seed: Seed, limits: 
     if arrival < 0:
         raise ValueError(f"{aircraft.id}: the corridor's last triangle has no edge on target "
                          f"edge {aircraft.target_edge}")
-    lo, hi = _alpha_bounds(tris, opposite, arrival, wall_margin_m)
+    walls = None if mesh is None else mesh.neighbors[corridor.triangles] < 0
+    lo, hi = _alpha_bounds(tris, opposite, arrival, wall_margin_m, walls)
     final_lo, final_hi = _final_bounds(tris[-1], arrival, aircraft.edge_m, lo[-1], hi[-1])
     lam0 = to_barycentric(tris[0], aircraft.start_m)
     lo[0] = np.minimum(lo[0], np.maximum(lam0 / 2, 0.0))
@@ -357,14 +358,27 @@ def _final_bounds(tri: np.ndarray, arrival: int, edge_m, lo: np.ndarray,
     return f_lo, f_hi
 
 
-def _alpha_bounds(tris: np.ndarray, opposite: np.ndarray, arrival: int,
-                  margin_m: float) -> tuple[np.ndarray, np.ndarray]:
+def _alpha_bounds(tris: np.ndarray, opposite: np.ndarray, arrival: int, margin_m: float,
+                  walls: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(K, 3) weight bounds: ≥ margin from every edge that is not crossed (walls and edges to
     triangles outside the corridor), ≤ 1 − margin towards every vertex (all CDT vertices lie
-    on walls). Margins are in metres, capped at MAX_MARGIN_FRACTION of the height."""
+    on walls). Margins are in metres, capped at MAX_MARGIN_FRACTION of the height.
+
+    walls: (K, 3) edge k of triangle k lies on the free space's boundary. Given, a margin_m
+    above WALL_MARGIN_M (the tracking margin's share) is kept from walls only, and from a
+    vertex at most 2 margin_m along the triangle's edges: the weight region a vertex bound
+    cuts off is the triangle shrunk towards the vertex, which in a sliver runs far along the
+    long edges (one 20 × 295 m sliver would bar 30 m of its portal for a 2 m margin)."""
     k_count = len(tris)
-    frac = np.array([np.minimum(margin_m / heights_m(t), MAX_MARGIN_FRACTION) for t in tris])
+    heights = np.array([heights_m(t) for t in tris])
+    frac = np.minimum(margin_m / heights, MAX_MARGIN_FRACTION)
     lo, hi = frac.copy(), 1.0 - frac
+    if walls is not None and margin_m > WALL_MARGIN_M:
+        base = np.minimum(WALL_MARGIN_M / heights, MAX_MARGIN_FRACTION)
+        edges = np.linalg.norm(tris[:, [2, 0, 1]] - tris[:, [1, 2, 0]], axis=2)  # opposite k
+        longest = np.maximum(np.roll(edges, -1, axis=1), np.roll(edges, 1, axis=1))
+        lo = np.where(walls, frac, base)
+        hi = 1.0 - np.maximum(base, np.minimum(2 * margin_m / longest, frac))
     crossed = np.zeros((k_count, 3), dtype=bool)
     crossed[np.arange(k_count - 1), opposite[:, 0]] = True
     crossed[np.arange(1, k_count), opposite[:, 1]] = True

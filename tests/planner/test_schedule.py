@@ -85,3 +85,33 @@ def test_a_slack_in_the_gap_of_a_narrow_speed_band_is_burnt_on_a_wider_circle(pa
     assert sc.domain.contains(disk) and not disk.intersects(sc.keepout_union)
     start = next(a for a in sc.aircraft if a.id == "A2").start_m
     assert math.dist(o.center_m, start) == pytest.approx(o.radius_m)  # through the start
+
+
+def test_a_gap_no_wider_circle_fits_is_burnt_by_slow_orbits_and_a_slower_transit():
+    """The speeds ArduPlane holds in a city: v in [6, 9] m/s, a 14 s slack in the gap between
+    one and two minimum-radius orbits (8.0–12.0 s, 16.0–24.0 s), a 40 m transit too short to
+    take what one fast orbit leaves, and no room for a wider circle (the domain's west edge
+    on one side, a building on the other). One orbit at v_min leaves 2 s: the transit flies
+    them."""
+    from factories import craft, open_scenario
+    from salvo.scenario import parse_scenario
+
+    building = [[-59, -50], [-45, -50], [-45, 50], [-59, 50]]
+    sc = parse_scenario(open_scenario(
+        target=[[90, 90], [110, 90], [100, 110]], keepouts=[building], v=(6.0, 9.0),
+        aircraft=[craft("A1", (200, -50), 90, 0, speed=9.0),
+                  craft("A2", (-85, 0), 90, 1, speed=9.0)]), path="gap.toml")
+    lim = sc.limits
+    r = lim.min_turn_radius_m
+    ct_fast, ct_slow = 2 * math.pi * r / lim.v_max_m_s, 2 * math.pi * r / lim.v_min_m_s
+    slack = 14.0
+    assert ct_slow < slack < 2 * ct_fast
+    assert 40.0 / (40.0 / lim.v_max_m_s + slack - ct_fast) < lim.v_min_m_s
+    a2 = make_schedule(sc, {"A1": 40.0 + slack * lim.v_max_m_s, "A2": 40.0}).slot("A2")
+    o = a2.orbit
+    assert a2.status == "slow_transit" and o.count == 1 and o.radius_m == pytest.approx(r)
+    assert o.speed_m_s == pytest.approx(lim.v_min_m_s)
+    assert o.time_s == pytest.approx(ct_slow)
+    assert o.time_s + a2.transit_time_s == pytest.approx(a2.arrival_time_s)
+    assert a2.transit_speed_m_s == pytest.approx(40.0 / a2.transit_time_s)
+    assert lim.v_min_m_s <= a2.transit_speed_m_s <= lim.v_max_m_s

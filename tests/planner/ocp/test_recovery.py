@@ -1,11 +1,12 @@
 """Optimal-stage recovery where a seed exists. The cases are drawn by bench/city_corpus.py
-(seed 13: corpus_00 and corpus_12, copied as generated) and failed before with 'IPOPT
-Infeasible_Problem_Detected': from straight flight (θ̇ = 0) the seed's first turn is too
-wide under the γ limit for the buildings near the start."""
+(seed 13: corpus_00, corpus_12 and corpus_24, copied as generated) and failed before with
+'IPOPT Infeasible_Problem_Detected': from straight flight (θ̇ = 0) the seed's first turn is
+too wide under the γ limit for the buildings near the start."""
 
 import math
 
 import pytest
+from shapely.geometry import LineString, Point
 
 from factories import ROOT
 from planner.ocp.problem import transit_problem
@@ -41,6 +42,12 @@ def corpus_12():
                                [15.28, 214.33]],
                  [([163.5, 215.9], 291.4, 1), ([-98.7, 13.9], 149.5, 0),
                   ([-19.1, 42.0], 8.5, 3), ([246.9, 234.4], 178.1, 2)])
+
+
+def corpus_24():
+    return _case("corpus_24", [[-112.55, 221.05], [-125.27, 225.35], [-129.57, 212.63],
+                               [-116.85, 208.33]],
+                 [([-85.0, -50.8], 205.4, 2), ([-309.1, 115.9], 322.0, 3)])
 
 
 def test_lead_that_cannot_turn_from_straight_flight_holds_an_orbit():
@@ -85,3 +92,17 @@ def test_reseeding_starts_on_the_orbit_side_then_tries_the_other_seed():
 def test_corpus_12_plans_after_recovery():
     result = plan(corpus_12())
     assert result.stage == "optimal" and result.status == "ok"
+
+
+def test_held_aircraft_reschedules_without_its_dropped_straight_leg():
+    """corpus_24 as `salvo check` plans it for the ArduPlane model (speeds ArduPlane holds,
+    timing margin 0.3): an aircraft held on an orbit is re-solved in a later round; that
+    crashed (KeyError) looking for the straight leg it had dropped. Now it plans."""
+    sc = corpus_24().held_by_arduplane()
+    result = plan(sc, margin=0.3)
+    assert result.stage == "optimal" and result.status == "ok"
+    arrivals = [ap.trajectory.t_s[-1] for ap in result.aircraft]
+    assert max(arrivals) - min(arrivals) < 1e-3
+    for ap in result.aircraft:  # each ends on its own edge
+        end = Point(ap.trajectory.x_m[-1], ap.trajectory.y_m[-1])
+        assert end.distance(LineString(ap.aircraft.edge_m)) < 0.05
