@@ -158,6 +158,8 @@ def main() -> None:
     ap.add_argument("--cases", type=int, default=30)
     ap.add_argument("--seed", type=int, default=13)
     ap.add_argument("-o", "--out", type=Path, default=ROOT / "out" / "corpus_loop")
+    ap.add_argument("--only", nargs="*", default=None, metavar="NAME",
+                    help="scenarios to (re)run, e.g. corpus_07 (their earlier rows replaced)")
     ap.add_argument("--rescore", action="store_true",
                     help="recompute the cross-track figures of the kept runs, then the table")
     args = ap.parse_args()
@@ -170,6 +172,9 @@ def main() -> None:
         results.write_text("".join(json.dumps(r) + "\n" for r in rows))
         print(summary(rows))
         return
+    if args.only:
+        rows = [r for r in rows if r["name"] not in args.only]
+        results.write_text("".join(json.dumps(r) + "\n" for r in rows))
     done = {(r["name"], r["mode"], r["conditions"]) for r in rows}
     rng = np.random.default_rng(args.seed)
     rel = os.path.relpath(GEOJSON, args.out.resolve())
@@ -177,6 +182,8 @@ def main() -> None:
         path = args.out / f"{table['name']}.toml"
         path.write_text(to_toml(table))
         wind = ["--wind", f"{WIND_M_S}m@{int(rng.integers(0, 360))}"]
+        if args.only and table["name"] not in args.only:
+            continue
         for mode, label, extra in [(m, c, e) for m in MODES for c, e in CONDITIONS]:
             if (table["name"], mode, label) in done:
                 continue
