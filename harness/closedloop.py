@@ -19,6 +19,8 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import math
+import os
+import random
 import socket
 import time
 from collections.abc import Callable
@@ -96,15 +98,25 @@ class FlownRun:
     ground: object = None
 
 
+def _ephemeral_range() -> tuple[int, int]:
+    """The kernel's range for automatically bound ports (Linux; the IANA range elsewhere)."""
+    try:
+        lo, hi = map(int, Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split())
+        return lo, hi
+    except (OSError, ValueError):
+        return 49152, 65535
+
+
 def free_udp_ports(count: int) -> int:
-    """A base port with `count` consecutive free UDP ports on loopback."""
+    """A base port with `count` consecutive free UDP ports on loopback, outside the kernel's
+    ephemeral range: a port probed free there can be handed to any socket's automatic bind
+    (a simulator's or relay's outbound socket) before its listener binds it."""
+    lo, hi = _ephemeral_range()
+    spans = [(a, b - count) for a, b in ((10000, lo), (hi + 1, 65536)) if b - count > a]
+    pick = random.Random(os.getpid() * 1_000_003 + time.monotonic_ns())
     for _ in range(200):
-        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        probe.bind(("127.0.0.1", 0))
-        base = probe.getsockname()[1]
-        probe.close()
-        if base + count >= 65535:
-            continue
+        a, b = pick.choice(spans) if spans else (1024, 65536 - count)
+        base = pick.randrange(a, b)
         socks = []
         try:
             for i in range(count):

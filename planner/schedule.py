@@ -9,7 +9,8 @@ v_min > v_max/2): the largest k with k·ct(v_max) ≤ td_n flown at v_max, and t
 absorbed by flying the transit slower, v = L/(L/v_max + rest) ≥ v_min; if even that fails,
 k orbits on a wider circle at mid speed where one is free (`_wide_slot`), else the k orbits at
 v_min and the transit flown in the smaller rest (a narrow band, e.g. the speeds ArduPlane
-holds, in a city where no wider circle fits), else the slot's status says so. The orbit side
+holds, in a city where no wider circle fits), else k orbits and a transit faster than the
+timing margin plans (`_margin_spent`), else the slot's status says so. The orbit side
 (left/ccw or right/cw) is the one whose circle lies in free space and the domain; where both
 do, the side the transit first turns to (the aircraft leaves the orbit still turning that way,
 so it need not reverse its turn at once).
@@ -38,7 +39,9 @@ class Slot:
     transit_time_s: float
     transit_speed_m_s: float
     arrival_time_s: float
-    status: str = "ok"  # "ok", "slow_transit" (fallback used) or "infeasible"
+    #: "ok", "slow_transit" (fallback used), "margin_spent" (transit faster than the timing
+    #: margin plans) or "infeasible"
+    status: str = "ok"
 
 
 @dataclass(frozen=True)
@@ -68,23 +71,33 @@ def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
     preferred where both fit; default "ccw"). margin: timing margin: every aircraft's transit
     is planned (1 + margin) times its minimum time (orbits burn the rest of the slack), so
     every aircraft flies below its limits and can speed up against disturbances (0 = the
-    paper's: transits at minimum time).
+    paper's: transits at minimum time) — but never slower than v_min on average (its length
+    / v_min): in a narrow band (ArduPlane's held speeds, v_max / v_min = 1.24) the margin is
+    what the band holds.
     """
     lim = scenario.limits
     if min_transit_time_s is None:
         min_transit_time_s = {k: v / lim.v_max_m_s for k, v in transit_length_m.items()}
-    lead = max(scenario.aircraft, key=lambda a: min_transit_time_s[a.id])
     if margin < 0:
         raise ValueError(f"timing margin {margin:g} must be >= 0")
     # every transit is planned (1 + margin) times its minimum, so every aircraft — not only
     # the lead — flies below its limits and has speed in hand (a headwind on a final straight)
-    min_transit_time_s = {k: v * (1.0 + margin) for k, v in min_transit_time_s.items()}
-    T = max(min_transit_time_s[lead.id], arrival_time_s or 0.0)
+    planned = {k: planned_transit_s(v, transit_length_m[k], margin, lim)
+               for k, v in min_transit_time_s.items()}
+    lead = max(scenario.aircraft, key=lambda a: planned[a.id])
+    T = max(planned[lead.id], arrival_time_s or 0.0)
     radius = lim.min_turn_radius_m
     first_turn = first_turn or {}
-    slots = tuple(_slot(scenario, a, transit_length_m[a.id], min_transit_time_s[a.id], T,
-                        radius, first_turn.get(a.id, "ccw")) for a in scenario.aircraft)
+    slots = tuple(_slot(scenario, a, transit_length_m[a.id], planned[a.id], T, radius,
+                        first_turn.get(a.id, "ccw"), min_transit_time_s[a.id])
+                  for a in scenario.aircraft)
     return Schedule(T, lead.id, slots, margin)
+
+
+def planned_transit_s(min_time_s: float, length_m: float, margin: float, limits) -> float:
+    """The transit time [s] planned for a minimum time with a timing margin: (1 + margin) ×
+    the minimum, but no slower than the transit's length at v_min."""
+    return min(min_time_s * (1.0 + margin), max(min_time_s, length_m / limits.v_min_m_s))
 
 
 def orbit_side(scenario: Scenario, aircraft: Aircraft, radius_m: float,
@@ -107,7 +120,7 @@ def first_turn_of(seed) -> str:
 
 
 def _slot(scenario: Scenario, a: Aircraft, length: float, t_min: float, T: float,
-          radius: float, prefer: str) -> Slot:
+          radius: float, prefer: str, t_fastest: float) -> Slot:
     lim = scenario.limits
     slack = max(T - t_min, 0.0)
     circle = 2 * math.pi * radius
@@ -129,7 +142,30 @@ def _slot(scenario: Scenario, a: Aircraft, length: float, t_min: float, T: float
     slowest = _slow_transit(a, length, T, k, ct_slow, lim.v_min_m_s, center, radius, direction)
     return _wide_slot(scenario, a, length, t_min, T, max(k, 1), prefer) or (
         slowest if k and slowest.transit_speed_m_s >= lim.v_min_m_s - 1e-9
-        else dataclasses.replace(slow, status="infeasible"))
+        else _margin_spent(a, length, T, t_min, t_fastest, ct_fast, ct_slow, center, radius,
+                           direction) or dataclasses.replace(slow, status="infeasible"))
+
+
+def _margin_spent(a: Aircraft, length: float, T: float, t_planned: float, t_fastest: float,
+                  ct_fast: float, ct_slow: float, center, radius: float,
+                  direction: str) -> Slot | None:
+    """The slack burnt by k orbits (k·ct_fast ≤ orbit time ≤ k·ct_slow) and a transit faster
+    than its timing margin plans, no faster than its minimum time: the k that spends the
+    least of the margin (status "margin_spent"); None where no k fits either."""
+    if direction == "none":
+        return None
+    best = None
+    for k in range(1, int(T // ct_fast) + 1):
+        transit = min(T - k * ct_fast, t_planned)
+        if transit >= max(T - k * ct_slow, t_fastest) - 1e-9 and transit > 0 \
+                and (best is None or transit > best[1]):
+            best = (k, transit)
+    if best is None:
+        return None
+    k, transit = best
+    orbit = Orbit(k, T - transit, center, radius, direction,
+                  k * 2 * math.pi * radius / (T - transit))
+    return Slot(a.id, orbit, length, transit, length / transit, T, "margin_spent")
 
 
 def _slow_transit(a: Aircraft, length: float, T: float, k: int, circle_time_s: float,

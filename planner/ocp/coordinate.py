@@ -33,7 +33,14 @@ from planner.ocp.parallel import fork_map, workers
 from planner.ocp.problem import WALL_MARGIN_M, orbit_problem, transit_problem
 from planner.ocp.transit import Leg, orbit_leg, transit_leg
 from planner.planrecord import Plan
-from planner.schedule import Orbit, Slot, first_turn_of, make_schedule, orbit_side
+from planner.schedule import (
+    Orbit,
+    Slot,
+    first_turn_of,
+    make_schedule,
+    orbit_side,
+    planned_transit_s,
+)
 from planner.trajectory import Trajectory
 
 #: output sampling of the optimal trajectories [Hz]
@@ -256,7 +263,8 @@ def _schedule(heuristic: Plan, fastest: dict, turning: dict, orbiting: set,
     legs = {i: (turning[i][1] if i in turning and (i in orbiting or i not in fastest)
                 else fastest[i]) for i in {*fastest, *turning}}
     margin = heuristic.schedule.margin
-    arrival = max((legs[i].solution.duration_s * (1 + margin) + o.time_s + 1e-6
+    arrival = max((planned_transit_s(legs[i].solution.duration_s, _length(legs[i]), margin,
+                                     sc.limits) + o.time_s + 1e-6
                    for i, o in (held or {}).items()), default=None)
     return make_schedule(sc, {i: _length(leg) for i, leg in legs.items()},
                          min_transit_time_s={i: leg.solution.duration_s

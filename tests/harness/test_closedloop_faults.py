@@ -31,7 +31,12 @@ def test_signed_check_passes_exactly_as_unsigned(flight):
     plain = fly(sc, record)
     signed = fly(sc, record, config=RunConfig(signing_key=passphrase_to_key("salvo-ci")))
     assert plain.verdict.passed and signed.verdict.passed, signed.verdict.reason
-    # the same flight: true crossings agree to the run-to-run jitter of the hold (~1 ms)
+    # every command the keeper sent a signed vehicle was accepted: none lost to signing
+    for aid, v in signed.ground.keeper.vehicles.items():
+        assert v.refused == 0 and v.accepted == v.sent, aid
+    # the same flight: true crossings agree to the run-to-run jitter of the ground-timed
+    # release (wall-clocked at 40x: 1 ms of wall time is 40 ms of sim time; five unsigned
+    # runs on a quiet machine spread 15 ms, under CI load more)
     flown = assert_flown_together(signed, record, sc, spread_s=0.5)
     assert flown == pytest.approx(assert_flown_together(plain, record, sc, spread_s=0.5),
-                                  abs=0.01)
+                                  abs=0.05)

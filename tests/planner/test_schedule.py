@@ -115,3 +115,49 @@ def test_a_gap_no_wider_circle_fits_is_burnt_by_slow_orbits_and_a_slower_transit
     assert o.time_s + a2.transit_time_s == pytest.approx(a2.arrival_time_s)
     assert a2.transit_speed_m_s == pytest.approx(40.0 / a2.transit_time_s)
     assert lim.v_min_m_s <= a2.transit_speed_m_s <= lim.v_max_m_s
+
+
+def test_a_margin_wider_than_the_band_is_capped_at_v_min(paper_scenario):
+    """ArduPlane's held band, v in [7.25, 9] m/s, and the check's 30 % margin: a transit at
+    1.3 × its minimum time would be flown at 6.9 m/s, below v_min. Each transit is planned no
+    slower than v_min; the arrival still holds for all."""
+    import dataclasses
+
+    lim = dataclasses.replace(paper_scenario.limits, v_min_m_s=7.25, v_max_m_s=9.0)
+    sc = dataclasses.replace(paper_scenario, limits=lim)
+    lengths = {"A1": 500.0, "A2": 300.0, "A3": 200.0}
+    sched = make_schedule(sc, lengths, margin=0.3)
+    assert sched.lead_id == "A1"
+    assert sched.arrival_time_s == pytest.approx(500.0 / 7.25)
+    for s in sched.slots:
+        assert s.status != "infeasible", s
+        assert lim.v_min_m_s - 1e-9 <= s.transit_length_m / s.transit_time_s <= lim.v_max_m_s
+        assert s.orbit.time_s + s.transit_time_s == pytest.approx(sched.arrival_time_s)
+    # a wide band keeps the whole margin
+    wide = make_schedule(paper_scenario, lengths, margin=0.3)
+    assert wide.arrival_time_s == pytest.approx(1.3 * 500.0 / paper_scenario.limits.v_max_m_s)
+
+
+def test_a_slack_only_a_faster_transit_burns_spends_the_margin(paper_scenario):
+    """v in [7.25, 9] m/s, margin 0.3 (capped at the band): A2 is left 5.5 s of slack, less
+    than one orbit (8.0 s at v_max), and its transit is planned at v_min already. One orbit
+    and a transit faster than the margin plans (but no faster than v_max) burn it."""
+    import dataclasses
+
+    lim = dataclasses.replace(paper_scenario.limits, v_min_m_s=7.25, v_max_m_s=9.0)
+    sc = dataclasses.replace(paper_scenario, limits=lim)
+    ct_fast = 2 * math.pi * lim.min_turn_radius_m / lim.v_max_m_s
+    ct_slow = 2 * math.pi * lim.min_turn_radius_m / lim.v_min_m_s
+    lengths = {"A1": 500.0, "A2": 460.0, "A3": 200.0}
+    sched = make_schedule(sc, lengths, margin=0.3)
+    T = sched.arrival_time_s
+    assert T - 460.0 / lim.v_min_m_s < ct_fast  # no whole orbit in the planned slack
+    a2 = sched.slot("A2")
+    assert a2.status == "margin_spent" and a2.orbit.count >= 1
+    assert a2.orbit.time_s + a2.transit_time_s == pytest.approx(T)
+    k = a2.orbit.count
+    assert k * ct_fast - 1e-9 <= a2.orbit.time_s <= k * ct_slow + 1e-9
+    assert a2.orbit.speed_m_s == pytest.approx(k * 2 * math.pi * lim.min_turn_radius_m
+                                               / a2.orbit.time_s)
+    assert lim.v_min_m_s <= a2.transit_speed_m_s <= lim.v_max_m_s
+    assert a2.transit_speed_m_s == pytest.approx(460.0 / a2.transit_time_s)
