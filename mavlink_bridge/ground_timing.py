@@ -31,14 +31,13 @@ from mavlink_bridge.holding import (
     choose_epoch,
     fit_circle,
     holding_centre,
-    holding_direction,
+    holding_circle,
 )
 from mavlink_bridge.keeper_link import FleetKeeper
 from mavlink_bridge.protocol import command_int, read_param
 from mavlink_bridge.schedule_keeper import WINDOW_M, ScheduleKeeper, transit_schedule
-from mavlink_bridge.wire import mavlink
 from salvo.errors import SalvoError
-from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
+from salvo.geodesy import geodetic_to_enu
 from salvo.planfile import Plan
 
 #: the release epoch is at least this far ahead of the synchronisation [s]
@@ -108,13 +107,9 @@ def _local(plan: Plan, pos: wire.GlobalPosition) -> tuple[float, float]:
 
 def send_target(ch, plan: Plan, centre_m: tuple[float, float], radius_m: float, clockwise: bool,
                 alt_m: float, *, aircraft_id: str) -> None:
-    """The holding as ArduPlane takes it: COMMAND_INT MAV_CMD_DO_REPOSITION in GUIDED at the
-    centre (degE7, `alt_m` above home), param3 the commanded radius [m] (ArduPlane flies it ×
-    EAS2TAS²), param4 0 clockwise / 1 counter-clockwise; retried until acknowledged.
-    (ArduPlane takes only the altitude from SET_POSITION_TARGET_GLOBAL_INT.)"""
-    lat, lon, _ = enu_to_geodetic(plan.origin, *centre_m)
-    command_int(ch, mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                (-1, 0, radius_m, 0 if clockwise else 1), deg_e7(lat), deg_e7(lon), alt_m,
+    """The holding as ArduPlane takes it (`wire.reposition_args`: DO_REPOSITION in GUIDED at
+    the centre, the commanded radius [m]), retried until acknowledged."""
+    command_int(ch, *wire.reposition_args(plan.origin, centre_m, radius_m, not clockwise, alt_m),
                 aircraft_id=aircraft_id, retries=10)
 
 
@@ -181,11 +176,13 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
     nominal = {}
     for aid, ch in fleet.channels.items():
         a, r = by_id[aid], params[aid]["WP_LOITER_RAD"]
-        cw = holding_direction(a.start_m, a.start_heading_rad, abs(r), r > 0,
-                               () if plan.geometry is None else plan.geometry.keepouts_m)
-        nominal[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, abs(r), cw),
-                               abs(r), cw, a.start_m)
-        send_target(ch, plan, nominal[aid].centre_m, abs(r), cw, a.altitude_m, aircraft_id=aid)
+        radius, cw = holding_circle(
+            a.start_m, a.start_heading_rad, abs(r), r > 0,
+            () if plan.geometry is None else plan.geometry.keepouts_m,
+            min_radius_m=plan.limits.min_turn_radius_m)
+        nominal[aid] = Holding(holding_centre(a.start_m, a.start_heading_rad, radius, cw),
+                               radius, cw, a.start_m)
+        send_target(ch, plan, nominal[aid].centre_m, radius, cw, a.altitude_m, aircraft_id=aid)
     v_typ = max(a.start_speed_m_s for a in plan.aircraft)
     lap_s = max(h.circumference_m for h in nominal.values()) * 1.3 / v_typ
     t_set = _await_capture(fleet, plan, nominal, clock, 0.25 * lap_s, timeout_s)

@@ -4,8 +4,9 @@ A fixed-wing cannot wait at its start pose, and ArduPlane's NAV_DELAY does not h
 plane. So before its release each aircraft holds in GUIDED on a circle whose exit is its start
 pose: MAV_CMD_DO_REPOSITION to the centre of the circle through the start pose tangent to the
 start heading, with its radius and direction (WP_LOITER_RAD's, > 0 clockwise, unless that
-circle crosses a keep-out and the other side's less: `holding_direction`). ArduPlane flies that
-loiter on WP_LOITER_RAD scaled by its EAS2TAS², which the ground does not know: after a lap
+circle crosses a keep-out: then the other side, then a smaller radius down to the plan's
+tightest turn: `holding_circle`). ArduPlane flies that loiter on the commanded radius scaled
+by its EAS2TAS², which the ground does not know: after a lap
 the ground fits the circle the vehicle flies (`fit_circle`) and moves the target so that the
 circle of the flown radius passes through the start pose.
 
@@ -31,6 +32,8 @@ from mavlink_bridge.schedule_keeper import Schedule
 #: how much wider than commanded ArduPlane flies a loiter, for the choice of side: SITL's plane
 #: flew 118–122 m for 105 m (its EAS2TAS² and the L1 loiter's outward bias)
 LOITER_WIDENING = 1.15
+#: step [m] of the holding radii tried below WP_LOITER_RAD where its circle is not clear
+RADIUS_STEP_M = 0.5
 #: holding arc sample spacing [rad]
 ARC_STEP_RAD = math.radians(2.0)
 
@@ -44,28 +47,42 @@ def holding_centre(start_m: tuple[float, float], heading_rad: float, radius_m: f
             start_m[1] - side * radius_m * math.cos(heading_rad))
 
 
-def holding_direction(start_m: tuple[float, float], heading_rad: float, radius_m: float,
-                      prefer_clockwise: bool, keepouts_m) -> bool:
-    """Whether to hold clockwise on the circle of `radius_m` [m] through the start pose: the
-    preferred direction unless its circle crosses a keep-out (polygons, local metres) and the
-    other's crosses less of them, or comes no closer. ArduPlane flies loiters wider than
-    commanded, so the circles compared are `radius_m` × LOITER_WIDENING."""
+def holding_circle(start_m: tuple[float, float], heading_rad: float, radius_m: float,
+                   prefer_clockwise: bool, keepouts_m, *,
+                   min_radius_m: float | None = None) -> tuple[float, bool]:
+    """(commanded radius [m], clockwise) of the holding circle through the start pose:
+    `radius_m` (WP_LOITER_RAD's) on the preferred side unless its circle crosses a keep-out
+    (polygons, local metres); then the other side; then, down to `min_radius_m` (the plan's
+    tightest turn), the widest radius with a clear side — in a city a circle of 1.5 R through
+    a start pose often runs through a building on both sides while one of R fits. Where none
+    is clear, the side and radius whose circle crosses least. ArduPlane flies loiters wider
+    than commanded, so the circles compared are the radius × LOITER_WIDENING."""
     if not keepouts_m:
-        return prefer_clockwise
+        return radius_m, prefer_clockwise
     import shapely
     from shapely.geometry import Point, Polygon
 
     blocked = shapely.union_all([Polygon(k) for k in keepouts_m])
-    r = radius_m * LOITER_WIDENING
+    lo = min(radius_m, min_radius_m or radius_m)
+    steps = max(0, math.ceil((radius_m - lo) / RADIUS_STEP_M))
+    radii = [radius_m - (radius_m - lo) * i / steps for i in range(steps + 1)] if steps \
+        else [radius_m]
 
-    def badness(clockwise: bool) -> tuple[float, float]:
-        ring = Point(holding_centre(start_m, heading_rad, r, clockwise)).buffer(
-            r, quad_segs=32).exterior
+    def badness(r: float, clockwise: bool) -> tuple[float, float]:
+        flown = r * LOITER_WIDENING
+        ring = Point(holding_centre(start_m, heading_rad, flown, clockwise)).buffer(
+            flown, quad_segs=32).exterior
         return ring.intersection(blocked).length, -ring.distance(blocked)
 
-    preferred, other = badness(prefer_clockwise), badness(not prefer_clockwise)
-    return prefer_clockwise if preferred[0] == 0.0 or preferred <= other \
-        else not prefer_clockwise
+    tried = []
+    for r in radii:
+        for clockwise in (prefer_clockwise, not prefer_clockwise):
+            bad = badness(r, clockwise)
+            if bad[0] == 0.0:
+                return r, clockwise
+            tried.append((bad, -r, clockwise))
+    bad, neg_r, clockwise = min(tried)
+    return -neg_r, clockwise
 
 
 def fit_circle(x, y) -> tuple[float, float, float]:

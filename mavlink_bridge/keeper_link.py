@@ -34,7 +34,7 @@ from mavlink_bridge.fleet import mode_params
 from mavlink_bridge.link import Channel
 from mavlink_bridge.schedule_keeper import KeeperOutput, ScheduleKeeper
 from mavlink_bridge.wire import mavlink
-from salvo.geodesy import deg_e7, enu_to_geodetic, geodetic_to_enu
+from salvo.geodesy import geodetic_to_enu
 
 #: tick period of the airspeed commands [s, vehicle clock] (≥ 1 Hz as required: 2 Hz)
 PERIOD_S = 0.5
@@ -164,15 +164,13 @@ class FleetKeeper:
         e, n, _ = geodetic_to_enu(self.origin, pos.lat_e7 * 1e-7, pos.lon_e7 * 1e-7)
         tg = v.carrot.target(float(e), float(n), pos.ve_m_s, pos.vn_m_s,
                              max(0.0, now - t_pos) + v.latency_s)
-        lat, lon, _ = enu_to_geodetic(self.origin, tg.x_m, tg.y_m)
         if v.release_sent_s is None:
             v.release_sent_s = now
         v.targets_sent += 1
         v.final_sent += tg.final
         ch.send(wire.command_int_message(
-            mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-            (-1, 0, tg.radius_m, 1 if tg.ccw else 0), deg_e7(lat), deg_e7(lon),
-            v.carrot.alt_m, ch.sysid, ch.compid))
+            *wire.reposition_args(self.origin, (tg.x_m, tg.y_m), tg.radius_m, tg.ccw,
+                                  v.carrot.alt_m), ch.sysid, ch.compid))
 
     def _tick(self, ch: Channel, v: VehicleState, pos: wire.GlobalPosition, t: float) -> None:
         v.next_tick_s = t + self.period_s if v.next_tick_s is None \

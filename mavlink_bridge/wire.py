@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from salvo.geodesy import deg_e7, enu_to_geodetic
 from salvo.missionitem import (  # noqa: F401 (the bridge's wire vocabulary, re-exported)
     GLOBAL_FRAMES,
     MissionItem,
@@ -230,6 +231,18 @@ def command_int_message(command: int, frame: int, params: tuple[float, ...], x: 
     p = tuple(params) + (0.0,) * (4 - len(params))
     return mavlink.MAVLink_command_int_message(target_system, target_component, frame, command,
                                                0, 0, *p, x, y, z)
+
+
+def reposition_args(origin, centre_m: tuple[float, float], radius_m: float, ccw: bool,
+                    alt_m: float) -> tuple:
+    """(command, frame, params, x, y, z) of the GUIDED target as ArduPlane takes it: COMMAND_INT
+    MAV_CMD_DO_REPOSITION at the local point `centre_m` [m ENU about `origin`] (degE7, `alt_m`
+    above home), param3 the loiter radius [m] (ArduPlane flies it × EAS2TAS²), param4 1
+    counter-clockwise / 0 clockwise. (ArduPlane takes only the altitude from
+    SET_POSITION_TARGET_GLOBAL_INT.)"""
+    lat, lon, _ = enu_to_geodetic(origin, *centre_m)
+    return (mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            (-1, 0, radius_m, 1 if ccw else 0), deg_e7(lat), deg_e7(lon), alt_m)
 
 
 def param_request_read_message(name: str, target_system: int, target_component: int):

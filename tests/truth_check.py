@@ -5,6 +5,12 @@ polygon test on every true sample. Failures say what was measured and the limit.
 
 from __future__ import annotations
 
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import shapely
 from shapely.geometry import LineString
@@ -61,3 +67,33 @@ def assert_flown_together(run, record: Plan, scenario, *, spread_s: float,
     spread = max(times.values()) - min(times.values())
     assert spread <= spread_s, f"true arrival spread {spread:.3f} s > {spread_s} s: {times}"
     return times
+
+
+def assert_logs_read_back(logs, sc):
+    """Per aircraft a tlog pymavlink's mavlogdump.py reads — the ground's view: the read-back
+    of its mission, the vehicle in AUTO, positions that agree with the truth CSV beside it."""
+    from salvo.geodesy import geodetic_to_enu
+
+    assert sorted(p.name for p in logs.iterdir()) == sorted(
+        f"{a.id}{ext}" for a in sc.aircraft for ext in (".tlog", ".truth.csv"))
+    dump = shutil.which("mavlogdump.py") or str(Path(sys.executable).parent / "mavlogdump.py")
+    for a in sc.aircraft:
+        out = subprocess.run([sys.executable, dump, "--format", "json", str(logs / f"{a.id}.tlog")],
+                             capture_output=True, text=True, timeout=120, check=True).stdout
+        msgs = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+        kinds = {m["meta"]["type"] for m in msgs}
+        assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "MISSION_ITEM_INT", "MISSION_ACK",
+                "COMMAND_ACK", "MISSION_COUNT"} <= kinds
+        assert any(m["meta"]["type"] == "HEARTBEAT" and m["data"]["custom_mode"] == 10
+                   for m in msgs)
+        pos = [m["data"] for m in msgs if m["meta"]["type"] == "GLOBAL_POSITION_INT"]
+        truth = np.genfromtxt(logs / f"{a.id}.truth.csv", delimiter=",", names=True,
+                              dtype=None, encoding="utf-8")
+        t = np.array([p["time_boot_ms"] for p in pos]) * 1e-3
+        e, n, _ = geodetic_to_enu(sc.origin, np.array([p["lat"] for p in pos]) * 1e-7,
+                                  np.array([p["lon"] for p in pos]) * 1e-7)
+        keep = (t > truth["t_s"][0]) & (t < truth["t_s"][-1])
+        assert keep.sum() > 100
+        err = np.hypot(e[keep] - np.interp(t[keep], truth["t_s"], truth["x_m"]),
+                       n[keep] - np.interp(t[keep], truth["t_s"], truth["y_m"]))
+        assert np.median(err) < 1.0, np.median(err)

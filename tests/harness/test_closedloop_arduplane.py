@@ -24,7 +24,7 @@ from harness.verdict import Limits
 from planner.plan import plan
 from salvo.planfile import parse_plan
 from salvo.scenario import load_scenario
-from truth_check import assert_flown_together, plan_record
+from truth_check import assert_flown_together, assert_logs_read_back, plan_record
 
 SITL_STRIKE = Path(__file__).resolve().parents[2] / "scenarios" / "sitl_strike.toml"
 #: the arrival position limit: sitl_strike's arrivals miss their points by 3.2–4.8 m calm
@@ -121,13 +121,16 @@ def test_lossy_links_arrivals_together_from_the_truth(scenario, record):
 
 
 def test_cli_check_passes_judged_from_its_truth_logs(tmp_path, scenario):
-    """`salvo check scenarios/sitl_strike.toml --autopilot arduplane` exits 0, and the truth
-    CSVs it keeps show the crossings (first after the release epoch it reports) together."""
+    """`salvo check scenarios/sitl_strike.toml --autopilot arduplane` exits 0, the tlogs it
+    keeps read back with mavlogdump (the ground's view agrees with the truth CSV beside each),
+    and the truth CSVs show the crossings (first after the release epoch it reports)
+    together."""
     out = tmp_path / "out"
     proc = subprocess.run([sys.executable, "-m", "harness.cli", "check", str(SITL_STRIKE),
                            "--autopilot", "arduplane", "-o", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert_logs_read_back(out / "logs", scenario)
     report = json.loads((out / "report.json").read_text())
     epoch = report["ground_timed"]["release_epoch_sim_s"]
     record = parse_plan(json.loads((out / "plan.json").read_text()))

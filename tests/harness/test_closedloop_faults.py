@@ -16,7 +16,7 @@ from truth_check import assert_flown_together, plan_record
 @pytest.fixture(scope="module")
 def flight():
     sc = load_scenario(PAPER)
-    return sc, plan_record(plan(sc, margin=DEFAULT_MARGIN))
+    return sc, plan_record(plan(sc.held_by_arduplane(), margin=DEFAULT_MARGIN))
 
 
 def test_ten_percent_loss_on_every_link_still_passes(flight):
@@ -26,17 +26,13 @@ def test_ten_percent_loss_on_every_link_still_passes(flight):
     assert_flown_together(run, record, sc, spread_s=0.5)
 
 
-def test_signed_check_passes_exactly_as_unsigned(flight):
+def test_signed_check_flies_as_calm_as_unsigned(flight):
+    """MAVLink 2 signing on both sides: the flight holds the calm limits of the unsigned one
+    (tests/harness/test_closedloop.py: spread 0.1 s, 1.5 m) and the signed vehicles accepted
+    every command the keeper sent them."""
     sc, record = flight
-    plain = fly(sc, record)
     signed = fly(sc, record, config=RunConfig(signing_key=passphrase_to_key("salvo-ci")))
-    assert plain.verdict.passed and signed.verdict.passed, signed.verdict.reason
-    # every command the keeper sent a signed vehicle was accepted: none lost to signing
+    assert signed.verdict.passed, signed.verdict.reason
     for aid, v in signed.ground.keeper.vehicles.items():
-        assert v.refused == 0 and v.accepted == v.sent, aid
-    # the same flight: true crossings agree to the run-to-run jitter of the ground-timed
-    # release (wall-clocked at 40x: 1 ms of wall time is 40 ms of sim time; five unsigned
-    # runs on a quiet machine spread 15 ms, under CI load more)
-    flown = assert_flown_together(signed, record, sc, spread_s=0.5)
-    assert flown == pytest.approx(assert_flown_together(plain, record, sc, spread_s=0.5),
-                                  abs=0.05)
+        assert v.sent > 0 and v.refused == 0 and v.accepted == v.sent, aid
+    assert_flown_together(signed, record, sc, spread_s=0.1, position_m=1.5)

@@ -7,6 +7,7 @@ README)."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import pytest
@@ -20,15 +21,21 @@ from truth_check import assert_flown_together
 
 @pytest.fixture(scope="module")
 def helsinki():
+    """(scenario, records): records(model) is the plan `salvo check` flies on that autopilot
+    model, planned when first asked for (the idealised one only by the slow tests)."""
     sc = load_scenario(HELSINKI)
-    return sc, {model: make_plan(sc, seed_only=False, margin=DEFAULT_MARGIN,
-                                 autopilot=model)[2] for model in ("arduplane", "ideal")}
+
+    @functools.cache
+    def records(model):
+        return make_plan(sc, seed_only=False, margin=DEFAULT_MARGIN, autopilot=model)[2]
+
+    return sc, records
 
 
 @pytest.mark.parametrize("mode", ["mission", pytest.param("stream", marks=pytest.mark.slow)])
 def test_helsinki_calm_arrival(helsinki, mode):
     sc, records = helsinki
-    record = records["arduplane"]
+    record = records("arduplane")
     run = fly(sc, record, config=RunConfig(mode=mode, autopilot="arduplane"))
     assert run.verdict.passed, run.verdict.reason
     assert_flown_together(run, record, sc, spread_s=0.1, position_m=1.5)
@@ -45,7 +52,7 @@ def test_helsinki_in_wind(helsinki, mode, autopilot, wind_to_deg):
     stream cases are the directions that cut a building corner before the start headings
     of A3 and A4 avoided an S-bend after their orbits)."""
     sc, records = helsinki
-    record = records[autopilot]
+    record = records(autopilot)
     cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(wind_to_deg), gps_noise_m=1.0,
                       seed=3)
     run = fly(sc, record, conditions=cond, config=RunConfig(mode=mode, autopilot=autopilot))

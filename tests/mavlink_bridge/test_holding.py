@@ -18,7 +18,7 @@ from mavlink_bridge.holding import (
     choose_epoch,
     fit_circle,
     holding_centre,
-    holding_direction,
+    holding_circle,
 )
 from mavlink_bridge.keeper_link import FleetKeeper
 from mavlink_bridge.link import Telemetry
@@ -66,11 +66,36 @@ def test_holding_side_avoids_a_keepout_on_the_preferred_side():
     inside = {cw: _circle_inside_m(holding_centre(a4.start_m, a4.start_heading_rad, r, cw), r,
                                    keepouts) for cw in (True, False)}
     assert inside[True] > 10.0 and inside[False] == 0.0
-    chosen = holding_direction(a4.start_m, a4.start_heading_rad, r / 1.15, True, keepouts)
-    assert chosen is False
-    assert holding_direction(a4.start_m, a4.start_heading_rad, r / 1.15, False, keepouts) \
-        is False
-    assert holding_direction((0.0, 0.0), 0.0, 50.0, True, []) is True
+    assert holding_circle(a4.start_m, a4.start_heading_rad, r / 1.15, True, keepouts) \
+        == (r / 1.15, False)
+    assert holding_circle(a4.start_m, a4.start_heading_rad, r / 1.15, False, keepouts) \
+        == (r / 1.15, False)
+    assert holding_circle((0.0, 0.0), 0.0, 50.0, True, []) == (50.0, True)
+
+
+def test_holding_shrinks_where_neither_side_fits_wp_loiter_rad():
+    """A start pose heading east between two buildings 28 m north and south of its track:
+    a circle of 18 m (flown 1.15 × wider) crosses one of them on either side; the widest
+    commanded radius down to R = 11.46 m whose flown circle clears both is chosen, on the
+    preferred side, and it is the widest: 0.5 m more crosses."""
+    from shapely.geometry import Point, Polygon
+
+    keepouts = [np.array([[-60.0, 28.0], [60.0, 28.0], [60.0, 50.0], [-60.0, 50.0]]),
+                np.array([[-60.0, -28.0], [60.0, -28.0], [60.0, -50.0], [-60.0, -50.0]])]
+    walls = Polygon(keepouts[0]).union(Polygon(keepouts[1]))
+
+    def clear(r, cw):
+        flown = 1.15 * r
+        return not Point(holding_centre((0.0, 0.0), 0.0, flown, cw)).buffer(flown) \
+            .exterior.intersects(walls)
+
+    assert not clear(18.0, True) and not clear(18.0, False)
+    r, cw = holding_circle((0.0, 0.0), 0.0, 18.0, True, keepouts, min_radius_m=11.46)
+    assert cw is True and 11.46 <= r < 18.0
+    assert clear(r, cw) and not clear(r + 0.5, cw) and not clear(r + 0.5, not cw)
+    # nothing fits down to the floor: the least-crossing circle, never below it
+    r, _ = holding_circle((0.0, 0.0), 0.0, 18.0, True, keepouts, min_radius_m=16.0)
+    assert r >= 16.0
 
 
 def test_fit_circle_recovers_the_flown_radius():
