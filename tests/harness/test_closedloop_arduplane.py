@@ -6,7 +6,6 @@ simulator's truth, not taken from the verdict."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import subprocess
@@ -105,19 +104,6 @@ def test_steady_wind_arrivals_together_from_the_truth(scenario, record):
     assert windy.verdict.passed, windy.verdict.reason
     assert_flown_together(windy, record, scenario, spread_s=SPREAD_S,
                           position_m=POSITION_M)
-
-
-@pytest.mark.slow
-def test_lossy_links_arrivals_together_from_the_truth(scenario, record):
-    """10 % of the datagrams lost on every link, each way (as test_closedloop_faults):
-    parameter reads and DO_REPOSITION retried, a lost speed command replaced by the next
-    tick, the release re-sent until acknowledged."""
-    lossy = fly(scenario, record, config=dataclasses.replace(CONFIG, link_loss=0.1))
-    assert lossy.verdict.passed, lossy.verdict.reason
-    assert_flown_together(lossy, record, scenario, spread_s=SPREAD_S,
-                          position_m=POSITION_M)
-    for v in lossy.ground.keeper.vehicles.values():
-        assert v.missing > 0 and v.release_acked_s is not None
 
 
 def test_cli_check_passes_judged_from_its_truth_logs(tmp_path, scenario):

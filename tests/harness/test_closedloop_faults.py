@@ -20,10 +20,15 @@ def flight():
 
 
 def test_ten_percent_loss_on_every_link_still_passes(flight):
+    """10 % of the datagrams lost on every link, each way: parameter reads and DO_REPOSITION
+    retried, a lost speed command replaced by the next tick (some are missed), the release
+    re-sent until acknowledged."""
     sc, record = flight
     run = fly(sc, record, config=RunConfig(link_loss=0.1))
     assert run.verdict.passed, run.verdict.reason
     assert_flown_together(run, record, sc, spread_s=0.5)
+    for aid, v in run.ground.keeper.vehicles.items():
+        assert v.missing > 0 and v.release_acked_s is not None, aid
 
 
 def test_signed_check_flies_as_calm_as_unsigned(flight):
