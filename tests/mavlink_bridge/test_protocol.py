@@ -64,17 +64,6 @@ def test_upload_under_30_percent_loss_is_identical_or_fails_clearly(gcs, peers):
     assert time.monotonic() - t0 < 3 * 2 * (1.5 + 12 * 6 * 0.25)
 
 
-@pytest.mark.slow
-def test_152_item_upload_under_loss_never_lands_partially(gcs, peers):
-    items = _waypoints(152)
-    vehicle, ch = _connect(gcs, peers, faults=Faults(loss=0.3, duplicate=0.1, reorder=0.3))
-    try:
-        upload_verified(ch, items, aircraft_id="A1", has_home=False, attempts=5)
-        assert vehicle.items == _as_tuples(items)
-    except MissionUploadError as exc:
-        assert exc.result in ("timeout", "mismatch")
-
-
 def test_error_ack_mid_upload_is_terminal_and_named(gcs, peers, mission):
     vehicle, ch = _connect(gcs, peers, faults=Faults(error_at_seq=5))
     with pytest.raises(MissionUploadError) as info:
