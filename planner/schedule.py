@@ -10,7 +10,10 @@ absorbed by flying the transit slower, v = L/(L/v_max + rest) ≥ v_min; if even
 k orbits on a wider circle at mid speed where one is free (`_wide_slot`), else the k orbits at
 v_min and the transit flown in the smaller rest (a narrow band, e.g. the speeds ArduPlane
 holds, in a city where no wider circle fits), else k orbits and a transit faster than the
-timing margin plans (`_margin_spent`), else the slot's status says so. The orbit side
+timing margin plans (`_margin_spent`), else the slot's status says so. Where the last two
+would be needed (a narrow band's gaps: ArduPlane's held speeds), the common arrival is first
+moved later, by up to MAX_DELAY_ORBITS orbits at v_min, to the first instant at which every
+aircraft keeps its whole margin. The orbit side
 (left/ccw or right/cw) is the one whose circle lies in free space and the domain; where both
 do, the side the transit first turns to (the aircraft leaves the orbit still turning that way,
 so it need not reverse its turn at once).
@@ -27,6 +30,14 @@ from shapely.geometry import Point
 
 from salvo.planfile import Orbit  # the plan file's record: the planner writes what it reads
 from salvo.scenario import Aircraft, Scenario, orbit_centers
+
+#: the common arrival is delayed by up to this many orbits at v_min where that lets every
+#: aircraft keep its whole timing margin (a narrow speed band has slacks no orbit count fits)
+MAX_DELAY_ORBITS = 2.0
+#: a delayed arrival gives one aircraft whole orbits this far into the band below v_max
+DELAY_ORBIT_INSET = 0.25
+#: slot statuses that spend the timing margin or fail
+_SPENT = ("margin_spent", "infeasible")
 
 
 @dataclass(frozen=True)
@@ -85,12 +96,32 @@ def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
     planned = {k: planned_transit_s(v, transit_length_m[k], margin, lim)
                for k, v in min_transit_time_s.items()}
     lead = max(scenario.aircraft, key=lambda a: planned[a.id])
-    T = max(planned[lead.id], arrival_time_s or 0.0)
     radius = lim.min_turn_radius_m
     first_turn = first_turn or {}
-    slots = tuple(_slot(scenario, a, transit_length_m[a.id], planned[a.id], T, radius,
-                        first_turn.get(a.id, "ccw"), min_transit_time_s[a.id])
-                  for a in scenario.aircraft)
+
+    def slots_at(T):
+        return tuple(_slot(scenario, a, transit_length_m[a.id], planned[a.id], T, radius,
+                           first_turn.get(a.id, "ccw"), min_transit_time_s[a.id])
+                     for a in scenario.aircraft)
+
+    earliest = max(planned[lead.id], arrival_time_s or 0.0)
+    T, slots = earliest, slots_at(earliest)
+    if any(s.status in _SPENT for s in slots):
+        # a later arrival at which every slack is burnt with the whole margin kept: the
+        # first where some aircraft's slack is a whole number of orbits at DELAY_ORBIT_SPEED
+        # of the band (not at its edge: an orbit flown at v_max throughout, from a slower
+        # start, is not flyable)
+        v = lim.v_max_m_s - DELAY_ORBIT_INSET * (lim.v_max_m_s - lim.v_min_m_s)
+        circle = 2 * math.pi * radius / v
+        latest = earliest + MAX_DELAY_ORBITS * 2 * math.pi * radius / lim.v_min_m_s
+        later = sorted({p + k * circle for p in planned.values()
+                        for k in range(1, math.ceil((latest - p) / circle) + 1)
+                        if earliest < p + k * circle <= latest})
+        for t in later:
+            found = slots_at(t)
+            if not any(s.status in _SPENT for s in found):
+                T, slots = t, found
+                break
     return Schedule(T, lead.id, slots, margin)
 
 

@@ -441,6 +441,8 @@ def _boundary_conditions(problem: TransitProblem, structure: Structure, layout: 
         q0 = (s.x_m, s.y_m)
     lbx[first] = ubx[first] = (*q0, s.heading_rad, s.heading_rate_rad_s, s.speed_m_s)
     lbx[last[2]] = ubx[last[2]] = problem.final_heading_rad
+    if problem.straight_arrival:  # no turn at the gate for the tracking to lag
+        lbx[last[3]] = ubx[last[3]] = 0.0
 
 
 def _fix_weight(layout: Layout, k: int, point: int, vertex: int, lbx, ubx, lbg, ubg) -> None:

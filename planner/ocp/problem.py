@@ -59,7 +59,10 @@ class TransitProblem:
     triangles_m: (K, 3, 2) CCW vertices of each phase [m]; portal_opposite: (K−1, 2) vertex
     opposite the portal in phase k and in phase k+1; arrival_vertex: vertex of the last triangle
     opposite its edge on the target edge — the final position is anywhere on that edge (α = 0),
-    with `final_heading_rad` fixed (unwrapped consistently with the seed). alpha_lo/alpha_hi:
+    with `final_heading_rad` fixed (unwrapped consistently with the seed) and, where
+    `straight_arrival`, no turn at the gate (θ̇ = 0: an autopilot tracking a path that crosses
+    its gate in a full-rate turn lags it, and the crossing point moves with every gust).
+    alpha_lo/alpha_hi:
     (K, 3) bounds on every weight (wall and vertex clearance); final_lo/final_hi: (3,) those of
     the final point, which keep it on the middle part of the target edge (`ARRIVAL_SPAN`).
     guess: the Dubins seed,
@@ -79,6 +82,8 @@ class TransitProblem:
     final_hi: np.ndarray
     guess: Guess
     corridor: Corridor
+    #: θ̇ = 0 at the gate; False only where no straight arrival solves (`transit_leg`)
+    straight_arrival: bool = True
 
     @property
     def phases(self) -> int:

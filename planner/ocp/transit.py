@@ -16,6 +16,7 @@ iterations on city maps; from scratch if that fails) — until the check passes 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -100,7 +101,20 @@ def transit_leg(problem: TransitProblem, *, keepouts: BaseGeometry | None,
                 transit_time_s: float | None = None, warm: Collocation | None = None,
                 time_limit_s: float | None = None, deadline: float | None = None,
                 interval_s: float = INTERVAL_S) -> Leg:
-    """Minimum-time transit (transit_time_s None) or the fixed-time transit, checked."""
+    """Minimum-time transit (transit_time_s None) or the fixed-time transit, checked; where
+    no straight arrival solves, the same with the heading rate at the gate free."""
+    leg = _transit_leg(problem, keepouts=keepouts, transit_time_s=transit_time_s, warm=warm,
+                       time_limit_s=time_limit_s, deadline=deadline, interval_s=interval_s)
+    if leg.ok or not problem.straight_arrival or _Run(deadline).expired():
+        return leg
+    turning = _transit_leg(dataclasses.replace(problem, straight_arrival=False),
+                           keepouts=keepouts, transit_time_s=transit_time_s, warm=warm,
+                           time_limit_s=time_limit_s, deadline=deadline, interval_s=interval_s)
+    return dataclasses.replace(turning, attempts=leg.attempts + turning.attempts)
+
+
+def _transit_leg(problem: TransitProblem, *, keepouts, transit_time_s, warm, time_limit_s,
+                 deadline, interval_s) -> Leg:
     run = _Run(deadline)
     opts = {"transit_time_s": transit_time_s, "time_limit_s": time_limit_s}
     label = "min_time" if transit_time_s is None else "fixed_time"

@@ -72,7 +72,8 @@ def test_a_slack_in_the_gap_of_a_narrow_speed_band_is_burnt_on_a_wider_circle(pa
     ct_fast, ct_slow = 2 * math.pi * r / lim.v_max_m_s, 2 * math.pi * r / lim.v_min_m_s
     slack = 14.0
     assert ct_slow < slack < 2 * ct_fast  # the gap between one and two orbits
-    lengths = {"A1": 40.0 + slack * lim.v_max_m_s, "A2": 40.0, "A3": 100.0}
+    lead = 40.0 + slack * lim.v_max_m_s
+    lengths = {"A1": lead, "A2": 40.0, "A3": lead}
     rest = slack - ct_fast  # after one fast orbit, for a transit of 40 m at >= v_min
     assert 40.0 / (40.0 / lim.v_max_m_s + rest) < lim.v_min_m_s
     a2 = make_schedule(sc, lengths).slot("A2")
@@ -138,12 +139,43 @@ def test_a_margin_wider_than_the_band_is_capped_at_v_min(paper_scenario):
     assert wide.arrival_time_s == pytest.approx(1.3 * 500.0 / paper_scenario.limits.v_max_m_s)
 
 
-def test_a_slack_only_a_faster_transit_burns_spends_the_margin(paper_scenario):
-    """v in [7.25, 9] m/s, margin 0.3 (capped at the band): A2 is left 5.5 s of slack, less
-    than one orbit (8.0 s at v_max), and its transit is planned at v_min already. One orbit
-    and a transit faster than the margin plans (but no faster than v_max) burn it."""
+def test_a_slack_no_orbit_count_fits_delays_the_arrival_and_keeps_every_margin(
+        paper_scenario):
+    """v in [7.25, 9] m/s, margin 0.3 (capped at the band): at the earliest arrival A2 is
+    left 5.5 s of slack, less than one orbit (8.0 s at v_max), and its transit is planned at
+    v_min already. The arrival moves later — by less than two orbits at v_min — to where every
+    aircraft burns its slack with orbits and flies its transit no faster than planned."""
     import dataclasses
 
+    lim = dataclasses.replace(paper_scenario.limits, v_min_m_s=7.25, v_max_m_s=9.0)
+    sc = dataclasses.replace(paper_scenario, limits=lim)
+    circle = 2 * math.pi * lim.min_turn_radius_m
+    lengths = {"A1": 500.0, "A2": 460.0, "A3": 200.0}
+    planned = {k: min(1.3 * v / lim.v_max_m_s, v / lim.v_min_m_s) for k, v in lengths.items()}
+    earliest = max(planned.values())
+    assert 0 < earliest - planned["A2"] < circle / lim.v_max_m_s  # no orbit fits A2's slack
+    sched = make_schedule(sc, lengths, margin=0.3)
+    T = sched.arrival_time_s
+    assert earliest < T <= earliest + 2 * circle / lim.v_min_m_s
+    for s in sched.slots:
+        assert s.status in ("ok", "slow_transit"), s
+        assert s.transit_time_s >= planned[s.aircraft_id] - 1e-9  # the whole margin kept
+        assert lim.v_min_m_s - 1e-9 <= s.transit_length_m / s.transit_time_s <= lim.v_max_m_s
+        o = s.orbit
+        assert o.time_s + s.transit_time_s == pytest.approx(T)
+        if o.count:
+            assert lim.v_min_m_s - 1e-9 <= o.speed_m_s <= lim.v_max_m_s + 1e-9
+            assert o.speed_m_s * o.time_s == pytest.approx(o.count * 2 * math.pi * o.radius_m)
+
+
+def test_a_slack_only_a_faster_transit_burns_spends_the_margin(paper_scenario, monkeypatch):
+    """As above with no delay allowed: one orbit and a transit faster than the margin plans
+    (but no faster than v_max) burn A2's 5.5 s."""
+    import dataclasses
+
+    import planner.schedule
+
+    monkeypatch.setattr(planner.schedule, "MAX_DELAY_ORBITS", 0.0)
     lim = dataclasses.replace(paper_scenario.limits, v_min_m_s=7.25, v_max_m_s=9.0)
     sc = dataclasses.replace(paper_scenario, limits=lim)
     ct_fast = 2 * math.pi * lim.min_turn_radius_m / lim.v_max_m_s

@@ -53,6 +53,17 @@ def test_every_trajectory_passes_the_check(result):
         assert shapely.LineString(ap.aircraft.edge_m).distance(end) < 0.05
 
 
+def test_every_aircraft_crosses_its_gate_straight(result):
+    """θ̇ = 0 at the gate: over the last second each heading turns no more than a turn begun
+    at the γ limit from straight flight does (γ·τ²/2 = 0.087 rad), a ninth of a full-rate
+    turn's 0.785 rad."""
+    lim = result.plan.scenario.limits
+    for ap in result.plan.aircraft:
+        tr = ap.trajectory
+        last = tr.heading_rad[tr.t_s >= tr.t_s[-1] - 1.0]  # unwrapped
+        assert abs(last[-1] - last[0]) <= lim.gamma_max_rad_s2 / 2 + 0.01, ap.aircraft.id
+
+
 def test_deterministic(result):
     again = optimize(plan_heuristic(load_scenario(SCENARIO)))
     for a, b in zip(result.plan.aircraft, again.plan.aircraft, strict=True):
