@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Set
 from dataclasses import dataclass
 
 from shapely.geometry import Point
@@ -72,7 +72,7 @@ def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
                   min_transit_time_s: Mapping[str, float] | None = None,
                   arrival_time_s: float | None = None,
                   first_turn: Mapping[str, str] | None = None,
-                  margin: float = 0.0) -> Schedule:
+                  margin: float = 0.0, straight_start: Set[str] = frozenset()) -> Schedule:
     """Orbit counts and speeds so that every aircraft arrives at one instant.
 
     transit_length_m: per aircraft id, the transit path length [m]. min_transit_time_s: the
@@ -84,7 +84,9 @@ def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
     every aircraft flies below its limits and can speed up against disturbances (0 = the
     paper's: transits at minimum time) — but never slower than v_min on average (its length
     / v_min): in a narrow band (ArduPlane's held speeds, v_max / v_min = 1.24) the margin is
-    what the band holds.
+    what the band holds. straight_start: aircraft whose transit cannot start from an orbit's
+    turn (the optimal stage found none): they burn their slack by a slower transit, no
+    orbit, wherever that is no slower than v_min.
     """
     lim = scenario.limits
     if min_transit_time_s is None:
@@ -101,7 +103,8 @@ def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
 
     def slots_at(T):
         return tuple(_slot(scenario, a, transit_length_m[a.id], planned[a.id], T, radius,
-                           first_turn.get(a.id, "ccw"), min_transit_time_s[a.id])
+                           first_turn.get(a.id, "ccw"), min_transit_time_s[a.id],
+                           a.id in straight_start)
                      for a in scenario.aircraft)
 
     earliest = max(planned[lead.id], arrival_time_s or 0.0)
@@ -151,7 +154,7 @@ def first_turn_of(seed) -> str:
 
 
 def _slot(scenario: Scenario, a: Aircraft, length: float, t_min: float, T: float,
-          radius: float, prefer: str, t_fastest: float) -> Slot:
+          radius: float, prefer: str, t_fastest: float, straight: bool = False) -> Slot:
     lim = scenario.limits
     slack = max(T - t_min, 0.0)
     circle = 2 * math.pi * radius
@@ -160,6 +163,9 @@ def _slot(scenario: Scenario, a: Aircraft, length: float, t_min: float, T: float
     if slack <= 1e-9:
         orbit = Orbit(0, 0.0, center, radius, direction, lim.v_max_m_s)
         return Slot(a.id, orbit, length, t_min, length / t_min, T)
+    if straight and length / T >= lim.v_min_m_s - 1e-9:  # no orbit: the transit takes it all
+        return _slow_transit(a, length, T, 0, ct_fast, lim.v_max_m_s, center, radius,
+                             direction)
     k_lo = max(1, math.ceil(slack / ct_slow - 1e-12))
     if k_lo * ct_fast <= slack + 1e-12 and direction != "none":
         orbit = Orbit(k_lo, slack, center, radius, direction, k_lo * circle / slack)

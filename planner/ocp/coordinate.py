@@ -228,7 +228,11 @@ def _min_time_legs(heuristic: Plan, opts: dict):
             return problems, fastest, turning, None, failures
         for i in held:
             fastest.pop(i, None)  # its straight start does not solve: it holds an orbit
-        schedule = _schedule(heuristic, fastest, turning, set(wanted) | set(held), held)
+        # an orbit whose exit no turning start solves from ends in a heading-rate step: such
+        # an aircraft burns its slack by a slower transit instead where that is flyable
+        unturnable = {i for i in tried if i not in turning and i not in held}
+        schedule = _schedule(heuristic, fastest, turning, set(wanted) | set(held), held,
+                             unturnable)
         now = {s.aircraft_id: s.orbit for s in schedule.slots if s.orbit.count}
         same = set(now) == set(wanted)
         wanted = now
@@ -254,7 +258,7 @@ def _in_workers(fn, items) -> list:
 
 
 def _schedule(heuristic: Plan, fastest: dict, turning: dict, orbiting: set,
-              held: dict | None = None):
+              held: dict | None = None, unturnable: set = frozenset()):
     """The schedule from the minimum times: the turning-start time for an aircraft expected
     to orbit, the straight-start time otherwise (whichever exists). Aircraft that must hold
     (`held`: id → Orbit) get at least one orbit: the arrival is no earlier than their
@@ -272,7 +276,7 @@ def _schedule(heuristic: Plan, fastest: dict, turning: dict, orbiting: set,
                          arrival_time_s=arrival,
                          first_turn={ap.aircraft.id: first_turn_of(ap.seed)
                                      for ap in heuristic.aircraft},
-                         margin=heuristic.schedule.margin)
+                         margin=heuristic.schedule.margin, straight_start=unturnable)
 
 
 def table(plan: Plan) -> str:

@@ -193,3 +193,27 @@ def test_a_slack_only_a_faster_transit_burns_spends_the_margin(paper_scenario, m
                                                / a2.orbit.time_s)
     assert lim.v_min_m_s <= a2.transit_speed_m_s <= lim.v_max_m_s
     assert a2.transit_speed_m_s == pytest.approx(460.0 / a2.transit_time_s)
+
+
+def test_an_aircraft_that_cannot_leave_an_orbit_turning_flies_its_slack_as_a_slower_transit(
+        paper_scenario):
+    """A2 has a slack of a whole orbit, but the optimal stage found no transit that starts
+    from the orbit's turn (straight_start): it flies no orbit, its transit takes all the time
+    to the common arrival — never below v_min. An aircraft whose slack a slower transit
+    cannot take keeps its orbits."""
+    lim = paper_scenario.limits
+    ct_slow = 2 * math.pi * lim.min_turn_radius_m / lim.v_min_m_s
+    lengths = {"A1": 400.0, "A2": 300.0, "A3": 100.0}
+    plain = make_schedule(paper_scenario, lengths)
+    assert plain.slot("A2").orbit.count >= 1
+    sched = make_schedule(paper_scenario, lengths, straight_start={"A2", "A3"})
+    T = sched.arrival_time_s
+    assert T == pytest.approx(plain.arrival_time_s)
+    a2 = sched.slot("A2")
+    assert a2.orbit.count == 0 and a2.orbit.time_s == 0.0
+    assert a2.transit_time_s == pytest.approx(T)
+    assert lim.v_min_m_s <= 300.0 / a2.transit_time_s <= lim.v_max_m_s
+    a3 = sched.slot("A3")  # 100 m in T would be below v_min: it orbits
+    assert 100.0 / T < lim.v_min_m_s and a3.orbit.count >= 1
+    assert a3.orbit.time_s + a3.transit_time_s == pytest.approx(T)
+    assert T - 100.0 / lim.v_max_m_s > ct_slow  # more than one slow orbit of slack
