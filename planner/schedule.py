@@ -13,7 +13,9 @@ holds, in a city where no wider circle fits), else k orbits and a transit faster
 timing margin plans (`_margin_spent`), else the slot's status says so. Where the last two
 would be needed (a narrow band's gaps: ArduPlane's held speeds), the common arrival is first
 moved later, by up to MAX_DELAY_ORBITS orbits at v_min, to the first instant at which every
-aircraft keeps its whole margin. The orbit side
+aircraft keeps its whole margin. An aircraft the optimal stage cannot start turning (its
+orbit's exit would be a heading-rate step) flies its slack as a slower transit where it can
+(`straight_start`). The orbit side
 (left/ccw or right/cw) is the one whose circle lies in free space and the domain; where both
 do, the side the transit first turns to (the aircraft leaves the orbit still turning that way,
 so it need not reverse its turn at once).
@@ -111,9 +113,9 @@ def make_schedule(scenario: Scenario, transit_length_m: Mapping[str, float], *,
     T, slots = earliest, slots_at(earliest)
     if any(s.status in _SPENT for s in slots):
         # a later arrival at which every slack is burnt with the whole margin kept: the
-        # first where some aircraft's slack is a whole number of orbits at DELAY_ORBIT_SPEED
-        # of the band (not at its edge: an orbit flown at v_max throughout, from a slower
-        # start, is not flyable)
+        # first where some aircraft's slack is a whole number of orbits DELAY_ORBIT_INSET
+        # into the band below v_max (not at its edge: an orbit flown at v_max throughout,
+        # from a slower start, is not flyable)
         v = lim.v_max_m_s - DELAY_ORBIT_INSET * (lim.v_max_m_s - lim.v_min_m_s)
         circle = 2 * math.pi * radius / v
         latest = earliest + MAX_DELAY_ORBITS * 2 * math.pi * radius / lim.v_min_m_s
