@@ -208,12 +208,12 @@ def test_an_aircraft_that_cannot_leave_an_orbit_turning_flies_its_slack_as_a_slo
     assert plain.slot("A2").orbit.count >= 1
     sched = make_schedule(paper_scenario, lengths, straight_start={"A2", "A3"})
     T = sched.arrival_time_s
-    assert T == pytest.approx(plain.arrival_time_s)
+    assert pytest.approx(plain.arrival_time_s) == T
     a2 = sched.slot("A2")
     assert a2.orbit.count == 0 and a2.orbit.time_s == 0.0
     assert a2.transit_time_s == pytest.approx(T)
     assert lim.v_min_m_s <= 300.0 / a2.transit_time_s <= lim.v_max_m_s
     a3 = sched.slot("A3")  # 100 m in T would be below v_min: it orbits
-    assert 100.0 / T < lim.v_min_m_s and a3.orbit.count >= 1
+    assert lim.v_min_m_s > 100.0 / T and a3.orbit.count >= 1
     assert a3.orbit.time_s + a3.transit_time_s == pytest.approx(T)
     assert T - 100.0 / lim.v_max_m_s > ct_slow  # more than one slow orbit of slack
