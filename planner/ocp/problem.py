@@ -62,9 +62,9 @@ class TransitProblem:
     with `final_heading_rad` fixed (unwrapped consistently with the seed) and, where
     `straight_arrival`, no turn at the gate (θ̇ = 0: an autopilot tracking a path that crosses
     its gate in a full-rate turn lags it, and the crossing point moves with every gust).
-    alpha_lo/alpha_hi:
-    (K, 3) bounds on every weight (wall and vertex clearance); final_lo/final_hi: (3,) those of
-    the final point, which keep it on the middle part of the target edge (`ARRIVAL_SPAN`).
+    alpha_lo/alpha_hi: (K, 3) bounds on every weight (wall and vertex clearance);
+    final_lo/final_hi: (3,) those of the final point, which keep it on the middle part of the
+    target edge (`ARRIVAL_SPAN`).
     guess: the Dubins seed,
     guess_breaks_m (K+1,) its arc length at each phase boundary, flown at guess_speed_m_s.
     """

@@ -103,13 +103,13 @@ def transit_leg(problem: TransitProblem, *, keepouts: BaseGeometry | None,
                 interval_s: float = INTERVAL_S) -> Leg:
     """Minimum-time transit (transit_time_s None) or the fixed-time transit, checked; where
     no straight arrival solves, the same with the heading rate at the gate free."""
-    leg = _transit_leg(problem, keepouts=keepouts, transit_time_s=transit_time_s, warm=warm,
-                       time_limit_s=time_limit_s, deadline=deadline, interval_s=interval_s)
-    if leg.ok or not problem.straight_arrival or _Run(deadline).expired():
+    kwargs = {"keepouts": keepouts, "transit_time_s": transit_time_s, "warm": warm,
+              "time_limit_s": time_limit_s, "deadline": deadline, "interval_s": interval_s}
+    leg = _transit_leg(problem, **kwargs)
+    expired = deadline is not None and time.perf_counter() >= deadline
+    if leg.ok or not problem.straight_arrival or expired:
         return leg
-    turning = _transit_leg(dataclasses.replace(problem, straight_arrival=False),
-                           keepouts=keepouts, transit_time_s=transit_time_s, warm=warm,
-                           time_limit_s=time_limit_s, deadline=deadline, interval_s=interval_s)
+    turning = _transit_leg(dataclasses.replace(problem, straight_arrival=False), **kwargs)
     return dataclasses.replace(turning, attempts=leg.attempts + turning.attempts)
 
 
