@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from shapely import Point, Polygon, union_all
-from shapely.prepared import prep
+from shapely.prepared import PreparedGeometry, prep
 
 from mavlink_bridge.schedule_keeper import Schedule, nearest, transit_schedule
 from salvo.planfile import PlanAircraft
@@ -84,21 +84,28 @@ class Target:
     final: bool = False
 
 
+def keepout_area(keepouts_m: Sequence[Sequence[tuple[float, float]]]) -> PreparedGeometry | None:
+    """The keep-outs' union [m], prepared for point tests (None without any): built once for
+    a fleet, since it takes a sizeable fraction of a second over a city's footprints."""
+    rings = [Polygon(ring) for ring in keepouts_m if len(ring) >= 3]
+    return prep(union_all(rings)) if rings else None
+
+
 class Carrot:
     """The target of one vehicle along its transit at `alt_m` [m above home], for its
-    NAVL1_PERIOD [s] and NAVL1_DAMPING (see the module docstring)."""
+    NAVL1_PERIOD [s] and NAVL1_DAMPING, kept off `keepouts` (`keepout_area`; see the module
+    docstring)."""
 
     def __init__(self, path: Schedule, heading_rad: np.ndarray, curvature_per_m: np.ndarray,
                  *, alt_m: float, period_s: float, damping: float,
-                 keepouts_m: Sequence[Sequence[tuple[float, float]]] = (),
+                 keepouts: PreparedGeometry | None = None,
                  carrot_period_s: float = CARROT_PERIOD_S):
         self.path = path
         self.heading = np.unwrap(np.asarray(heading_rad, dtype=float))
         self.kappa = np.asarray(curvature_per_m, dtype=float)
         self.alt_m, self.l1_period, self.damping = alt_m, period_s, damping
         self.carrot_period_s = carrot_period_s
-        rings = [Polygon(ring) for ring in keepouts_m if len(ring) >= 3]
-        self._keepouts = prep(union_all(rings)) if rings else None
+        self._keepouts = keepouts
         self._k, self._s = 0, 0.0
         self._integral = 0.0
 

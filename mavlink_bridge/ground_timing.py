@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from mavlink_bridge import wire
-from mavlink_bridge.carrot import Carrot
+from mavlink_bridge.carrot import Carrot, keepout_area
 from mavlink_bridge.holding import (
     Holding,
     arc_schedule,
@@ -199,6 +199,11 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
                                                h.clockwise), radius, h.clockwise, a.start_m)
         send_target(ch, plan, holdings[aid].centre_m, h.radius_m, h.clockwise, a.altitude_m,
                     aircraft_id=aid)  # the same commanded radius, the centre moved
+    # built before the positions the schedules start from are taken: the keepers' first
+    # match is searched near them, and a simulator at 10x moved a vehicle half a holding lap
+    # in the 0.35 s this union takes over 495 footprints (corpus_12: matched a lap behind)
+    area = keepout_area(() if plan.geometry is None else plan.geometry.keepouts_m) \
+        if stream else None
     now = clock()
     ids = list(fleet.channels)
     here = {}
@@ -232,9 +237,8 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
                                       airspeed_max_m_s=p["AIRSPEED_MAX"], **options)
     carrots = None
     if stream:
-        keepouts = () if plan.geometry is None else plan.geometry.keepouts_m
         carrots = {aid: Carrot.of(by_id[aid], epoch, period_s=params[aid]["NAVL1_PERIOD"],
-                                  damping=params[aid]["NAVL1_DAMPING"], keepouts_m=keepouts)
+                                  damping=params[aid]["NAVL1_DAMPING"], keepouts=area)
                    for aid in ids}
     keeper = FleetKeeper(fleet.channels, keepers, origin=plan.origin, clock=clock,
                          releases=releases, time_offsets_s=offsets, carrots=carrots)

@@ -5,9 +5,11 @@ ArduPlane keeps no schedule: it flies its mission at the airspeed it is told. Th
 closes the loop on the ground. Each tick (≥ 1 Hz, on the vehicle's clock) it projects the
 vehicle's position (GLOBAL_POSITION_INT) onto the planned path — a monotone search forward
 from the last match within `window_m`, so a path that passes a point twice (a holding circle
-flown for several laps) is never matched a lap ahead or behind — and compares the along-track
-progress s [m] with the plan's s_plan(t). The along-track error e = s_plan(t) − s [m] (> 0:
-late) sets the ground speed wanted along the path
+flown for several laps) is never matched a lap ahead or behind; the first search starts half a
+window short of where the schedule has the vehicle then, which need not be the schedule's
+start — and compares the along-track progress s [m] with the plan's s_plan(t). The
+along-track error e = s_plan(t) − s [m] (> 0: late) sets the ground speed wanted along the
+path
 
     g = v_plan(t + lead) + e / tau_s + ki · ∫ e dt
 
@@ -166,10 +168,14 @@ class ScheduleKeeper:
                wind_e_m_s: float = 0.0, wind_n_m_s: float = 0.0) -> KeeperOutput:
         """The command for the vehicle at (x, y) [m] at time t [s, the vehicle's clock] with
         the wind (blowing towards east/north) [m/s]."""
-        s, cross, k = self.project(x, y)
-        self._k, self._s = k, s
         sch = self.schedule
         s_plan = sch.s_at(t)
+        if self._t is None:  # no match yet: search about where the schedule has it now
+            self._s = max(0.0, s_plan - 0.5 * self.window_m)
+            self._k = int(np.clip(np.searchsorted(sch.s_m, self._s, side="right") - 1, 0,
+                                  len(sch.s_m) - 2))
+        s, cross, k = self.project(x, y)
+        self._k, self._s = k, s
         error = s_plan - s
         t_ff = min(t + self.lead_s, sch.end_s - 1e-6)
         v_plan = sch.v_at(t_ff)

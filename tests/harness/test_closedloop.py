@@ -40,7 +40,8 @@ def test_calm_arrival_within_a_tenth_of_a_second(scenario, record):
     assert_flown_together(run, record, scenario, spread_s=0.1, position_m=1.5)
 
 
-@pytest.mark.parametrize("wind_to_deg, seed", [(0.0, 1), (90.0, 2), (180.0, 3)])
+@pytest.mark.parametrize("wind_to_deg, seed", [
+    (0.0, 1), pytest.param(90.0, 2, marks=pytest.mark.slow), (180.0, 3)])
 def test_wind_and_gps_noise_within_half_a_second(scenario, record, wind_to_deg, seed):
     cond = Conditions(wind_m_s=1.524, wind_to_rad=math.radians(wind_to_deg), gps_noise_m=1.0,
                       seed=seed)

@@ -18,7 +18,7 @@ import shapely
 from shapely.geometry import LineString
 
 from harness.check_cli import DEFAULT_MARGIN
-from harness.closedloop import Conditions, RunConfig, fly
+from harness.closedloop import RunConfig, fly
 from harness.verdict import Limits
 from planner.plan import plan
 from salvo.planfile import parse_plan
@@ -96,24 +96,17 @@ def test_the_keeper_commanded_within_limits_and_was_heard(run):
         assert v.release_acked_s is not None
 
 
-def test_steady_wind_arrivals_together_from_the_truth(scenario, record):
-    """5 m/s blowing towards the east: the holding circles drift and the transit's airspeed
-    varies with the course; the keeper's wind-corrected commands still bring them together."""
-    windy = fly(scenario, record, config=CONFIG,
-                conditions=Conditions(wind_m_s=5.0, wind_to_rad=0.0, seed=1))
-    assert windy.verdict.passed, windy.verdict.reason
-    assert_flown_together(windy, record, scenario, spread_s=SPREAD_S,
-                          position_m=POSITION_M)
-
-
-def test_cli_check_passes_judged_from_its_truth_logs(tmp_path, scenario):
-    """`salvo check scenarios/sitl_strike.toml --autopilot arduplane` exits 0, the tlogs it
-    keeps read back with mavlogdump (the ground's view agrees with the truth CSV beside each),
-    and the truth CSVs show the crossings (first after the release epoch it reports)
+def test_cli_check_in_steady_wind_passes_judged_from_its_truth_logs(tmp_path, scenario):
+    """`salvo check scenarios/sitl_strike.toml --autopilot arduplane --wind 5m@270` exits 0:
+    in 5 m/s from the west the holding circles drift and the transit's airspeed varies with
+    the course, and the keeper's wind-corrected commands still bring them together. The tlogs
+    it keeps read back with mavlogdump (the ground's view agrees with the truth CSV beside
+    each), and the truth CSVs show the crossings (first after the release epoch it reports)
     together."""
     out = tmp_path / "out"
     proc = subprocess.run([sys.executable, "-m", "harness.cli", "check", str(SITL_STRIKE),
-                           "--autopilot", "arduplane", "-o", str(out)],
+                           "--autopilot", "arduplane", "--wind", "5m@270", "--seed", "1",
+                           "-o", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert_logs_read_back(out / "logs", scenario)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from shapely import LineString, Point, Polygon
 
-from mavlink_bridge.carrot import CARROT_PERIOD_S, Carrot
+from mavlink_bridge.carrot import CARROT_PERIOD_S, Carrot, keepout_area
 from mavlink_bridge.schedule_keeper import Schedule
 from sim.ap_nav import Circle, l1_loiter_accel, roll_limited_rate
 from sim.estimator import NavState
@@ -125,7 +125,8 @@ def test_a_target_inside_a_keep_out_is_moved_out_along_its_bearing():
     free = carrot_on(x, y, zeros, zeros).target(50.0, 0.0, V, 0.0, 0.1)
     box = [(free.x_m - 3.0, -4.0), (free.x_m + 3.0, -4.0), (free.x_m + 3.0, 4.0),
            (free.x_m - 3.0, 4.0)]
-    moved = carrot_on(x, y, zeros, zeros, keepouts_m=[box]).target(50.0, 0.0, V, 0.0, 0.1)
+    carrot = carrot_on(x, y, zeros, zeros, keepouts=keepout_area([box]))
+    moved = carrot.target(50.0, 0.0, V, 0.0, 0.1)
     assert not Polygon(box).contains(Point(moved.x_m, moved.y_m))
     assert moved.x_m > free.x_m + 3.0
     assert moved.y_m == pytest.approx(free.y_m, abs=1e-6)  # the same bearing (straight on)
