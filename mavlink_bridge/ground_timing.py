@@ -200,8 +200,9 @@ def prepare(fleet, plan: Plan, *, clock: Callable[[], float], timeout_s: float =
         send_target(ch, plan, holdings[aid].centre_m, h.radius_m, h.clockwise, a.altitude_m,
                     aircraft_id=aid)  # the same commanded radius, the centre moved
     # built before the positions the schedules start from are taken: the keepers' first
-    # match is searched near them, and a simulator at 10x moved a vehicle half a holding lap
-    # in the 0.35 s this union takes over 495 footprints (corpus_12: matched a lap behind)
+    # match is searched near them, and in the 0.35 s this union takes over 495 footprints a
+    # simulator at 10x flies a vehicle 30 m, near half a holding lap (corpus_12, with the rest
+    # of the set-up: 3/4 of a lap, and the vehicles were matched a lap behind)
     area = keepout_area(() if plan.geometry is None else plan.geometry.keepouts_m) \
         if stream else None
     now = clock()
