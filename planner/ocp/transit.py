@@ -81,6 +81,11 @@ class Leg:
                 f"after {self.iterations} iterations in {len(self.attempts)} solves{why}")
 
 
+def _past(deadline: float | None) -> bool:
+    """Whether a deadline (time.perf_counter seconds; None: none) has passed."""
+    return deadline is not None and time.perf_counter() >= deadline
+
+
 class _Run:
     """Attempts of one leg against an optional deadline (time.perf_counter seconds)."""
 
@@ -89,7 +94,7 @@ class _Run:
         self.attempts: list[Attempt] = []
 
     def expired(self) -> bool:
-        return self.deadline is not None and time.perf_counter() >= self.deadline
+        return _past(self.deadline)
 
     def note(self, label: str, sol: Collocation) -> Collocation:
         self.attempts.append(Attempt(label, sol.status, sol.ipopt_status, sol.iterations,
@@ -106,8 +111,7 @@ def transit_leg(problem: TransitProblem, *, keepouts: BaseGeometry | None,
     kwargs = {"keepouts": keepouts, "transit_time_s": transit_time_s, "warm": warm,
               "time_limit_s": time_limit_s, "deadline": deadline, "interval_s": interval_s}
     leg = _transit_leg(problem, **kwargs)
-    expired = deadline is not None and time.perf_counter() >= deadline
-    if leg.ok or not problem.straight_arrival or expired:
+    if leg.ok or not problem.straight_arrival or _past(deadline):
         return leg
     turning = _transit_leg(dataclasses.replace(problem, straight_arrival=False), **kwargs)
     return dataclasses.replace(turning, attempts=leg.attempts + turning.attempts)

@@ -73,12 +73,12 @@ def test_projection_is_monotone_and_never_jumps_a_lap():
     assert s_back == pytest.approx(last)  # a point behind the last match does not go back
 
 
-
 @pytest.mark.parametrize("late_start_laps", [0.3, 0.8, 1.9])
 def test_a_keeper_started_late_matches_the_lap_the_vehicle_is_on(late_start_laps):
     """The schedule starts where the vehicle was when it was made; the keeper's first tick
-    comes later (the ground station busy: at a simulator's 10x, 0.6 s of it was 3/4 of a
-    holding lap). A vehicle on schedule then is on time, not a lap late."""
+    comes later (the ground station busy: corpus_12's keepers, beside a simulator at 10x,
+    started 3/4 of a holding lap late). A vehicle on schedule then is on time, not a lap
+    late."""
     h = Holding((0.0, 0.0), 12.0, True, (0.0, 12.0))
     lap_s = h.circumference_m / V
     sched = arc_schedule(h, 0.0, 12.0, 0.0, 3 * lap_s, 3)
@@ -88,6 +88,7 @@ def test_a_keeper_started_late_matches_the_lap_the_vehicle_is_on(late_start_laps
         a = math.pi / 2 - 2.0 * math.pi * t / lap_s
         out = k.update(t, 12.0 * math.cos(a), 12.0 * math.sin(a))
         assert abs(out.error_m) < 0.5, (i, out)
+
 
 def fly_kinematic(k: ScheduleKeeper, *, start_behind_m, eas2tas, wind_e=0.0, tau_v=2.0,
                   dt=0.02, t_end=80.0, period=0.5):
