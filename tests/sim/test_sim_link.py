@@ -204,19 +204,28 @@ def test_change_speed_command_changes_flown_speed(rig):
 
 # ----------------------------------------------------------------- mission protocol
 def test_single_item_upload_clears_mission_and_leaves_auto(rig, scenario):
+    # The pose at the clear (the phase of the weave onto the first leg) sets the excursion
+    # after it, so the start and the clear run at wall speed: their sim times vary by the
+    # link's latency, not by 20 times it (at 20× the excursion ranged 53–57 m).
     world, gcs = rig(speedup=20.0)
+    world.set_speedup(1.0)
     items = [home_item(), waypoint(scenario, 1, 150, 20), waypoint(scenario, 2, 150, 150)]
     assert gcs.upload(items) == M.MAV_MISSION_ACCEPTED
     assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == A
     assert gcs.command(M.MAV_CMD_MISSION_START, 0, 0) == A
     gcs.recv("HEARTBEAT", cond=lambda m: m.custom_mode == 10)
-    wait_sim(world, world.sim_time + 3.0)
+    t_start = world.sim_time
+    world.set_speedup(20.0)
+    wait_sim(world, t_start + 2.5)
+    world.set_speedup(1.0)
+    wait_sim(world, t_start + 3.0)
     # MAVSDK's clear with ArduPilot: a mission of one dummy item (the home slot)
     dummy = MissionItem(0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT)
     gcs.mav.mission_count_send(1, 1, 1, 0)
     gcs.recv("MISSION_REQUEST_INT", cond=lambda m: m.seq == 0)
     gcs.mav.send(mission_item_message(dummy, 1, 1))
     assert gcs.recv("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+    world.set_speedup(20.0)
     # the commit came within 0.1 s sim before the next position report
     t_clear, told = None, False
     while t_clear is None or not told:
