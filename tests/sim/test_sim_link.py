@@ -204,9 +204,10 @@ def test_change_speed_command_changes_flown_speed(rig):
 
 # ----------------------------------------------------------------- mission protocol
 def test_single_item_upload_clears_mission_and_leaves_auto(rig, scenario):
-    # The pose at the clear (the phase of the weave onto the first leg) sets the excursion
-    # after it, so the start and the clear run at wall speed: their sim times vary by the
-    # link's latency, not by 20 times it (at 20× the excursion ranged 53–57 m).
+    # The pose at the clear (how far into its left turn past the first waypoint, which the
+    # clockwise LOITER circle must first reverse) sets the excursion after it, so the start
+    # and the clear run at wall speed: their sim times vary by the link's latency, not by 20
+    # times it (at 20× the excursion ranged 53–57 m).
     world, gcs = rig(speedup=20.0)
     world.set_speedup(1.0)
     items = [home_item(), waypoint(scenario, 1, 150, 20), waypoint(scenario, 2, 150, 150)]
