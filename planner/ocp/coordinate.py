@@ -151,7 +151,10 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     aircraft that orbits flies its transit from that state, and one that does not from
     straight flight. Who orbits follows from the minimum times, so: solve each aircraft in the
     state the heuristic schedule predicts, re-derive the schedule, and solve what it asks for
-    that is still missing, until nothing is (at most 3 rounds). Where the turning start does
+    that is still missing, until nothing is (at most 3 rounds). An aircraft whose straight
+    start leaves time for an orbit but whose turning start is too slow to leave any stays on
+    its straight start (`dropped`) and burns its slack by a slower transit; it would otherwise
+    flip between the two each round. Where the turning start does
     not solve (a narrow street leaves no room to unwind the turn under the γ limit), the
     aircraft keeps the straight start: its trajectory then has a heading-rate step at the orbit
     exit, reported as `orbit_exit_rate_step_rad_s`.
@@ -164,6 +167,7 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     sc = heuristic.scenario
     by_id = {ap.aircraft.id: ap for ap in heuristic.aircraft}
     problems, fastest, turning, tried, held = {}, {}, {}, {}, {}
+    dropped: set = set()  # orbit dropped: its turning start leaves no time for one
     margin = heuristic.schedule.margin
     wall = max(WALL_MARGIN_M, sc.extra_clearance_m)  # the tracking margin's share
 
@@ -230,10 +234,13 @@ def _min_time_legs(heuristic: Plan, opts: dict):
             fastest.pop(i, None)  # its straight start does not solve: it holds an orbit
         # an orbit whose exit no turning start solves from ends in a heading-rate step: such
         # an aircraft burns its slack by a slower transit instead where that is flyable
-        unturnable = {i for i in tried if i not in turning and i not in held}
+        unturnable = {i for i in tried if i not in turning and i not in held} | dropped
         schedule = _schedule(heuristic, fastest, turning, set(wanted) | set(held), held,
                              unturnable)
         now = {s.aircraft_id: s.orbit for s in schedule.slots if s.orbit.count}
+        # sent to orbit by its straight-start time, but its turning start is so much slower
+        # that no orbit fits: it would flip between the two each round; it flies straight
+        dropped |= {i for i in wanted if i in turning and i not in held and i not in now}
         same = set(now) == set(wanted)
         wanted = now
         if same and not any(stale(i) for i in now):

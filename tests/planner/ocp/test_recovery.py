@@ -1,10 +1,12 @@
 """Optimal-stage recovery where a seed exists. The cases are drawn by bench/city_corpus.py
-(seed 13: corpus_00, corpus_12 and corpus_24, copied as generated) and failed before with
-'IPOPT Infeasible_Problem_Detected': from straight flight (θ̇ = 0) the seed's first turn is
-too wide under the γ limit for the buildings near the start."""
+(seed 13: corpus_00, corpus_12, corpus_21 and corpus_24, copied as generated); the first three
+failed before with 'IPOPT Infeasible_Problem_Detected' (from straight flight, θ̇ = 0, the
+seed's first turn is too wide under the γ limit for the buildings near the start), corpus_21
+with its planned arrivals 9.2 s apart."""
 
 import math
 
+import numpy as np
 import pytest
 from shapely.geometry import LineString, Point
 
@@ -42,6 +44,12 @@ def corpus_12():
                                [15.28, 214.33]],
                  [([163.5, 215.9], 291.4, 1), ([-98.7, 13.9], 149.5, 0),
                   ([-19.1, 42.0], 8.5, 3), ([246.9, 234.4], 178.1, 2)])
+
+
+def corpus_21():
+    return _case("corpus_21", [[6.7, -25.22], [5.8, -40.25], [19.27, -33.52]],
+                 [([34.6, 197.5], 273.4, 0), ([-253.1, -145.1], 329.5, 1),
+                  ([-102.2, 171.8], 314.9, 2)])
 
 
 def corpus_24():
@@ -104,5 +112,28 @@ def test_held_aircraft_reschedules_without_its_dropped_straight_leg():
     arrivals = [ap.trajectory.t_s[-1] for ap in result.aircraft]
     assert max(arrivals) - min(arrivals) < 1e-3
     for ap in result.aircraft:  # each ends on its own edge
+        end = Point(ap.trajectory.x_m[-1], ap.trajectory.y_m[-1])
+        assert end.distance(LineString(ap.aircraft.edge_m)) < 0.05
+
+
+def test_aircraft_whose_turning_start_leaves_no_time_to_orbit_flies_straight_and_slower():
+    """corpus_21: A1's straight-start minimum time (29.7 s) leaves room for an orbit before the
+    common arrival (46.2 s, after A2's and A3's held orbits), but from that orbit's turn its
+    transit takes 38.9 s, which leaves none. The schedule flipped A1 between the two each round
+    and kept an orbit with the slow transit: arrivals 9.2 s apart, the optimal stage failed.
+    Now A1 stays on its straight start, burning its slack by a slower transit."""
+    result = plan(corpus_21())
+    assert result.stage == "optimal" and result.status == "ok"
+    a1 = result.aircraft[0]
+    assert a1.slot.orbit.count == 0
+    traj = a1.trajectory
+    assert abs(traj.heading_rate_rad_s[0]) < 1e-6  # leaves its start in straight flight
+    arrivals = [ap.trajectory.t_s[-1] for ap in result.aircraft]
+    assert max(arrivals) - min(arrivals) < 1e-3
+    # no circle flown: the heading never winds a full lap away from the start's
+    wound = np.unwrap(traj.heading_rad) - traj.heading_rad[0]
+    assert np.abs(wound).max() < 2 * math.pi
+    assert traj.speed_m_s.min() >= result.scenario.limits.v_min_m_s - 1e-6
+    for ap in result.aircraft:
         end = Point(ap.trajectory.x_m[-1], ap.trajectory.y_m[-1])
         assert end.distance(LineString(ap.aircraft.edge_m)) < 0.05
