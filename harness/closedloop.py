@@ -158,6 +158,7 @@ def fly(scenario: Scenario, plan: Plan, *, conditions: Conditions = Conditions()
                                 base_port=vehicle_base,
                                 clock_offsets_s=dict(conditions.start_skew_s),
                                 signing_key=config.signing_key, autopilot=config.autopilot)
+    world.max_lag_s = SIM_CLOCK_MAX_LAG_S
     relays = _relays(vehicle_base, n, config)
     world.start()
     try:
@@ -328,6 +329,12 @@ def _play_streams(world, fleet, plan: Plan, scenario: Scenario, release: float, 
 
 #: simulator acceleration while missions are uploaded and started (held vehicles)
 PREPARE_SPEEDUP = 0.5
+#: the simulator drops sim time when it falls this far behind the wall clock [s, wall]
+#: (`World.max_lag_s`): the ground side here runs on the sim clock, so it loses nothing by a
+#: pause, but a catch-up burst after one (the default 0.5 s wall: 5 sim seconds flat out at
+#: 10x) starves its loop — measured on paper_strike in stream mode, the process stopped for
+#: 0.4 s every 1.4 s: cross-track 0.48–0.97 m at 0.5 s, 0.36–0.37 m (as unstopped) at 0.05 s
+SIM_CLOCK_MAX_LAG_S = 0.05
 #: fastest simulator acceleration for the ground-timed (ArduPlane) flow: its release and
 #: speed commands run on the simulator's clock in this process (as the stream mode)
 GROUND_TIMED_MAX_SPEEDUP = 10.0

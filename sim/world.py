@@ -29,8 +29,10 @@ seed, its mission and the release instant: not on wall-clock jitter or how long 
 processes, each an ordinary `World` over its share, kept on one clock (`share_clock`).
 
 `speedup` K: sim time runs K times wall time; `speedup=math.inf` (or 0) runs as fast as
-possible. Every MAVLink timestamp and the NAV_DELAY UTC clock follow sim time; the mission
-protocol's timeouts and the GUIDED setpoint timeout stay wall clock for outside clients.
+possible; a paced world that falls more than `max_lag_s` behind the wall clock drops the sim
+time over that rather than catching up. Every MAVLink timestamp and the NAV_DELAY UTC clock
+follow sim time; the mission protocol's timeouts and the GUIDED setpoint timeout stay wall
+clock for outside clients.
 """
 
 from __future__ import annotations
@@ -59,7 +61,8 @@ POLL_INTERVAL_S = 0.002
 #: How long a world sharing a clock waits on its sockets when it is as far ahead of the
 #: slowest as it may run [s, wall].
 LOCKSTEP_WAIT_S = 5e-5
-#: Real-time mode drops sim time rather than bursting when it falls this far behind [s].
+#: Real-time mode drops sim time rather than bursting when it falls this far behind [s, wall]
+#: (`World.max_lag_s`; a burst runs flat out, the clients on the sim clock meanwhile starved).
 MAX_LAG_S = 0.5
 
 
@@ -79,6 +82,11 @@ class World:
         self.speedup = math.inf if speedup == 0 else speedup
         self.dt = 1.0 / physics_hz
         self.epoch_utc_s = epoch_utc_s
+        #: paced, how far behind the wall clock the sim may fall before it drops sim time
+        #: rather than catching up flat out [s, wall]: a client keeping wall time wants it
+        #: caught up; one running on the sim clock in this process (the closed-loop harness)
+        #: wants no burst, during which its loop falls behind the vehicles it steers
+        self.max_lag_s = MAX_LAG_S
         self.steps = 0
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -253,7 +261,7 @@ class World:
                     last_poll = now
                 continue
             target = sim0 + (now - wall0) * self.speedup
-            if target - self.sim_time > MAX_LAG_S * self.speedup + self.dt:
+            if target - self.sim_time > self.max_lag_s * self.speedup + self.dt:
                 wall0, sim0 = now, self.sim_time
                 target = sim0
             if self.sim_time + self.dt <= target + 1e-12:

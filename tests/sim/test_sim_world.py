@@ -1,5 +1,6 @@
-"""World clock and logs: paced runs fly what accelerated ones fly, tlogs are stamped with
-sim-time UTC, the physics rate has its floor, and the CLI options reach the vehicles."""
+"""World clock and logs: paced runs fly what accelerated ones fly, a paced world behind the wall
+clock catches up or drops sim time (`max_lag_s`), tlogs are stamped with sim-time UTC, the
+physics rate has its floor, and the CLI options reach the vehicles."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import contextlib
 import csv
 import io
 import math
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -47,6 +50,38 @@ def test_paced_run_flies_what_the_accelerated_run_flies(scenario):
     assert len(fast[0]) > 150
     for a, b in zip(fast, paced, strict=True):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("max_lag_s", [0.5, 0.05])
+def test_paused_world_catches_up_within_its_lag_and_drops_the_rest(scenario, max_lag_s):
+    """A paced world (10x) held 0.3 s wall by one slow step: within max_lag_s of the wall
+    clock it catches up (flat out), beyond it it drops the sim time and runs on at 10x from
+    where it is, so that a client on the sim clock sees no burst."""
+    world = World.from_scenario(scenario, seed=1, speedup=10.0, telemetry=False)
+    world.max_lag_s = max_lag_s
+    vehicle, stall = world.vehicles[0], threading.Event()
+    advance = vehicle.advance
+
+    def slow_once(t):
+        if stall.is_set():
+            stall.clear()
+            time.sleep(0.3)
+        advance(t)
+
+    vehicle.advance = slow_once
+    t0 = time.perf_counter()
+    world.start()
+    try:
+        time.sleep(0.2)
+        stall.set()
+        time.sleep(0.6)
+        lost = 10.0 * (time.perf_counter() - t0) - world.sim_time  # sim s behind the wall
+    finally:
+        world.stop()
+    if max_lag_s > 0.3:
+        assert lost < 0.5, lost  # caught up with the wall clock
+    else:  # dropped all but the lag of the pause's 3 sim seconds
+        assert 10.0 * (0.3 - max_lag_s) - 0.5 < lost < 3.5, lost
 
 
 def test_tlogs_are_stamped_with_sim_time_utc(scenario, tmp_path):
