@@ -226,7 +226,7 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
     γ_max braking curve; slow (v_min) where the seed turns within `preview_s`.
 
     Tracking stops once the path has settled back on the seed inside the heuristic corridor;
-    from there on the seed (at v_max) and the corridor's remaining triangles are kept. Returns
+    from there on the seed (at v_max) is kept, with the triangles it crosses. Returns
     the spliced path (no breaks) and its triangle chain (mesh walk: the triangles in the order
     crossed, a triangle re-entered is a new phase), or None when the tracked part leaves the
     free space."""
@@ -278,8 +278,14 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
             tail = np.column_stack([t_rest, poses[rest, :2], poses[rest, 2] + offset,
                                     lim.v_max_m_s * kappa[rest],
                                     np.full(rest.sum(), lim.v_max_m_s)])
+            # the seed need not keep to its corridor's triangles (its arcs are checked against
+            # the keep-outs only): the chain is the one the spliced path crosses
+            for px, py in tail[1:, 1:3]:
+                crossed = _walk(mesh, chain[-1], (px, py))
+                if crossed is None:
+                    return None
+                chain += crossed
             arr = np.vstack([np.array(rows), tail[1:]])
-            chain = chain[:-1] + [int(t) for t in corridor.triangles[position[tri]:]]
             return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), chain
     arr = np.array(rows)
     return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), chain

@@ -1,16 +1,19 @@
 """Optimal-stage recovery where a seed exists. The cases are drawn by bench/city_corpus.py
-(seed 13: corpus_00, corpus_12, corpus_21 and corpus_24, copied as generated); the first three
+(seed 13: corpus_00, corpus_04, corpus_12, corpus_21 and corpus_24, copied as generated); most
 failed before with 'IPOPT Infeasible_Problem_Detected' (from straight flight, θ̇ = 0, the
-seed's first turn is too wide under the γ limit for the buildings near the start), corpus_21
-with its planned arrivals 9.2 s apart."""
+seed's first turn is too wide under the γ limit for the buildings near the start; corpus_04
+under `salvo check`'s conditions: phases that left out a triangle its guess crosses),
+corpus_21 with its planned arrivals 9.2 s apart."""
 
 import math
 
 import numpy as np
 import pytest
-from shapely.geometry import LineString, Point
+from shapely.geometry import LineString, Point, Polygon
 
 from factories import ROOT
+from harness.check_cli import DEFAULT_MARGIN
+from planner.ocp.coordinate import exit_speed
 from planner.ocp.problem import transit_problem
 from planner.ocp.transit import transit_leg
 from planner.plan import _reseeding, plan, plan_heuristic
@@ -37,6 +40,11 @@ def corpus_00():
     return _case("corpus_00", [[-241.6, 215.41], [-258.89, 212.29], [-255.77, 195.0],
                                [-238.48, 198.12]],
                  [([-192.6, 73.2], 179.2, 0), ([-224.6, 346.6], 198.1, 2)])
+
+
+def corpus_04():
+    return _case("corpus_04", [[-21.6, -101.1], [-25.95, -117.77], [-9.34, -113.21]],
+                 [([-30.3, 16.7], 89.8, 2), ([-56.4, 4.9], 228.7, 0)])
 
 
 def corpus_12():
@@ -137,3 +145,31 @@ def test_aircraft_whose_turning_start_leaves_no_time_to_orbit_flies_straight_and
     for ap in result.aircraft:
         end = Point(ap.trajectory.x_m[-1], ap.trajectory.y_m[-1])
         assert end.distance(LineString(ap.aircraft.edge_m)) < 0.05
+
+
+def test_orbit_exit_guess_keeps_to_its_phases_and_solves():
+    """corpus_04 as `salvo check` plans it (the speeds ArduPlane holds, margin 0.3): A1 leaves
+    its clockwise orbit still turning, on the seed's first arc, which pokes out of the
+    heuristic corridor's first triangle into a neighbour and back. The tracked guess took the
+    corridor's triangles as its phases from where it settled on the seed, so no phase held
+    that excursion and every transit from the orbit was infeasible (the optimal stage failed).
+    Now the phases are the triangles the guess crosses: every guess sample lies in its own
+    phase's triangle, and the transit solves."""
+    sc = corpus_04().held_by_arduplane()
+    heuristic = plan_heuristic(sc, margin=DEFAULT_MARGIN)
+    a1 = heuristic.aircraft[0]
+    orbit = a1.slot.orbit
+    assert orbit.count >= 1 and orbit.direction == "cw"
+    v = exit_speed(a1.aircraft, orbit, heuristic.schedule.margin, sc.limits)
+    problem = transit_problem(a1.aircraft, a1.corridor, a1.seed, sc.limits,
+                              mesh=heuristic.mesh, start_heading_rate_rad_s=-v / orbit.radius_m,
+                              start_speed_m_s=v)
+    g = problem.guess
+    assert g.source == "tracked"
+    for k, tri in enumerate(problem.triangles_m):
+        inside = (g.t_s >= g.breaks_s[k]) & (g.t_s <= g.breaks_s[k + 1])
+        poly = Polygon(tri).buffer(0.5)  # the samples are 0.45 m apart at v_max
+        assert all(poly.covers(Point(x, y)) for x, y in zip(g.x_m[inside], g.y_m[inside],
+                                                             strict=True)), k
+    leg = transit_leg(problem, keepouts=sc.keepout_union)
+    assert leg.ok, leg.message()
