@@ -119,11 +119,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"sim epoch UTC {world.epoch_utc_s:.0f} s; speedup {speedup:g}; "
           f"hold {'on' if args.hold else 'off'}; signing {'on' if key else 'off'}; "
           f"autopilot {args.autopilot}", flush=True)
-    signal.signal(signal.SIGTERM, lambda *_: world.request_stop())
+    # Ctrl-C and SIGTERM stop the world; set here, as a process started with SIGINT ignored
+    # (a background job of a shell without job control) would otherwise not stop on it
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: world.request_stop())
     try:
         world.run(duration_s=args.duration)
-    except KeyboardInterrupt:
-        pass
     finally:
         try:
             if args.truth_csv:

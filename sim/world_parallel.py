@@ -36,6 +36,8 @@ SYNC_SLACK_S = 0.1
 START_TIMEOUT_S = 60.0
 #: Paced workers start together this long after the order [s, wall].
 START_DELAY_S = 0.2
+#: How often a worker checks that its parent is alive [s, wall].
+PARENT_POLL_S = 0.5
 
 
 def _worker(conn, stop, clock, slot: int, scenario: Scenario, options: dict,
@@ -54,7 +56,7 @@ def _worker(conn, stop, clock, slot: int, scenario: Scenario, options: dict,
         return
     world.share_clock(clock, slot, SYNC_SLACK_S)
     conn.send(("ready", world.connection_strings()))
-    threading.Thread(target=lambda: (stop.wait(), world.request_stop()), daemon=True).start()
+    threading.Thread(target=_watch_parent, args=(stop, world), daemon=True).start()
     try:
         while True:
             order, arg = conn.recv()
@@ -66,9 +68,21 @@ def _worker(conn, stop, clock, slot: int, scenario: Scenario, options: dict,
             else:  # "stop"
                 break
             conn.send(("at", world.sim_time))
+    except (EOFError, BrokenPipeError):
+        pass  # the parent is gone: no one to report to
     finally:
         world.stop()
         conn.close()
+
+
+def _watch_parent(stop, world: World) -> None:
+    """Stop the worker's world on the parent's order — or when the parent is gone (killed:
+    no order will come, and a paced world would run on, orphaned, for ever)."""
+    parent = mp.parent_process()
+    while not stop.wait(PARENT_POLL_S):
+        if parent is not None and not parent.is_alive():
+            break
+    world.request_stop()
 
 
 class ProcessWorld:

@@ -1,5 +1,6 @@
 """`salvo sim` end to end: connection strings a ground station can use as printed, Ctrl-C
-stops cleanly (exit 0, truth written), bad options are one line with exit code 2."""
+stops cleanly (exit 0, truth written), a killed parent leaves no worker running, bad options
+are one line with exit code 2."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import io
 import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -51,6 +54,40 @@ def test_connection_strings_work_and_ctrl_c_stops_cleanly(tmp_path, processes):
         rows = list(csv.DictReader(f))
     assert {r["id"] for r in rows} == {"A1", "A2", "A3"}
     assert min(float(r["t_s"]) for r in rows if r["id"] == "A3") == 0.0
+
+
+def _running(pid: int) -> bool:
+    """The process exists and is not a zombie (an orphan's exit may wait for its reaper)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except FileNotFoundError:
+        return False
+    return fields[0] != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc (Linux)")
+def test_killed_parent_leaves_no_worker_running():
+    """`--processes 2` killed (SIGKILL: no Ctrl-C, no stop order): its paced workers notice
+    the parent is gone and exit, instead of flying on orphaned for ever."""
+    base = free_base_port(3)
+    proc = subprocess.Popen([*SALVO, "sim", str(SCENARIO), "--base-port", str(base),
+                             "--speedup", "5", "--processes", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        [proc.stdout.readline() for _ in range(4)]  # the workers are up
+        kids = [int(p) for t in Path(f"/proc/{proc.pid}/task").iterdir()
+                for p in (t / "children").read_text().split()]
+        assert len(kids) >= 2  # the two workers (and multiprocessing's resource tracker)
+        proc.kill()
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 10.0
+        while any(_running(k) for k in kids) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [k for k in kids if _running(k)]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
 
 
 @pytest.mark.parametrize("args, message", [
