@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from planner.corridor import Corridor, corridor_from_triangles
 from planner.dubins import Seed
@@ -216,6 +217,13 @@ def _seed_path(seed: Seed, aircraft: Aircraft, limits: Limits) -> Guess:
                  np.full(len(s), v), np.zeros(0), "seed")
 
 
+#: a guess this far outside a triangle it crosses back into is taken to stay in it (its
+#: samples are moved onto the triangle) [m]: paper_strike A2's seed runs along an edge 0.22
+#: and 0.31 m across it; corpus_04's orbit exit arc leaves its triangle by 1.05 m for 17 m,
+#: and needs that excursion's phase
+GRAZE_M = 0.5
+
+
 def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corridor, *,
           dt_s: float = TRACK_DT_S, preview_s: float = 1.5) -> tuple[Guess, list[int]] | None:
     """Fly the seed under the real limits (θ̇, γ, a, v) from `start`.
@@ -240,7 +248,17 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
     tri = mesh.locate((x, y), th)
     if tri < 0:
         return None
-    chain, rows, i = [tri], [(0.0, x, y, th, om, v)], 0
+    rows, i = [(0.0, x, y, th, om, v)], 0
+    visits: list[tuple[int, list[int]]] = [(tri, [0])]  # triangles crossed, their samples
+
+    def reach(p) -> bool:  # the next sample p: the triangles crossed to it (False: left)
+        crossed = _walk(mesh, visits[-1][0], p)
+        if crossed is None:
+            return False
+        visits.extend((int(t), []) for t in crossed)
+        visits[-1][1].append(len(rows) - 1)
+        return True
+
     position = {int(t): k for k, t in enumerate(corridor.triangles)}
     for step in range(1, int((3 * seed.time_s + 30.0) / dt_s)):
         win = poses[i:i + 400, :2]
@@ -266,11 +284,9 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
         x += v * math.cos(th) * dt_s
         y += v * math.sin(th) * dt_s
         rows.append((step * dt_s, x, y, th, om, v))
-        crossed = _walk(mesh, tri, (x, y))
-        if crossed is None:
+        if not reach((x, y)):
             return None
-        chain += crossed
-        tri = chain[-1]
+        tri = visits[-1][0]
         settled = abs(cross) < 0.3 and abs(err) < 0.05 and abs(om - v * kappa[i]) < 0.02
         if settled and step * dt_s > 1.0 and tri in position:
             rest = s >= s[i]
@@ -280,15 +296,35 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
                                     np.full(rest.sum(), lim.v_max_m_s)])
             # the seed need not keep to its corridor's triangles (its arcs are checked against
             # the keep-outs only): the chain is the one the spliced path crosses
-            for px, py in tail[1:, 1:3]:
-                crossed = _walk(mesh, chain[-1], (px, py))
-                if crossed is None:
+            for row in tail[1:]:
+                rows.append(tuple(row))
+                if not reach(row[1:3]):
                     return None
-                chain += crossed
-            arr = np.vstack([np.array(rows), tail[1:]])
-            return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), chain
+            break
     arr = np.array(rows)
-    return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), chain
+    return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), _without_grazes(mesh, arr,
+                                                                                  visits)
+
+
+def _without_grazes(mesh: Mesh, arr: np.ndarray, visits: list) -> list[int]:
+    """The triangle chain of visits (triangle, indices of its samples in arr), where a path
+    that runs along a shared edge and crosses it back and forth (X, Y, X with Y's samples
+    within GRAZE_M of X) stays in X: each re-crossing would be a phase of its own, nearly
+    empty (paper_strike A2: 31 phases for 29 took IPOPT 298 iterations for 24)."""
+    runs = [(t, list(idx)) for t, idx in visits]
+    k = 1
+    while k < len(runs) - 1:
+        (before, _), (_, idx), (after, later) = runs[k - 1], runs[k], runs[k + 1]
+        if before == after:
+            depth = float(shapely.distance(shapely.Polygon(mesh.coords[before]),
+                                           shapely.points(arr[idx, 1:3])).max(initial=0.0))
+            if depth <= GRAZE_M:
+                runs[k - 1][1].extend(idx + later)
+                del runs[k:k + 2]
+                k = max(1, k - 1)
+                continue
+        k += 1
+    return [t for t, _ in runs]
 
 
 def _walk(mesh: Mesh, tri: int, p) -> list[int] | None:

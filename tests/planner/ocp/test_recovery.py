@@ -147,6 +147,42 @@ def test_aircraft_whose_turning_start_leaves_no_time_to_orbit_flies_straight_and
         assert end.distance(LineString(ap.aircraft.edge_m)) < 0.05
 
 
+def _orbit_exit_problem(sc, heuristic, index):
+    """The transit problem of aircraft `index` from its orbit exit (as the optimal stage
+    poses it) and that orbit."""
+    ap = heuristic.aircraft[index]
+    orbit = ap.slot.orbit
+    v = exit_speed(ap.aircraft, orbit, heuristic.schedule.margin, sc.limits)
+    rate = (1 if orbit.direction == "ccw" else -1) * v / orbit.radius_m
+    return transit_problem(ap.aircraft, ap.corridor, ap.seed, sc.limits, mesh=heuristic.mesh,
+                           start_heading_rate_rad_s=rate, start_speed_m_s=v), orbit
+
+
+def _samples_in_their_phases(problem, buffer_m):
+    g = problem.guess
+    for k, tri in enumerate(problem.triangles_m):
+        inside = (g.t_s >= g.breaks_s[k]) & (g.t_s <= g.breaks_s[k + 1])
+        poly = Polygon(tri).buffer(buffer_m)
+        assert all(poly.covers(Point(x, y)) for x, y in zip(g.x_m[inside], g.y_m[inside],
+                                                             strict=True)), k
+
+
+def test_orbit_exit_guess_along_an_edge_keeps_one_phase_per_triangle(paper_scenario):
+    """paper_strike A2: from its orbit the seed runs along the edge two corridor triangles
+    share and crosses it back and forth (0.2-0.3 m deep). Every crossing was a phase (31
+    for 29), nearly empty, and its minimum-time transit took IPOPT 298 iterations for 24.
+    Now no triangle is a phase twice, every guess sample stays within 0.5 m of its phase's
+    triangle, and the transit solves."""
+    heuristic = plan_heuristic(paper_scenario)
+    problem, orbit = _orbit_exit_problem(paper_scenario, heuristic, 1)
+    assert orbit.count >= 1 and problem.guess.source == "tracked"
+    chain = [int(t) for t in problem.corridor.triangles]
+    assert len(chain) == len(set(chain))
+    _samples_in_their_phases(problem, 0.5)
+    leg = transit_leg(problem, keepouts=paper_scenario.keepout_union)
+    assert leg.ok, leg.message()
+
+
 def test_orbit_exit_guess_keeps_to_its_phases_and_solves():
     """corpus_04 as `salvo check` plans it (the speeds ArduPlane holds, margin 0.3): A1 leaves
     its clockwise orbit still turning, on the seed's first arc, which pokes out of the
@@ -157,19 +193,9 @@ def test_orbit_exit_guess_keeps_to_its_phases_and_solves():
     phase's triangle, and the transit solves."""
     sc = corpus_04().held_by_arduplane()
     heuristic = plan_heuristic(sc, margin=DEFAULT_MARGIN)
-    a1 = heuristic.aircraft[0]
-    orbit = a1.slot.orbit
+    problem, orbit = _orbit_exit_problem(sc, heuristic, 0)
     assert orbit.count >= 1 and orbit.direction == "cw"
-    v = exit_speed(a1.aircraft, orbit, heuristic.schedule.margin, sc.limits)
-    problem = transit_problem(a1.aircraft, a1.corridor, a1.seed, sc.limits,
-                              mesh=heuristic.mesh, start_heading_rate_rad_s=-v / orbit.radius_m,
-                              start_speed_m_s=v)
-    g = problem.guess
-    assert g.source == "tracked"
-    for k, tri in enumerate(problem.triangles_m):
-        inside = (g.t_s >= g.breaks_s[k]) & (g.t_s <= g.breaks_s[k + 1])
-        poly = Polygon(tri).buffer(0.5)  # the samples are 0.45 m apart at v_max
-        assert all(poly.covers(Point(x, y)) for x, y in zip(g.x_m[inside], g.y_m[inside],
-                                                             strict=True)), k
+    assert problem.guess.source == "tracked"
+    _samples_in_their_phases(problem, 0.5)  # the samples are 0.45 m apart at v_max
     leg = transit_leg(problem, keepouts=sc.keepout_union)
     assert leg.ok, leg.message()
