@@ -94,7 +94,7 @@ def check(sol: Collocation, limits: Limits, *, keepouts: BaseGeometry | None = N
         problems.append(f"position error {worst:.3g} m > {tol_m:g} m")
     path = LineString(np.column_stack([dense.x_m, dense.y_m])) if len(dense.t_s) > 1 \
         else Point(dense.x_m[0], dense.y_m[0])
-    inside = corridor is None or corridor.buffer(1e-6).covers(path)
+    inside = corridor is None or _inside(corridor, dense, worst)
     if not inside:
         problems.append("path leaves the corridor")
     clear = keepouts is None or keepouts.is_empty or not keepouts.intersects(path)
@@ -104,6 +104,20 @@ def check(sol: Collocation, limits: Limits, *, keepouts: BaseGeometry | None = N
     if not held:
         problems.append("a bound is violated")
     return Report(not problems, worst, err, inside, clear, held, tuple(problems)), dense
+
+
+def _inside(corridor: BaseGeometry, d: Trajectory, end_error_m: float) -> bool:
+    """The dense path inside the corridor, its last sample within end_error_m of it: the
+    collocated end lies on the gate edge, which is the corridor's boundary, and its
+    re-integration lands within the interval error already judged (a re-integrated end 1 mm
+    past the gate doubled every phase's intervals three times over)."""
+    pad = corridor.buffer(1e-6)
+    if len(d.t_s) < 2:
+        return bool(pad.covers(Point(d.x_m[0], d.y_m[0])))
+    body = LineString(np.column_stack([d.x_m[:-1], d.y_m[:-1]])) if len(d.t_s) > 2 \
+        else Point(d.x_m[0], d.y_m[0])
+    end = Point(d.x_m[-1], d.y_m[-1])
+    return bool(pad.covers(body) and corridor.distance(end) <= end_error_m + 1e-6)
 
 
 def _bounds_held(d: Trajectory, lim: Limits, scale: float) -> bool:

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+import shapely
 from helpers import LIMITS, aircraft, l_corridor, line, seed_of, strip
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -137,3 +139,27 @@ def test_arrival_point_stays_on_the_middle_of_its_edge():
     lo, hi = ARRIVAL_SPAN
     assert sol.x_m[-1] == pytest.approx(100.0, abs=1e-6)
     assert 20.0 * lo - 1e-6 <= sol.y_m[-1] <= 20.0 * hi + 1e-6
+
+
+def test_a_reintegrated_end_past_the_gate_by_its_own_error_stays_inside_the_corridor():
+    """The collocated end lies on the gate edge (the corridor's boundary); its re-integration
+    may land past it by the interval error the check already judges. That must not count as
+    leaving the corridor (it doubled every phase's intervals three times on a 10-aircraft
+    city), while a path that leaves the corridor before the end still does."""
+    problem = _strip_problem()
+    sol = solve_transit(problem)
+    polygon = problem.corridor.polygon
+    last = sol.interval_starts[-1]
+    x = sol.x_m.copy()
+    x[last] += 0.005  # the last interval re-integrates from 5 mm further on
+    past = dataclasses.replace(sol, x_m=x)
+    report, dense = check(past, LIMITS, corridor=polygon)
+    assert dense.x_m[-1] > 100.0 + 0.004  # the dense end is past the gate
+    assert report.position_error_m < POSITION_TOL_M
+    assert report.inside_corridor and report.ok
+    middle = sol.interval_starts[len(sol.interval_starts) // 2]
+    narrow = polygon.difference(shapely.box(40.0, 9.999, 60.0, 10.02))
+    assert narrow.distance(shapely.Point(sol.x_m[middle], sol.y_m[middle])) > 0.0
+    report, _ = check(sol, LIMITS, corridor=narrow)  # a 21 mm notch under the middle
+    assert report.position_error_m < POSITION_TOL_M
+    assert not report.inside_corridor and not report.ok
