@@ -47,10 +47,11 @@ _STATUS = {
     "Maximum_CpuTime_Exceeded": "time_limit",
 }
 #: default phase interval length in seeded time [s]; keeps the position error ≪ 3 cm. The
-#: minimum time still falls with it (corpus_07's lead: 42.41 s at 1 s, 41.52 at 0.5, 41.33 at
-#: 0.25; city_08 57.050 / 57.037 / 57.027, paper_strike 46.014 / 46.010 / 46.007) while the
-#: solves cost 1.0 / 1.0-1.4 / 1.2-1.9 times as much
-INTERVAL_S = 0.5
+#: minimum time still falls with finer meshes (corpus_07's lead: 42.41 s at 1 s, 41.52 at
+#: 0.5, 41.33 at 0.25; paper_strike 46.014 / 46.010 / 46.007), but at 0.5 s bench city_07's
+#: lead no longer solved from straight flight (held an orbit: arrival 4.4 s later) and
+#: corpus_03's orbit under check conditions failed
+INTERVAL_S = 1.0
 #: weight of the cruise-speed term of a fixed-time transit, per (v_max − v_min)²: keeps the
 #: speed near the mean the time asks for rather than, for the least effort, running it down
 #: towards a limit (speed in hand both ways for tracking in wind)

@@ -248,7 +248,7 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
     tri = mesh.locate((x, y), th)
     if tri < 0:
         return None
-    rows, i = [(0.0, x, y, th, om, v)], 0
+    rows, i, settled_at = [(0.0, x, y, th, om, v)], 0, None
     visits: list[tuple[int, list[int]]] = [(tri, [0])]  # triangles crossed, their samples
 
     def reach(p) -> bool:  # the next sample p: the triangles crossed to it (False: left)
@@ -296,26 +296,31 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
                                     np.full(rest.sum(), lim.v_max_m_s)])
             # the seed need not keep to its corridor's triangles (its arcs are checked against
             # the keep-outs only): the chain is the one the spliced path crosses
+            settled_at = len(rows)
             for row in tail[1:]:
                 rows.append(tuple(row))
                 if not reach(row[1:3]):
                     return None
             break
     arr = np.array(rows)
-    return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), _without_grazes(mesh, arr,
-                                                                                  visits)
+    return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), _without_grazes(
+        mesh, arr, visits, settled_at)
 
 
-def _without_grazes(mesh: Mesh, arr: np.ndarray, visits: list) -> list[int]:
-    """The triangle chain of visits (triangle, indices of its samples in arr), where a path
-    that runs along a shared edge and crosses it back and forth (X, Y, X with Y's samples
-    within GRAZE_M of X) stays in X: each re-crossing would be a phase of its own, nearly
-    empty (paper_strike A2: 31 phases for 29 took IPOPT 298 iterations for 24)."""
+def _without_grazes(mesh: Mesh, arr: np.ndarray, visits: list,
+                    settled_at: int | None) -> list[int]:
+    """The triangle chain of visits (triangle, indices of its samples in arr), where the
+    seed's tail (samples from settled_at on; None: no tail) runs along a shared edge and
+    crosses it back and forth (X, Y, X with Y's samples within GRAZE_M of X): it stays in X,
+    as each re-crossing would be a phase of its own, nearly empty (paper_strike A2: 31
+    phases for 29 took IPOPT 298 iterations for 24). The tracked part keeps every phase
+    (collapsed there too, bench city_07's lead no longer solved from straight flight)."""
     runs = [(t, list(idx)) for t, idx in visits]
     k = 1
     while k < len(runs) - 1:
         (before, _), (_, idx), (after, later) = runs[k - 1], runs[k], runs[k + 1]
-        if before == after:
+        if before == after and settled_at is not None and min(idx, default=settled_at) \
+                >= settled_at:
             depth = float(shapely.distance(shapely.Polygon(mesh.coords[before]),
                                            shapely.points(arr[idx, 1:3])).max(initial=0.0))
             if depth <= GRAZE_M:
