@@ -3,7 +3,7 @@
 failed before with 'IPOPT Infeasible_Problem_Detected' (from straight flight, θ̇ = 0, the
 seed's first turn is too wide under the γ limit for the buildings near the start; corpus_04
 under `salvo check`'s conditions: phases that left out a triangle its guess crosses),
-corpus_21 with its planned arrivals 9.2 s apart."""
+corpus_21 with its planned arrivals 9.2 s apart; city_07 is bench/city_cases.py's (seed 0)."""
 
 import math
 
@@ -58,6 +58,13 @@ def corpus_21():
     return _case("corpus_21", [[6.7, -25.22], [5.8, -40.25], [19.27, -33.52]],
                  [([34.6, 197.5], 273.4, 0), ([-253.1, -145.1], 329.5, 1),
                   ([-102.2, 171.8], 314.9, 2)])
+
+
+def city_07():
+    """bench/city_cases.py's city_07 (seed 0), copied as generated."""
+    return _case("city_07", [[-80.2, 199.6], [-64.2, 199.6], [-64.2, 215.6], [-80.2, 215.6]],
+                 [([-77.8, -3.7], 170.1, 0), ([-19.0, -109.9], 264.3, 1),
+                  ([-217.9, 310.4], 330.9, 2)])
 
 
 def corpus_24():
@@ -199,3 +206,15 @@ def test_orbit_exit_guess_keeps_to_its_phases_and_solves():
     _samples_in_their_phases(problem, 0.5)  # the samples are 0.45 m apart at v_max
     leg = transit_leg(problem, keepouts=sc.keepout_union)
     assert leg.ok, leg.message()
+
+
+def test_the_lead_solves_from_straight_flight_with_its_tracked_start_phases():
+    """city_07: the tracked start of A2 (the lead) leaves a triangle and comes back within
+    0.5 m. Merging that as a graze (as the seed's tail does) left its minimum-time transit
+    from straight flight unsolved: it held an orbit first and the team arrived at 49.91 s
+    instead of 45.5 s. The merge keeps to the seed's tail."""
+    result = plan(city_07())
+    assert result.stage == "optimal"
+    lead = next(ap for ap in result.aircraft if ap.aircraft.id == "A2")
+    assert lead.slot.orbit.count == 0
+    assert result.arrival_time_s < 46.0
