@@ -37,7 +37,9 @@ def write_figures(plan, out_dir) -> list[Path]:
     ax.set_ylim(miny, maxy)
     ax.set_aspect("equal")
     ax.set(xlabel="x east [m]", ylabel="y north [m]", title=f"{sc.name}: optimal paths")
-    ax.legend(loc="best")
+    # fixed legend places (here and above the profiles): matplotlib's "best" tests every
+    # vertex of every line (on a city plan 1.7 s of these three figures' 3.2 s)
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.07, top=0.95)
     paths.append(_save(fig, out / "paths.png"))
 
@@ -55,10 +57,11 @@ def write_figures(plan, out_dir) -> list[Path]:
                 axis.plot(tr.t_s, np.degrees(y) if degrees else y, lw=1, label=ap.aircraft.id)
             axis.set_ylabel(label)
             axis.grid(alpha=0.3)
-        axs[0].legend(loc="best")
+        axs[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8,
+                      frameon=False, ncols=min(len(plan.aircraft), 10), borderaxespad=0.2)
         axs[-1].set_xlabel("t since release [s]")
-        fig.subplots_adjust(left=0.09, right=0.98, bottom=0.3 / fig.get_figheight() + 0.02,
-                            top=0.98, hspace=0.08)
+        fig.subplots_adjust(left=0.09, right=0.98, bottom=0.55 / fig.get_figheight(),
+                            top=1.0 - 0.3 / fig.get_figheight(), hspace=0.08)
         paths.append(_save(fig, out / f"{name}.png"))
     return paths
 
