@@ -90,8 +90,12 @@ class FreeGrid:
     def cells(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Row and column [cells] of points x, y [m], clipped to the (blocked) border."""
         h, w = self.clear_m.shape
-        ix = np.clip(((x - self.origin_m[0]) / self.cell_m).astype(np.int64), 0, w - 1)
-        iy = np.clip(((y - self.origin_m[1]) / self.cell_m).astype(np.int64), 0, h - 1)
+        # minimum/maximum, not np.clip: the search calls this ~10⁴ times on a few points,
+        # where np.clip's own overhead was 0.3 s of a city case's 1.8 s heuristic stage
+        ix = np.minimum(np.maximum(((x - self.origin_m[0]) / self.cell_m).astype(np.int64), 0),
+                        w - 1)
+        iy = np.minimum(np.maximum(((y - self.origin_m[1]) / self.cell_m).astype(np.int64), 0),
+                        h - 1)
         return iy, ix
 
     def distances_to(self, point_m) -> np.ndarray:
@@ -116,7 +120,6 @@ def _centres_inside(poly, xs: np.ndarray, ys: np.ndarray, cell_m: float,
     block × block cells whose box the polygon neither contains nor misses (a centre lies
     strictly inside its block's box): 586 k cells of paper_strike in a third of the time."""
     h, w = len(ys), len(xs)
-    out = np.zeros((h, w), dtype=bool)
     x_lo, y_lo = xs[0] - cell_m / 2, ys[0] - cell_m / 2
     bx = np.arange(0, w, block)
     by = np.arange(0, h, block)
@@ -125,15 +128,14 @@ def _centres_inside(poly, xs: np.ndarray, ys: np.ndarray, cell_m: float,
                         x_lo + np.minimum(jj + block, w) * cell_m,
                         y_lo + np.minimum(ii + block, h) * cell_m)
     within = shapely.contains(poly, boxes)
-    touched = shapely.intersects(poly, boxes)
-    for (r, c), inside in np.ndenumerate(within):
-        i, j = by[r], bx[c]
-        if inside:
-            out[i:i + block, j:j + block] = True
-        elif touched[r, c]:
-            sx, sy = np.meshgrid(xs[j:j + block], ys[i:i + block])
-            out[i:i + block, j:j + block] = shapely.contains_xy(
-                poly, sx.ravel(), sy.ravel()).reshape(sx.shape)
+    touched = shapely.intersects(poly, boxes) & ~within
+
+    def cells(blocks):  # a per-block mask spread over its cells
+        return np.repeat(np.repeat(blocks, block, axis=0), block, axis=1)[:h, :w]
+
+    out = cells(within)
+    ii, jj = np.nonzero(cells(touched))  # every point to test, in one call
+    out[ii, jj] = shapely.contains_xy(poly, xs[jj], ys[ii])
     return out
 
 
