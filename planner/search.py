@@ -134,8 +134,8 @@ def _centres_inside(poly, xs: np.ndarray, ys: np.ndarray, cell_m: float,
         return np.repeat(np.repeat(blocks, block, axis=0), block, axis=1)[:h, :w]
 
     out = cells(within)
-    ii, jj = np.nonzero(cells(touched))  # every point to test, in one call
-    out[ii, jj] = shapely.contains_xy(poly, xs[jj], ys[ii])
+    rows, cols = np.nonzero(cells(touched))  # every point to test, in one call
+    out[rows, cols] = shapely.contains_xy(poly, xs[cols], ys[rows])
     return out
 
 
