@@ -248,7 +248,7 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
     tri = mesh.locate((x, y), th)
     if tri < 0:
         return None
-    rows, i, settled_at = [(0.0, x, y, th, om, v)], 0, None
+    rows, i, tail_from = [(0.0, x, y, th, om, v)], 0, None
     visits: list[tuple[int, list[int]]] = [(tri, [0])]  # triangles crossed, their samples
 
     def reach(p) -> bool:  # the next sample p: the triangles crossed to it (False: left)
@@ -259,7 +259,7 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
         visits[-1][1].append(len(rows) - 1)
         return True
 
-    position = {int(t): k for k, t in enumerate(corridor.triangles)}
+    in_corridor = {int(t) for t in corridor.triangles}
     for step in range(1, int((3 * seed.time_s + 30.0) / dt_s)):
         win = poses[i:i + 400, :2]
         i += int(np.argmin((win[:, 0] - x) ** 2 + (win[:, 1] - y) ** 2))
@@ -288,7 +288,7 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
             return None
         tri = visits[-1][0]
         settled = abs(cross) < 0.3 and abs(err) < 0.05 and abs(om - v * kappa[i]) < 0.02
-        if settled and step * dt_s > 1.0 and tri in position:
+        if settled and step * dt_s > 1.0 and tri in in_corridor:
             rest = s >= s[i]
             t_rest = step * dt_s + (s[rest] - s[i]) / lim.v_max_m_s
             tail = np.column_stack([t_rest, poses[rest, :2], poses[rest, 2] + offset,
@@ -296,31 +296,31 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
                                     np.full(rest.sum(), lim.v_max_m_s)])
             # the seed need not keep to its corridor's triangles (its arcs are checked against
             # the keep-outs only): the chain is the one the spliced path crosses
-            settled_at = len(rows)
+            tail_from = len(visits) - 1  # the visit the tail starts in
             for row in tail[1:]:
                 rows.append(tuple(row))
                 if not reach(row[1:3]):
                     return None
             break
     arr = np.array(rows)
-    return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), _without_grazes(
-        mesh, arr, visits, settled_at)
+    chain = [t for t, _ in visits[:tail_from]]
+    if tail_from is not None:
+        chain += _without_grazes(mesh, arr, visits[tail_from:])
+    return Guess(*arr.T, breaks_s=np.zeros(0), source="tracked"), chain
 
 
-def _without_grazes(mesh: Mesh, arr: np.ndarray, visits: list,
-                    settled_at: int | None) -> list[int]:
-    """The triangle chain of visits (triangle, indices of its samples in arr), where the
-    seed's tail (samples from settled_at on; None: no tail) runs along a shared edge and
-    crosses it back and forth (X, Y, X with Y's samples within GRAZE_M of X): it stays in X,
-    as each re-crossing would be a phase of its own, nearly empty (paper_strike A2: 31
-    phases for 29 took IPOPT 298 iterations for 24). The tracked part keeps every phase
-    (collapsed there too, bench city_07's lead no longer solved from straight flight)."""
+def _without_grazes(mesh: Mesh, arr: np.ndarray, visits: list) -> list[int]:
+    """The triangle chain of the seed tail's visits (triangle, indices of its samples in
+    arr), where the seed runs along a shared edge and crosses it back and forth (X, Y, X with
+    Y's samples within GRAZE_M of X): it stays in X, as each re-crossing would be a phase of
+    its own, nearly empty (paper_strike A2: 31 phases for 29 took IPOPT 298 iterations for
+    24). The tracked start keeps every phase (merged there too, bench city_07's lead no
+    longer solved from straight flight)."""
     runs = [(t, list(idx)) for t, idx in visits]
     k = 1
     while k < len(runs) - 1:
         (before, _), (_, idx), (after, later) = runs[k - 1], runs[k], runs[k + 1]
-        if before == after and settled_at is not None and min(idx, default=settled_at) \
-                >= settled_at:
+        if before == after:
             depth = float(shapely.distance(shapely.Polygon(mesh.coords[before]),
                                            shapely.points(arr[idx, 1:3])).max(initial=0.0))
             if depth <= GRAZE_M:
