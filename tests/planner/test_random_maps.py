@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Point
@@ -69,3 +70,18 @@ def test_plans_on_random_maps_are_flyable_and_simultaneous(table):
         assert abs(traj.t_s[-1] - arrival) < 1e-9
         assert (traj.speed_m_s >= sc.limits.v_min_m_s - 1e-9).all()
         assert (abs(traj.heading_rate_rad_s) <= sc.limits.heading_rate_max_rad_s + 1e-9).all()
+
+
+@pytest.mark.xfail(strict=True, raises=ValueError, reason="known bug, not fixed yet: the "
+                   "search's seed passes its raster check, but the exact mesh walk of "
+                   "corridor_along_path finds no exit near (3.6, 20.0) and raises a bare "
+                   "ValueError instead of planning or a one-line error (present at 7761a26)")
+def test_two_overlapping_keepouts_at_the_origin_plan():
+    """The random-maps draw that found it (CI at 3717256): two overlapping boxes at (0, 0)."""
+    sc = open_scenario(target=TARGET,
+                       keepouts=[[[0.0, 0.0], [5.0, 0.0], [5.0, 5.0], [0.0, 5.0]],
+                                 [[0.0, 0.0], [42.95800380735706, 0.0],
+                                  [42.95800380735706, 5.0], [0.0, 5.0]]],
+                       aircraft=[craft("A1", STARTS[0][0], 0, 0, altitude=30),
+                                 craft("A2", STARTS[1][0], 0, 1, altitude=40)], offset=3.0)
+    assert plan_heuristic(parse_scenario(sc)).stage == "seed"
