@@ -23,6 +23,8 @@ from shapely.strtree import STRtree
 
 from salvo.scenario import Scenario
 
+WELD_M = 1e-9  # vertices closer than this [m] are one (see _index)
+
 
 @dataclass(frozen=True, eq=False)
 class Mesh:
@@ -197,12 +199,17 @@ def _start_components(free, scenario: Scenario) -> Polygon | MultiPolygon:
 
 
 def _index(tris) -> tuple[np.ndarray, np.ndarray]:
-    """Shared vertex table for shapely's triangle polygons; triangles made counter-clockwise."""
+    """Shared vertex table for shapely's triangle polygons; triangles made counter-clockwise.
+
+    Vertices closer than WELD_M are one vertex: a keep-out union can hold such a pair (two
+    overlapping boxes gave corners 4e-16 m apart), and the sliver triangle the triangulation
+    makes between them, if merely dropped, would leave its two neighbours unlinked.
+    """
     coords = shapely.get_coordinates(tris).reshape(-1, 4, 2)[:, :3, :]
     flat = np.ascontiguousarray(coords.reshape(-1, 2))
     keys, inverse = np.unique(flat.view(np.complex128).ravel(), return_inverse=True)
     verts = np.column_stack([keys.real, keys.imag])
-    tri_idx = inverse.reshape(-1, 3)
+    tri_idx = _weld(verts, inverse).reshape(-1, 3)
     v = verts[tri_idx]
     cross = ((v[:, 1, 0] - v[:, 0, 0]) * (v[:, 2, 1] - v[:, 0, 1])
              - (v[:, 1, 1] - v[:, 0, 1]) * (v[:, 2, 0] - v[:, 0, 0]))
@@ -211,6 +218,27 @@ def _index(tris) -> tuple[np.ndarray, np.ndarray]:
     cw = cross[keep] < 0
     tri_idx[cw] = tri_idx[cw][:, [0, 2, 1]]
     return verts, tri_idx
+
+
+def _weld(verts: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """`index` (T·3,) into `verts` with the two ends of every triangle edge shorter than
+    WELD_M [m] made one vertex (the lowest-numbered of its cluster; unused rows stay)."""
+    tri = index.reshape(-1, 3)
+    ends = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    d = verts[ends[:, 0]] - verts[ends[:, 1]]
+    short = ends[np.hypot(d[:, 0], d[:, 1]) < WELD_M]
+    if not len(short):
+        return index
+    root = np.arange(len(verts))
+    for i, j in sorted(map(sorted, short.tolist())):
+        while root[i] != i:
+            i = root[i]
+        while root[j] != j:
+            j = root[j]
+        root[max(i, j)] = min(i, j)
+    for k in np.unique(short):  # increasing, and each root is below its members
+        root[k] = root[root[k]]
+    return root[index]
 
 
 def _neighbors(tri_idx: np.ndarray) -> np.ndarray:

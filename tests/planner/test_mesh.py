@@ -11,7 +11,10 @@ from salvo.scenario import FT
 
 
 def test_triangles_tile_the_free_space(paper_plan):
-    mesh = paper_plan.mesh
+    _assert_tiles(paper_plan.mesh)
+
+
+def _assert_tiles(mesh):
     tiles = shapely.polygons(mesh.coords)
     assert abs(shapely.area(tiles).sum() - mesh.free_space.area) < 1e-6 * mesh.free_space.area
     union = shapely.union_all(tiles)
@@ -61,6 +64,28 @@ def test_only_the_component_holding_the_starts_is_meshed():
     mesh = triangulate(sc)
     assert not mesh.free_space.contains(shapely.Point(175, 175))
     assert mesh.locate((175, 175)) == -1
+
+
+def test_overlapping_keepouts_mesh_without_an_unlinked_interior_edge():
+    """Two boxes overlapping at the origin: their offset union has corners 4e-16 m apart and
+    the triangulation a sliver between them. Every edge without a neighbour must lie on the
+    free space's boundary, else a path walked through the mesh stops there."""
+    from factories import craft, open_scenario
+    from salvo.scenario import parse_scenario
+
+    sc = parse_scenario(open_scenario(
+        target=[[150, 165], [135, 140], [165, 140]], offset=3.0,
+        keepouts=[[[0.0, 0.0], [5.0, 0.0], [5.0, 5.0], [0.0, 5.0]],
+                  [[0.0, 0.0], [42.95800380735706, 0.0], [42.95800380735706, 5.0],
+                   [0.0, 5.0]]],
+        aircraft=[craft("A1", (-60, -60), 0, 0)]))
+    mesh = triangulate(sc)
+    rim = mesh.free_space.boundary
+    for t, row in enumerate(mesh.neighbors):
+        for k in np.flatnonzero(row < 0):
+            a, b = np.delete(mesh.coords[t], k, axis=0)
+            assert rim.distance(shapely.Point((a + b) / 2)) < 1e-9, (t, a, b)
+    _assert_tiles(mesh)
 
 
 def test_crossable_edges_are_the_wide_interior_portals(paper_plan):

@@ -2,7 +2,6 @@
 
 import math
 
-import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Point
@@ -49,6 +48,10 @@ def test_plans_on_random_maps_are_flyable_and_simultaneous(table):
     except ScenarioError as exc:
         assume("corridor" not in str(exc) and "no path" not in str(exc))  # honest answers
         raise
+    _assert_flyable_and_simultaneous(sc, plan)
+
+
+def _assert_flyable_and_simultaneous(sc, plan):
     r = sc.limits.min_turn_radius_m
     arrival = plan.arrival_time_s
     for ap in plan.aircraft:
@@ -72,16 +75,14 @@ def test_plans_on_random_maps_are_flyable_and_simultaneous(table):
         assert (abs(traj.heading_rate_rad_s) <= sc.limits.heading_rate_max_rad_s + 1e-9).all()
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason="known bug, not fixed yet: the "
-                   "search's seed passes its raster check, but the exact mesh walk of "
-                   "corridor_along_path finds no exit near (3.6, 20.0) and raises a bare "
-                   "ValueError instead of planning or a one-line error (present at 7761a26)")
 def test_two_overlapping_keepouts_at_the_origin_plan():
-    """The random-maps draw that found it (CI at 3717256): two overlapping boxes at (0, 0)."""
-    sc = open_scenario(target=TARGET,
-                       keepouts=[[[0.0, 0.0], [5.0, 0.0], [5.0, 5.0], [0.0, 5.0]],
-                                 [[0.0, 0.0], [42.95800380735706, 0.0],
-                                  [42.95800380735706, 5.0], [0.0, 5.0]]],
-                       aircraft=[craft("A1", STARTS[0][0], 0, 0, altitude=30),
-                                 craft("A2", STARTS[1][0], 0, 1, altitude=40)], offset=3.0)
-    assert plan_heuristic(parse_scenario(sc)).stage == "seed"
+    """The random-maps draw that found a mesh bug (CI at 3717256): two overlapping boxes at
+    (0, 0) whose offset union has corners 4e-16 m apart."""
+    table = open_scenario(target=TARGET,
+                          keepouts=[[[0.0, 0.0], [5.0, 0.0], [5.0, 5.0], [0.0, 5.0]],
+                                    [[0.0, 0.0], [42.95800380735706, 0.0],
+                                     [42.95800380735706, 5.0], [0.0, 5.0]]],
+                          aircraft=[craft("A1", STARTS[0][0], 0, 0, altitude=30),
+                                    craft("A2", STARTS[1][0], 0, 1, altitude=40)], offset=3.0)
+    sc = parse_scenario(table)
+    _assert_flyable_and_simultaneous(sc, plan_heuristic(sc))
