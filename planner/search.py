@@ -113,35 +113,47 @@ class FreeGrid:
         return self._distances[src]
 
 
-def _centres_inside(poly, xs: np.ndarray, ys: np.ndarray, cell_m: float,
-                    block: int = 16) -> np.ndarray:
-    """(len(ys), len(xs)) bool: cell centre inside `poly` (prepared), the same as
-    shapely.contains_xy point by point, but points are tested only in the blocks of
-    block × block cells whose box the polygon neither contains nor misses (a centre lies
-    strictly inside its block's box): 586 k cells of paper_strike in a third of the time."""
-    h, w = len(ys), len(xs)
-    x_lo, y_lo = xs[0] - cell_m / 2, ys[0] - cell_m / 2
-    bx = np.arange(0, w, block)
-    by = np.arange(0, h, block)
-    jj, ii = np.meshgrid(bx, by)
-    boxes = shapely.box(x_lo + jj * cell_m, y_lo + ii * cell_m,
-                        x_lo + np.minimum(jj + block, w) * cell_m,
-                        y_lo + np.minimum(ii + block, h) * cell_m)
-    within = shapely.contains(poly, boxes)
-    touched = shapely.intersects(poly, boxes) & ~within
+def _centres_inside(poly, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """(len(ys), len(xs)) bool: cell centre (xs[c], ys[r]) [m] inside `poly` (polygon(s)),
+    by an even-odd scanline fill of all its rings at once: a centre is inside when an odd
+    number of edges cross its row left of it. The cost grows with the cells and the ring
+    edges' row crossings, not with cells × holes as contains_xy's did (a 2 km map with 1905
+    keep-outs: 25 M cells in 8.8 s that way)."""
+    rings = shapely.get_rings(shapely.get_parts(poly))
+    xy, ring = shapely.get_coordinates(rings, return_index=True)
+    same = ring[1:] == ring[:-1]  # rings are closed: each such pair is an edge
+    a, b = xy[:-1][same], xy[1:][same]
+    lo, hi = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
+    # the rows an edge crosses: lo <= ys[r] < hi (a vertex's row is counted once)
+    first = np.searchsorted(ys, lo, side="left")
+    count = np.searchsorted(ys, hi, side="left") - first
+    edge = np.repeat(np.arange(len(a)), count)
+    row = first[edge] + np.arange(len(edge)) - np.repeat(np.cumsum(count) - count, count)
+    (ax, ay), (bx, by) = a[edge].T, b[edge].T
+    x = ax + (ys[row] - ay) * (bx - ax) / (by - ay)
+    toggle = np.zeros((len(ys), len(xs) + 1), dtype=np.uint8)
+    np.bitwise_xor.at(toggle, (row, np.searchsorted(xs, x, side="right")), 1)
+    return np.bitwise_xor.accumulate(toggle, axis=1)[:, :-1].astype(bool)
 
-    def cells(blocks):  # a per-block mask spread over its cells
-        return np.repeat(np.repeat(blocks, block, axis=0), block, axis=1)[:h, :w]
 
-    out = cells(within)
-    rows, cols = np.nonzero(cells(touched))  # every point to test, in one call
-    out[rows, cols] = shapely.contains_xy(poly, xs[cols], ys[rows])
-    return out
+def _distances(mask: np.ndarray) -> np.ndarray:
+    """ndimage.distance_transform_edt(mask) [cells], the same values, at half its cost: the
+    feature transform's offsets squared in int32 (scipy squares them as float64 arrays
+    built by np.indices: 1.2 s of 2.6 s on 25 M cells)."""
+    from scipy import ndimage
+
+    near = ndimage.distance_transform_edt(mask, return_distances=False, return_indices=True)
+    dy = near[0] - np.arange(mask.shape[0], dtype=near.dtype)[:, None]
+    dx = near[1] - np.arange(mask.shape[1], dtype=near.dtype)[None, :]
+    dy *= dy
+    dx *= dx
+    dy += dx
+    return np.sqrt(dy, dtype=np.float64)
 
 
 def free_grid(free_space, keepouts, *, cell_m: float = CELL_M) -> FreeGrid:
     """Raster of `free_space` (shapely polygon(s) [m]: domain − offset keep-outs − target)."""
-    from scipy import ndimage, sparse
+    from scipy import sparse
 
     x0, y0, x1, y1 = free_space.bounds
     x0, y0 = x0 - 2 * cell_m, y0 - 2 * cell_m
@@ -150,12 +162,11 @@ def free_grid(free_space, keepouts, *, cell_m: float = CELL_M) -> FreeGrid:
     xs = x0 + (np.arange(w) + 0.5) * cell_m
     ys = y0 + (np.arange(h) + 0.5) * cell_m
     inner = free_space.buffer(-cell_m * math.sqrt(0.5), quad_segs=4)
-    shapely.prepare(inner)
-    whole = _centres_inside(inner, xs, ys, cell_m)
+    whole = _centres_inside(inner, xs, ys)
     whole[[0, -1], :] = False
     whole[:, [0, -1]] = False
     # any obstacle point lies in a cell not wholly free, whose centre is ≤ ½ diagonal from it
-    clear = ndimage.distance_transform_edt(whole) * cell_m - cell_m * math.sqrt(2)
+    clear = _distances(whole) * cell_m - cell_m * math.sqrt(2)
     # coarse graph for the grid-distance heuristic: a coarse cell is open if any cell is
     hc, wc = math.ceil(h / COARSE), math.ceil(w / COARSE)
     pad = np.zeros((hc * COARSE, wc * COARSE), dtype=bool)

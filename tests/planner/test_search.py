@@ -218,9 +218,10 @@ def test_boxed_in_final_approach_is_no_path_naming_the_approach():
     assert found.stuck_m == pytest.approx((0.0, -R))
 
 
-def test_raster_by_blocks_is_contains_xy_point_by_point():
-    """The free-space raster tests whole blocks first; it must equal the point-by-point test,
-    also where a block's edge runs along the polygon's boundary."""
+def test_raster_by_scanlines_is_contains_xy_point_by_point():
+    """The free-space raster fills scanlines; it must equal the point-by-point test, also
+    where a row of centres runs through polygon vertices and along horizontal edges (there
+    only centres lying on the boundary itself may differ)."""
     import shapely
     from shapely.geometry import Polygon, box
 
@@ -230,12 +231,14 @@ def test_raster_by_blocks_is_contains_xy_point_by_point():
     holes = [box(x, y, x + w, y + h) for x, y, w, h in rng.uniform(5, 60, (12, 4))]
     poly = box(0, 0, 100, 80).difference(shapely.union_all(holes)).union(
         Polygon([(100, 0), (130, 40), (100, 80)]))
-    shapely.prepare(poly)
     cell = 0.5
-    xs = -1.0 + (np.arange(280) + 0.5) * cell  # block edges fall on x = 0 and 100
-    ys = -1.0 + (np.arange(180) + 0.5) * cell
-    xx, yy = np.meshgrid(xs, ys)
-    want = shapely.contains_xy(poly, xx.ravel(), yy.ravel()).reshape(xx.shape)
-    assert 0 < want.sum() < want.size
-    for block in (1, 7, 16):
-        assert np.array_equal(_centres_inside(poly, xs, ys, cell, block=block), want)
+    for off in (-1.0, -1.25):  # -1.25: rows of centres at y = 0, 40, 80 (vertices, edges)
+        xs = off + (np.arange(280) + 0.5) * cell
+        ys = off + (np.arange(180) + 0.5) * cell
+        xx, yy = np.meshgrid(xs, ys)
+        want = shapely.contains_xy(poly, xx.ravel(), yy.ravel()).reshape(xx.shape)
+        assert 0 < want.sum() < want.size
+        got = _centres_inside(poly, xs, ys)
+        r, c = np.nonzero(got != want)
+        assert (shapely.distance(poly.boundary, shapely.points(xs[c], ys[r])) < 1e-12).all()
+        assert len(r) <= (off == -1.25) * 300  # none where no centre is on the boundary
