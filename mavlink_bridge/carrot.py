@@ -37,7 +37,7 @@ import numpy as np
 from shapely import Point, Polygon, union_all
 from shapely.prepared import PreparedGeometry, prep
 
-from mavlink_bridge.schedule_keeper import Schedule, nearest, transit_schedule
+from mavlink_bridge.schedule_keeper import Match, Schedule, transit_schedule
 from salvo.planfile import PlanAircraft
 
 #: how often a vehicle's target is moved [s, vehicle clock]
@@ -106,7 +106,7 @@ class Carrot:
         self.alt_m, self.l1_period, self.damping = alt_m, period_s, damping
         self.carrot_period_s = carrot_period_s
         self._keepouts = keepouts
-        self._k, self._s = 0, 0.0
+        self._match = Match(path, WINDOW_M)
         self._integral = 0.0
 
     @classmethod
@@ -137,8 +137,7 @@ class Carrot:
         the ground, for the target to take effect `lead_s` [s] from the position's time."""
         v = max(math.hypot(ve, vn), 1.0)
         chi_v = math.atan2(vn, ve)
-        s, cross, k = nearest(self.path, x, y, self._k, self._s, WINDOW_M)
-        self._k, self._s = k, s
+        s, cross, k = self._match(x, y)
         if s >= float(self.path.s_m[-1]) - 1e-6:
             ex, ey, _, _ = self._at(s + END_M)
             return Target(ex, ey, 0.0, False, final=True)

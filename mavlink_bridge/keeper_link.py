@@ -181,7 +181,8 @@ class FleetKeeper:
         if wind is not None:  # blowing from `from_deg` (compass) → towards east/north
             rad = math.radians(wind.from_deg)
             we, wn = -wind.speed_m_s * math.sin(rad), -wind.speed_m_s * math.cos(rad)
-        out = v.keeper.update(t, float(e), float(n), wind_e_m_s=we, wind_n_m_s=wn)
+        out = v.keeper.update(t, float(e), float(n), wind_e_m_s=we, wind_n_m_s=wn,
+                              ground_m_s=(pos.ve_m_s, pos.vn_m_s))
         v.last = out
         v.log.append((t, out.error_m, out.airspeed_m_s, out.crosstrack_m))
         if v.pending_s is not None:

@@ -11,10 +11,17 @@ start — and compares the along-track progress s [m] with the plan's s_plan(t).
 along-track error e = s_plan(t) − s [m] (> 0: late) sets the ground speed wanted along the
 path
 
-    g = v_plan(t + lead) + e / tau_s + ki · ∫ e dt
+    g = v_plan(t + lead) + ê / tau_s + ki · ∫ ê dt,   ê = e + damp · (v_plan(t) − v_along)
 
 (the integral, frozen while the command saturates, takes up what the feed-forward does not
-know: the vehicle's true ÷ indicated airspeed, path shortening in turns). With the wind w
+know: the vehicle's true ÷ indicated airspeed, path shortening in turns). ê is the error
+`damp` seconds on at its present rate, v_along the vehicle's ground velocity
+(GLOBAL_POSITION_INT vx, vy: the EKF's) along the path: a catch-up eases off while the error
+is still closing, and the integral takes up only the error the loop would be left with.
+Acting on e itself, the airspeed's lag (below) and the integral of a large error carried
+vehicles well early: released 3.5 m late to 4.1 m early, which in a tailwind at AIRSPEED_MIN
+could not be taken back (city corpus_02, mission mode in wind), 9.6 m late to 5.9 m early
+(corpus_04). Without a ground velocity, ê = e. With the wind w
 (ArduPlane's WIND estimate) split along (w_t) and across (w_c) the path's tangent, the true
 airspeed that makes g along it is sqrt((g − w_t)² + w_c²); divided by `eas2tas` it is the
 airspeed command, clamped to [AIRSPEED_MIN, AIRSPEED_MAX] and sent as DO_CHANGE_SPEED
@@ -41,8 +48,13 @@ TAU_S = 5.0
 KI = 0.01
 #: how far ahead of the last match the projection searches [m]
 WINDOW_M = 150.0
+#: the search reaches this [m] beyond twice the vehicle's displacement since its last
+#: position (GPS noise: σ 1 m per position)
+REACH_M = 10.0
 #: feed-forward look-ahead [s]: the airspeed responds with a lag (ArduPlane's TECS)
 LEAD_S = 4.0
+#: the along-track error is acted on this far ahead at its present rate [s] (the same lag)
+DAMP_S = 4.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,6 +132,34 @@ def nearest(sch: Schedule, x: float, y: float, k0: int, s0: float,
     return max(s, s0), cross, k
 
 
+class Match:
+    """A vehicle's monotone match on a path (`nearest` from its last match), the search
+    reaching no further than the vehicle can have flown since its last position: REACH_M
+    plus twice its displacement [m] (at most `window_m`; the first match searches the whole
+    window from `s_m`). A path that comes back close to itself — a hook turn's loop onto
+    the target edge — is so never matched on its later pass while the vehicle still flies
+    the earlier one: city corpus_10's A3, matched 63 m on across its loop in a wind, was
+    steered straight to its end and arrived 9.9 s early."""
+
+    def __init__(self, path: Schedule, window_m: float, s_m: float = 0.0):
+        self.path, self.window_m = path, window_m
+        self.s_m = s_m
+        self.k = int(np.clip(np.searchsorted(path.s_m, s_m, side="right") - 1, 0,
+                             len(path.s_m) - 2))
+        self._xy: tuple[float, float] | None = None
+
+    def __call__(self, x: float, y: float) -> tuple[float, float, int]:
+        """(along-track s [m], cross-track [m, > 0 left], segment) of the vehicle at
+        (x, y) [m]."""
+        window = self.window_m
+        if self._xy is not None:
+            flown = math.hypot(x - self._xy[0], y - self._xy[1])
+            window = min(window, REACH_M + 2.0 * flown)
+        s, cross, self.k = nearest(self.path, x, y, self.k, self.s_m, window)
+        self.s_m, self._xy = s, (x, y)
+        return s, cross, self.k
+
+
 @dataclass(frozen=True)
 class KeeperOutput:
     """One tick: airspeed command [m/s, as ArduPlane's airspeed: indicated], whether it was
@@ -140,22 +180,17 @@ class ScheduleKeeper:
 
     def __init__(self, schedule: Schedule, *, airspeed_min_m_s: float,
                  airspeed_max_m_s: float, eas2tas: float = 1.0, tau_s: float = TAU_S,
-                 ki: float = KI, window_m: float = WINDOW_M, lead_s: float = LEAD_S):
+                 ki: float = KI, window_m: float = WINDOW_M, lead_s: float = LEAD_S,
+                 damp_s: float = DAMP_S):
         if not 0 < airspeed_min_m_s <= airspeed_max_m_s:
             raise ValueError("airspeed limits must satisfy 0 < min <= max")
         self.schedule = schedule
         self.v_min, self.v_max = airspeed_min_m_s, airspeed_max_m_s
         self.eas2tas, self.tau_s, self.ki = eas2tas, tau_s, ki
-        self.window_m, self.lead_s = window_m, lead_s
-        self._k = 0           # segment of the last match
-        self._s = 0.0         # along-track progress of the last match [m]
-        self._integral = 0.0  # ∫ e dt [m·s]
+        self.window_m, self.lead_s, self.damp_s = window_m, lead_s, damp_s
+        self._match: Match | None = None
+        self._integral = 0.0  # ∫ ê dt [m·s]
         self._t: float | None = None
-
-    def project(self, x: float, y: float) -> tuple[float, float, int]:
-        """(along-track s [m], cross-track [m, > 0 left], segment) of the point (x, y) [m]
-        (`nearest` from the last match, never behind it)."""
-        return nearest(self.schedule, x, y, self._k, self._s, self.window_m)
 
     def tangent(self, k: int) -> tuple[float, float]:
         """Unit tangent of segment k of the path."""
@@ -165,17 +200,16 @@ class ScheduleKeeper:
         return dx / n, dy / n
 
     def update(self, t: float, x: float, y: float, *,
-               wind_e_m_s: float = 0.0, wind_n_m_s: float = 0.0) -> KeeperOutput:
+               wind_e_m_s: float = 0.0, wind_n_m_s: float = 0.0,
+               ground_m_s: tuple[float, float] | None = None) -> KeeperOutput:
         """The command for the vehicle at (x, y) [m] at time t [s, the vehicle's clock] with
-        the wind (blowing towards east/north) [m/s]."""
+        the wind (blowing towards east/north) [m/s] and its ground velocity (east, north)
+        [m/s] (None: not known, no damping)."""
         sch = self.schedule
         s_plan = sch.s_at(t)
-        if self._t is None:  # no match yet: search about where the schedule has it now
-            self._s = max(0.0, s_plan - 0.5 * self.window_m)
-            self._k = int(np.clip(np.searchsorted(sch.s_m, self._s, side="right") - 1, 0,
-                                  len(sch.s_m) - 2))
-        s, cross, k = self.project(x, y)
-        self._k, self._s = k, s
+        if self._match is None:  # the first: searched about where the schedule has it now
+            self._match = Match(sch, self.window_m, max(0.0, s_plan - 0.5 * self.window_m))
+        s, cross, k = self._match(x, y)
         error = s_plan - s
         t_ff = min(t + self.lead_s, sch.end_s - 1e-6)
         v_plan = sch.v_at(t_ff)
@@ -186,16 +220,20 @@ class ScheduleKeeper:
         ux, uy = self.tangent(k_ff)
         w_t = wind_e_m_s * ux + wind_n_m_s * uy
         w_c = -wind_e_m_s * uy + wind_n_m_s * ux
+        ahead = error
+        if ground_m_s is not None:
+            tx, ty = self.tangent(k)
+            ahead += self.damp_s * (sch.v_at(t) - (ground_m_s[0] * tx + ground_m_s[1] * ty))
 
         def command(integral: float) -> float:
-            g = v_plan + error / self.tau_s + self.ki * integral
+            g = v_plan + ahead / self.tau_s + self.ki * integral
             return math.sqrt((g - w_t) ** 2 + w_c ** 2) * (1.0 if g >= w_t else -1.0) \
                 / self.eas2tas
 
-        trial = self._integral + error * dt
+        trial = self._integral + ahead * dt
         raw = command(trial)
         saturated = not self.v_min <= raw <= self.v_max
-        if not saturated or (raw > self.v_max) != (error > 0):  # anti-windup
+        if not saturated or (raw > self.v_max) != (ahead > 0):  # anti-windup
             self._integral = trial
         else:
             raw = command(self._integral)

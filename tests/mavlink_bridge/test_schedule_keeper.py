@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mavlink_bridge.holding import Holding, arc_schedule
-from mavlink_bridge.schedule_keeper import Schedule, ScheduleKeeper, transit_schedule
+from mavlink_bridge.schedule_keeper import Match, Schedule, ScheduleKeeper, transit_schedule
 
 V = 20.0
 
@@ -73,6 +73,33 @@ def test_projection_is_monotone_and_never_jumps_a_lap():
     assert s_back == pytest.approx(last)  # a point behind the last match does not go back
 
 
+def hairpin(v=9.0, gap_m=8.0):
+    """East 100 m along y = 0, a half circle, west 100 m along y = gap_m, at v [m/s]."""
+    r = gap_m / 2
+    a = np.linspace(-math.pi / 2, math.pi / 2, 40)[1:]
+    x = np.r_[np.linspace(0.0, 100.0, 101), 100.0 + r * np.cos(a),
+              np.linspace(100.0, 0.0, 101)[1:]]
+    y = np.r_[np.zeros(101), r + r * np.sin(a), np.full(100, gap_m)]
+    s = np.r_[0.0, np.cumsum(np.hypot(np.diff(x), np.diff(y)))]
+    return Schedule.of(s / v, x, y)
+
+
+def test_a_path_passing_close_to_itself_is_matched_on_the_pass_being_flown():
+    """A hook turn's loop brings the path back within metres of itself (city corpus_10's
+    A3). A vehicle on time but 4.5 m off its first pass, nearer the second, stays matched
+    on the first (matched across the loop it was steered to the loop's end)."""
+    sched = hairpin()
+    k = keeper(sched)
+    for i in range(19):  # 0.5 s ticks at 9 m/s along y = 4.5
+        t = 0.5 * i
+        out = k.update(t, 9.0 * t, 4.5)
+        assert abs(out.error_m) < 0.5, (t, out)
+    carrot_path = Match(sched, 150.0)
+    for i in range(19):
+        s, cross, _ = carrot_path(4.5 * i, 4.5)
+        assert s == pytest.approx(4.5 * i, abs=0.5) and cross == pytest.approx(4.5)
+
+
 @pytest.mark.parametrize("late_start_laps", [0.3, 0.8, 1.9])
 def test_a_keeper_started_late_matches_the_lap_the_vehicle_is_on(late_start_laps):
     """The schedule starts where the vehicle was when it was made; the keeper's first tick
@@ -91,12 +118,14 @@ def test_a_keeper_started_late_matches_the_lap_the_vehicle_is_on(late_start_laps
 
 
 def fly_kinematic(k: ScheduleKeeper, *, start_behind_m, eas2tas, wind_e=0.0, tau_v=2.0,
-                  dt=0.02, t_end=80.0, period=0.5):
-    """A vehicle on the schedule's path whose true airspeed follows eas2tas × the command
-    first-order (time constant tau_v); returns the keeper's last error [m]."""
+                  dt=0.02, t_end=80.0, period=0.5, velocity=True, errors=None):
+    """A vehicle on the schedule's (eastward, straight) path whose true airspeed follows
+    eas2tas × the command first-order (time constant tau_v), its ground velocity reported
+    to the keeper when `velocity`; returns the keeper's last output (`errors`, a list:
+    every tick's along-track error [m] appended)."""
     sched = k.schedule
     s = -start_behind_m
-    tas = sched.v_at(0.0)
+    tas = sched.v_at(0.0) - wind_e
     cmd = tas
     t, next_tick = 0.0, 0.0
     out = None
@@ -105,8 +134,11 @@ def fly_kinematic(k: ScheduleKeeper, *, start_behind_m, eas2tas, wind_e=0.0, tau
             sp = max(s, 0.0)
             x = float(np.interp(sp, sched.s_m, sched.x_m))
             y = float(np.interp(sp, sched.s_m, sched.y_m))
-            out = k.update(t, x, y, wind_e_m_s=wind_e)
+            out = k.update(t, x, y, wind_e_m_s=wind_e,
+                           ground_m_s=(tas + wind_e, 0.0) if velocity else None)
             cmd = out.airspeed_m_s
+            if errors is not None:
+                errors.append(out.error_m)
             next_tick += period
         tas += (eas2tas * cmd - tas) / tau_v * dt
         s += (tas + wind_e) * dt  # the path runs east
@@ -119,6 +151,27 @@ def test_closed_loop_brings_a_late_vehicle_onto_the_schedule(eas2tas, wind_e):
     out = fly_kinematic(keeper(straight()), start_behind_m=30.0, eas2tas=eas2tas,
                         wind_e=wind_e)
     assert abs(out.error_m) < 0.3, out
+
+
+@pytest.mark.parametrize("wind_e,behind_m", [(0.0, 3.5), (1.5, 3.5), (0.0, 9.6)])
+def test_a_late_release_is_caught_up_without_overshooting_on_a_lagging_airspeed(wind_e,
+                                                                                 behind_m):
+    """ArduPlane's airspeed follows its target about 4 s behind (TECS). A vehicle released
+    3.5 m or 9.6 m late (city corpus_02, corpus_04) must come onto its schedule without
+    being carried well early: in a tailwind near AIRSPEED_MIN it could not slow back.
+    Without the ground velocity (no damping) the same loop overshoots."""
+    sched = straight(v=7.5, length=600.0)
+
+    def worst_early(velocity):
+        errors = []
+        k = ScheduleKeeper(sched, airspeed_min_m_s=5.0, airspeed_max_m_s=12.0, ki=0.01)
+        fly_kinematic(k, start_behind_m=behind_m, eas2tas=1.0, wind_e=wind_e, tau_v=4.0,
+                      period=1.0, t_end=60.0, velocity=velocity, errors=errors)
+        assert abs(errors[-1]) < 0.3  # on schedule in the end
+        return -min(errors)
+
+    assert worst_early(True) < 0.15 * behind_m
+    assert worst_early(False) > 0.4 * behind_m  # the loop this damping is for
 
 
 def test_deterministic():
