@@ -94,9 +94,9 @@ def test_a_path_passing_close_to_itself_is_matched_on_the_pass_being_flown():
         t = 0.5 * i
         out = k.update(t, 9.0 * t, 4.5)
         assert abs(out.error_m) < 0.5, (t, out)
-    carrot_path = Match(sched, 150.0)
+    match = Match(sched, 150.0)  # as the stream mode's carrot searches
     for i in range(19):
-        s, cross, _ = carrot_path(4.5 * i, 4.5)
+        s, cross, _ = match(4.5 * i, 4.5)
         assert s == pytest.approx(4.5 * i, abs=0.5) and cross == pytest.approx(4.5)
 
 
