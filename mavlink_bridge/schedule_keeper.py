@@ -85,6 +85,11 @@ class Schedule:
         """Planned along-track distance [m] at time t [s] (held beyond the ends)."""
         return float(np.interp(t, self.t_s, self.s_m))
 
+    def segment_at(self, s_m: float, lo: int = 0) -> int:
+        """Index of the segment holding along-track s_m [m] (no lower than `lo`)."""
+        return int(np.clip(np.searchsorted(self.s_m, s_m, side="right") - 1, lo,
+                           len(self.s_m) - 2))
+
     def v_at(self, t: float) -> float:
         """Planned ground speed along the path [m/s] at time t [s] (the ends' beyond them)."""
         k = int(np.clip(np.searchsorted(self.t_s, t, side="right") - 1, 0, len(self.t_s) - 2))
@@ -144,8 +149,7 @@ class Match:
     def __init__(self, path: Schedule, window_m: float, s_m: float = 0.0):
         self.path, self.window_m = path, window_m
         self.s_m = s_m
-        self.k = int(np.clip(np.searchsorted(path.s_m, s_m, side="right") - 1, 0,
-                             len(path.s_m) - 2))
+        self.k = path.segment_at(s_m)
         self._xy: tuple[float, float] | None = None
 
     def __call__(self, x: float, y: float) -> tuple[float, float, int]:
@@ -215,8 +219,7 @@ class ScheduleKeeper:
         v_plan = sch.v_at(t_ff)
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
-        k_ff = int(np.clip(np.searchsorted(sch.s_m, sch.s_at(t_ff), side="right") - 1, k,
-                           len(sch.s_m) - 2))
+        k_ff = sch.segment_at(sch.s_at(t_ff), lo=k)
         ux, uy = self.tangent(k_ff)
         w_t = wind_e_m_s * ux + wind_n_m_s * uy
         w_c = -wind_e_m_s * uy + wind_n_m_s * ux
