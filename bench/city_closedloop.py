@@ -5,11 +5,13 @@ would check it — a fresh `salvo check` process on the default ArduPlane model,
 stream mode, calm and in a 1.5 m/s wind (from a seeded random direction per scenario) with GPS
 σ 1 m. A scenario the planner refuses ("no path", exit 2) is counted as not planned; a run that
 ends with any other non-zero exit and no report counts as a failed run. From each report: pass,
-arrival spread, building entries, and per aircraft the closest the true track came to a
-footprint and how much of the 3 m offset it used (`offset_margin_used_m`: offset − that
-clearance), and its largest cross-track error: the distance of its true track (the check's
-truth log) from its planned transit between its release and its planned arrival, overall and
-where the true track is within 10 m of a keep-out — the figure a tracking margin has to cover.
+arrival spread, building entries, the stage of the plan flown (the seed plan where the optimal
+stage failed under the check's own planning conditions), and per aircraft the closest the true
+track came to a footprint and how much of the 3 m offset it used (`offset_margin_used_m`:
+offset − that clearance), and its largest cross-track error: the distance of its true track
+(the check's truth log) from its planned transit between its release and its planned arrival,
+overall and where the true track is within 10 m of a keep-out — the figure a tracking margin
+has to cover.
 
     python bench/city_closedloop.py --cases 30 --seed 13 -o out/corpus_loop   # table on stdout
 
@@ -61,6 +63,7 @@ def check(path: Path, mode: str, label: str, extra: list[str], out: Path, seed: 
                clearance_m={a["id"]: a["min_footprint_clearance_m"] for a in doc["aircraft"]},
                used_m={a["id"]: a["offset_margin_used_m"] for a in doc["aircraft"]})
     row["xtrack_m"], row["xtrack_near_m"] = _cross_track(out, doc)
+    row["stage"] = json.loads((out / "plan.json").read_text())["stage"]
     return row
 
 
@@ -113,6 +116,7 @@ def summary(rows: list[dict]) -> str:
     runs = [f"{m} {c}" for m in MODES for c, _ in CONDITIONS]
     lines = [f"{'scenario':<11} " + " | ".join(f"{r:<22}" for r in runs)]
     planned, passed_all, entries, used, xtrack, xnear = 0, 0, 0, [], [], []
+    seed_flown = set()
     for name in names:
         mine = {f"{r['mode']} {r['conditions']}": r for r in rows if r["name"] == name}
         refused = [r for r in mine.values() if _not_planned(r)]
@@ -128,6 +132,8 @@ def summary(rows: list[dict]) -> str:
                 ok = False
                 continue
             ok &= r["passed"]
+            if r.get("stage") == "seed":
+                seed_flown.add(name)
             entries += r["entries"]
             used += [v for v in r["used_m"].values() if v is not None]
             xtrack += [v for v in r["xtrack_m"].values() if v is not None]
@@ -141,6 +147,9 @@ def summary(rows: list[dict]) -> str:
     xn = np.asarray(xnear) if xnear else np.zeros(1)
     lines += ["", f"planned scenarios passing all four runs: {passed_all} of {planned} "
               f"(target >= 95 %); building entries: {entries} (target 0)",
+              f"planned scenarios whose optimal stage failed under the check's conditions "
+              f"(seed plan flown): {len(seed_flown)} of {planned}"
+              + (f" ({', '.join(sorted(seed_flown))})" if seed_flown else "") + " (target 0)",
               f"offset used by the flown tracks (offset - closest approach to a footprint), "
               f"per aircraft and run: median {np.median(used_a):.2f} m, p95 "
               f"{np.percentile(used_a, 95):.2f} m, max {used_a.max():.2f} m",

@@ -48,6 +48,10 @@ SEARCH_GAIN = 1.15
 #: the search for a path keeping the tracking margin's clearance, after one that does not:
 #: one coarse pass on a small budget (state cell [m], expansions)
 MARGIN_PASSES = ((3.0, 20_000),)
+#: the recovery's last seeds: the search's path with turns this many turn radii wide, in this
+#: order (a seed's curvature jumps; where the γ limit cannot follow its S-turns in a narrow
+#: street at the speeds ArduPlane holds, wider arcs leave the optimal stage room to blend them)
+WIDE_RADIUS_SCALES = {"wide": 1.25, "wider": 1.5}
 
 
 class _Stopwatch:
@@ -71,9 +75,11 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0,
 
     margin: timing margin (see planner.schedule.make_schedule), kept by the optimal stage.
     prefer: aircraft id → "search" (take the search's path whenever it finds one), "ccw" or
-    "cw" (the search's path starting with a turn that way), or "corridor" (the corridor seed
-    whenever there is one): the optimal stage's recovery (see `plan`). Aircraft with
-    target_edge = "auto" get their edges first (`_assign_edges`); the plan's scenario has them.
+    "cw" (the search's path starting with a turn that way), "corridor" (the corridor seed
+    whenever there is one) or "wide" / "wider" (the search's path with turns
+    WIDE_RADIUS_SCALES turn radii wide, where it finds one): the optimal stage's recovery
+    (see `plan`). Aircraft with target_edge = "auto" get their edges first (`_assign_edges`);
+    the plan's scenario has them.
 
     Raises one ScenarioError naming every aircraft that has no flyable path, and where each
     is stuck.
@@ -93,9 +99,13 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0,
         choice = (prefer or {}).get(a.id)
         if goals[a.id] >= 0 and not (choice == "corridor" and isinstance(found, Seed)):
             with lap("search"):
-                found = _searched_seed(scenario, mesh, a, found, grid,
-                                       force=choice in ("search", "ccw", "cw"),
-                                       first_turn={"ccw": 1, "cw": -1}.get(choice, 0))
+                wide = _searched_seed(scenario, mesh, a, found, grid, force=True,
+                                      radius_scale=WIDE_RADIUS_SCALES[choice]) \
+                    if choice in WIDE_RADIUS_SCALES else None
+                found = wide if isinstance(wide, Seed) and wide.source == "search" else \
+                    _searched_seed(scenario, mesh, a, found, grid,
+                                   force=choice in ("search", "ccw", "cw"),
+                                   first_turn={"ccw": 1, "cw": -1}.get(choice, 0))
         if isinstance(found, str):
             stuck.append((i, a, found))
             continue
@@ -158,10 +168,12 @@ def _bottleneck_assignment(cost: np.ndarray) -> list[int]:
 
 
 def _searched_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, found: Seed | str,
-                   grid: list, *, force: bool = False, first_turn: int = 0) -> Seed | str:
+                   grid: list, *, force: bool = False, first_turn: int = 0,
+                   radius_scale: float = 1.0) -> Seed | str:
     """The search's seed where it is needed and wins (module docstring; force: wherever it
-    finds one), else `found`; a string says why neither exists."""
-    radius = scenario.limits.min_turn_radius_m
+    finds one, with turns radius_scale turn radii wide), else `found`; a string says why
+    neither exists."""
+    radius = scenario.limits.min_turn_radius_m * radius_scale
     start, arrival = (*a.start_m, a.start_heading_rad), (*a.arrival_point_m, a.final_heading_rad)
     corridor = found if isinstance(found, Seed) else None
     gain = 0.0 if force else SEARCH_GAIN
@@ -177,7 +189,7 @@ def _searched_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, found: Seed | st
         return find_path(grid[0], a.id, start, arrival, radius_m=radius,
                          v_max_m_s=scenario.limits.v_max_m_s, clearance_m=clearance_m,
                          passes=passes, edge_name=f"target edge {a.target_edge}",
-                         first_turn=first_turn)
+                         first_turn=first_turn, approach_m=scenario.limits.min_turn_radius_m)
 
     result = search(CLEARANCE_M)
     wanted = scenario.extra_clearance_m  # the tracking margin's share
@@ -250,10 +262,12 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
 
     Recovery (planner.ocp also lets an aircraft hold an orbit where its straight start does
     not solve): the aircraft the optimal stage failed on are re-seeded and the stage runs
-    again, at most twice — first, where the side the aircraft can orbit on is not the side its
-    seed first turns to, with the search's path starting on the orbit's side (it leaves the
-    orbit still turning that way); then with its other seed (the search's path for a corridor
-    seed, the corridor seed for a search path), another triangle chain.
+    again (where a seed changed) until it solves or they have no choice left; each failed
+    aircraft takes the next of its choices each time — first, where the side the aircraft can
+    orbit on is not the side its seed first turns to, the search's path starting on the
+    orbit's side (it leaves the orbit still turning that way); then its other seed (the
+    search's path for a corridor seed, the corridor seed for a search path), another triangle
+    chain; last the search's path with wider turns ("wide", then "wider").
     fallback="seed" returns the heuristic plan, with the failure in `status`, when optimal
     control still fails; otherwise the failure raises PlanningError.
     """
@@ -269,35 +283,49 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
     result = ocp.optimize(heuristic, time_limit_s=time_limit_s)
     if result.status == "ok":
         return result.plan
-    current, tried = heuristic, {}
-    for _ in range(2):
+    prefer: dict[str, str] = {}
+    tried: dict[str, list[str]] = {}
+    seen = {ap.aircraft.id: {_seed_key(ap.seed)} for ap in heuristic.aircraft}
+    while True:
         failed = {line.split(":")[0] for line in result.failures}
-        prefer = {**tried, **_reseeding(scenario, current, failed, tried)}
-        if prefer == tried:
+        changed = False
+        for i, choices in _reseeding(scenario, heuristic, failed).items():
+            untried = [c for c in choices if c not in tried.get(i, [])]
+            if untried:
+                prefer[i] = untried[0]
+                tried.setdefault(i, []).append(untried[0])
+                changed = True
+        if not changed:
             break
-        tried = prefer
         current = plan_heuristic(scenario, margin=margin, prefer=prefer)
-        result = ocp.optimize(current, time_limit_s=time_limit_s)
-        if result.status == "ok":
-            return result.plan
+        if any(_seed_key(ap.seed) not in seen.setdefault(ap.aircraft.id, set())
+               for ap in current.aircraft if ap.aircraft.id in failed):
+            for ap in current.aircraft:
+                seen[ap.aircraft.id].add(_seed_key(ap.seed))
+            result = ocp.optimize(current, time_limit_s=time_limit_s)
+            if result.status == "ok":
+                return result.plan
     return _fallback(heuristic, "; ".join(result.failures) or result.status, fallback)
 
 
-def _reseeding(scenario: Scenario, plan_: Plan, failed: set, tried: dict) -> dict:
-    """The next seed choice (plan_heuristic's `prefer`) for each failed aircraft (see plan)."""
+def _seed_key(seed: Seed) -> tuple:
+    """What makes two seeds the same path (its segments)."""
+    return tuple(seed.segments)
+
+
+def _reseeding(scenario: Scenario, heuristic: Plan, failed: set) -> dict[str, list[str]]:
+    """Each failed aircraft's seed choices (plan_heuristic's `prefer`) in the order the
+    recovery tries them (see plan), from its seed in the first heuristic plan."""
     out = {}
-    for ap in plan_.aircraft:
+    for ap in heuristic.aircraft:
         i = ap.aircraft.id
         if i not in failed:
             continue
         side, _ = orbit_side(scenario, ap.aircraft, scenario.limits.min_turn_radius_m,
                              first_turn_of(ap.seed))
-        if side != "none" and side != first_turn_of(ap.seed) and i not in tried:
-            out[i] = side
-        elif ap.seed.source == "search" and i not in tried:
-            out[i] = "corridor"
-        elif ap.seed.source == "corridor" and i not in tried:
-            out[i] = "search"
+        choices = [side] if side != "none" and side != first_turn_of(ap.seed) else []
+        out[i] = [*choices, "corridor" if ap.seed.source == "search" else "search",
+                  *WIDE_RADIUS_SCALES]
     return out
 
 

@@ -248,17 +248,19 @@ def _goal_pose(arrival_pose, radius_m: float) -> tuple[float, float, float]:
 
 def find_path(grid: FreeGrid, aircraft_id: str, start_pose, arrival_pose, *, radius_m: float,
               v_max_m_s: float, clearance_m: float = CLEARANCE_M, headings: int = HEADINGS,
-              passes=PASSES, edge_name: str = "its target edge", first_turn: int = 0
-              ) -> SearchResult:
+              passes=PASSES, edge_name: str = "its target edge", first_turn: int = 0,
+              approach_m: float | None = None) -> SearchResult:
     """Shortest flyable path the search finds from start_pose to arrival_pose (x [m], y [m],
-    heading [rad]), ending on a straight of one turn radius, as a Seed; or why there is none.
+    heading [rad]), ending on a straight of approach_m (default one turn radius), as a Seed;
+    or why there is none.
     passes: (state cell [m], expansion budget) per pass, tried in order until one finds a
     path (coarse cells are fast; fine cells find the tight places). first_turn: +1 (left) or
     −1 (right): the path starts with an arc that way (an aircraft leaving an orbit still
     turns its way); 0: any."""
     xf, yf, hf = (float(v) for v in arrival_pose)
-    goal = _goal_pose(arrival_pose, radius_m)
-    final = Segment(goal[:2], hf, radius_m, 0.0)
+    approach = radius_m if approach_m is None else approach_m
+    goal = _goal_pose(arrival_pose, approach)
+    final = Segment(goal[:2], hf, approach, 0.0)
     pts, _ = polyline([final], SAMPLE_SPACING_M)
     pts[-1] = xf, yf
     if not grid.free.covers(LineString(pts)):

@@ -1,5 +1,6 @@
 """Optimal-stage recovery where a seed exists. The cases are drawn by bench/city_corpus.py
-(seed 13: corpus_00, corpus_04, corpus_12, corpus_21 and corpus_24, copied as generated); most
+(seed 13: corpus_00, corpus_04, corpus_12, corpus_21, corpus_23 and corpus_24, copied as
+generated); most
 failed before with 'IPOPT Infeasible_Problem_Detected' (from straight flight, θ̇ = 0, the
 seed's first turn is too wide under the γ limit for the buildings near the start; corpus_04
 under `salvo check`'s conditions: phases that left out a triangle its guess crosses),
@@ -67,6 +68,12 @@ def city_07():
                   ([-217.9, 310.4], 330.9, 2)])
 
 
+def corpus_23():
+    return _case("corpus_23", [[-31.61, 217.44], [-41.4, 212.45], [-36.42, 202.66],
+                               [-26.63, 207.65]],
+                 [([218.6, 243.4], 70.4, 1), ([-82.1, 11.4], 170.1, 2)])
+
+
 def corpus_24():
     return _case("corpus_24", [[-112.55, 221.05], [-125.27, 225.35], [-129.57, 212.63],
                                [-116.85, 208.33]],
@@ -100,14 +107,16 @@ def test_reseeding_starts_on_the_orbit_side_then_tries_the_other_seed():
     # A3 can orbit only clockwise (3 m from a wall on its left) but its seed turns left first;
     # A4 already turns its orbit's way on a search path
     assert by_id["A3"].seed.source == "corridor" and by_id["A4"].seed.source == "search"
-    prefer = _reseeding(sc, heuristic, {"A3", "A4"}, {})
-    assert prefer == {"A3": "cw", "A4": "corridor"}
+    choices = _reseeding(sc, heuristic, {"A3", "A4"})
+    # then the search's path with wider turns, in WIDE_RADIUS_SCALES' order
+    assert choices == {"A3": ["cw", "search", "wide", "wider"],
+                       "A4": ["corridor", "wide", "wider"]}
+    prefer = {i: c[0] for i, c in choices.items()}
     again = plan_heuristic(sc, prefer=prefer)
     a3 = next(ap for ap in again.aircraft if ap.aircraft.id == "A3")
     assert a3.seed.source == "search" and a3.seed.segments[0].curvature_1_m < 0
     a4 = next(ap for ap in again.aircraft if ap.aircraft.id == "A4")
     assert a4.seed.source == "corridor"
-    assert _reseeding(sc, again, {"A3", "A4"}, prefer) == {}  # nothing left to try
     assert math.isclose(a3.seed.turn_radius_m, sc.limits.min_turn_radius_m)
 
 
@@ -218,3 +227,28 @@ def test_the_lead_solves_from_straight_flight_with_its_tracked_start_phases():
     lead = next(ap for ap in result.aircraft if ap.aircraft.id == "A2")
     assert lead.slot.orbit.count == 0
     assert result.arrival_time_s < 46.0
+
+
+def test_seed_with_wider_turns_where_the_gamma_limit_cannot_follow_the_seed():
+    """corpus_23 as `salvo check` plans it (the speeds ArduPlane holds, v ≥ 7.25 m/s, margin
+    0.3): A2's corridor seed and the search's path both run a narrow street with S-turns of
+    one turn radius; unwinding a full-rate turn under the γ limit takes 9 s there, and every
+    transit from either seed was infeasible (the seed plan was flown). The search's path with
+    turns 1.25 turn radii wide leaves room to blend them: the optimal stage solves."""
+    sc = corpus_23().held_by_arduplane()
+    result = plan(sc, margin=DEFAULT_MARGIN)
+    assert result.stage == "optimal" and result.status == "ok"
+    a2 = result.aircraft[1]
+    assert a2.seed.source == "search"
+    assert a2.seed.turn_radius_m > 1.2 * sc.limits.min_turn_radius_m
+    lim = sc.limits
+    arrivals = [ap.trajectory.t_s[-1] for ap in result.aircraft]
+    assert max(arrivals) - min(arrivals) < 1e-3
+    for ap in result.aircraft:
+        tr = ap.trajectory
+        assert tr.speed_m_s.min() >= lim.v_min_m_s - 1e-6
+        assert abs(tr.heading_rate_rad_s).max() <= lim.heading_rate_max_rad_s + 1e-6
+        assert abs(tr.gamma_rad_s2).max() <= lim.gamma_max_rad_s2 + 1e-6
+        assert LineString(np.column_stack([tr.x_m, tr.y_m])).distance(sc.keepout_union) > 0
+        end = Point(tr.x_m[-1], tr.y_m[-1])
+        assert end.distance(LineString(ap.aircraft.edge_m)) < 0.05
