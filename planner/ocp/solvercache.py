@@ -2,11 +2,11 @@
 structure, serialised by the process that first built it and loaded by later ones instead of
 being formed and built again (a fresh `salvo plan` of paper_strike: 1.19 s → 0.88 s, measured).
 
-A file is keyed by the structure, the CasADi version and the source of the transcription
-(planner/ocp/collocation.py), so a change of either builds anew; it is written atomically, a
-file that does not load is built anew and replaced, and the folder is kept under `CAP_BYTES`
-by removing the least recently used files. A loaded solver is the same expression graph as a
-built one: plans come out byte-identical.
+A file is keyed by the structure, the CasADi version, the source of the transcription
+(planner/ocp/collocation.py) and the file layout (`FORMAT`), so a change of any builds anew;
+it is written atomically, a file that does not load is built anew and replaced, and the folder
+is kept under `CAP_BYTES` by removing the least recently used files. A loaded solver is the
+same expression graph as a built one: plans come out byte-identical.
 
 Folder: $SALVO_SOLVER_CACHE, else $XDG_CACHE_HOME/salvo/solvers, else ~/.cache/salvo/solvers;
 SALVO_SOLVER_CACHE=off keeps nothing.
@@ -29,6 +29,8 @@ from salvo.atomic import write_atomic
 #: largest total size of the folder [bytes] (paper_strike keeps 18 MB, helsinki_block 140 MB)
 CAP_BYTES = 512 << 20
 _SOURCE = Path(__file__).with_name("collocation.py")
+#: the file layout's version (part of the key: a file of another layout is never read)
+FORMAT = "2"
 #: solvers loaded from disk by this process (tests read it)
 LOADED: list[str] = []
 
@@ -63,7 +65,7 @@ def cached(structure, build: Callable[[], tuple[ca.Function, object]],
 
 def _key(structure) -> str:
     digest = hashlib.sha256()
-    for part in (ca.__version__, _SOURCE.read_bytes(), repr(structure)):
+    for part in (FORMAT, ca.__version__, _SOURCE.read_bytes(), repr(structure)):
         digest.update(part if isinstance(part, bytes) else part.encode())
         digest.update(b"\0")
     return digest.hexdigest()[:32]
@@ -83,8 +85,8 @@ def _load(path: Path, layout_type: type):
 
 
 def _field(data, name: str):
-    if f"{name}__n" in data:
-        return tuple(data[f"{name}__{i}"] for i in range(int(data[f"{name}__n"])))
+    if f"{name}__rows" in data:  # a tuple of arrays, stacked along their first axis
+        return tuple(np.split(data[name], np.cumsum(data[f"{name}__rows"])[:-1]))
     value = data[name]
     return int(value) if value.ndim == 0 else value
 
@@ -93,9 +95,9 @@ def _store(path: Path, solver: ca.Function, layout) -> None:
     arrays = {"solver": np.frombuffer(solver.serialize().encode(), dtype=np.uint8)}
     for f in fields(layout):
         value = getattr(layout, f.name)
-        if isinstance(value, tuple):
-            arrays[f"{f.name}__n"] = np.array(len(value))
-            arrays.update({f"{f.name}__{i}": np.asarray(v) for i, v in enumerate(value)})
+        if isinstance(value, tuple):  # one member, not one per phase: each costs a zip read
+            arrays[f.name] = np.concatenate([np.asarray(v) for v in value])
+            arrays[f"{f.name}__rows"] = np.array([len(v) for v in value])
         else:
             arrays[f.name] = np.asarray(value)
     buf = io.BytesIO()

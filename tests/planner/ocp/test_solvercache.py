@@ -3,6 +3,8 @@ file that does not load is built anew; `off` keeps nothing; the folder stays und
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 import pytest
 
@@ -33,6 +35,24 @@ def test_loaded_solvers_plan_the_same_bytes(fresh, paper_scenario):
     assert sorted(solvercache.LOADED[before:]) == [p.name for p in files]  # none built
     assert sorted(fresh.glob("*.npz")) == files
     assert loaded == built
+
+
+def test_a_loaded_layout_is_the_built_one_field_by_field(fresh):
+    structure = collocation.Structure((3, 1, 5))
+    _, built = collocation.solver_for(structure)
+    collocation._solver.cache_clear()
+    before = len(solvercache.LOADED)
+    _, loaded = collocation.solver_for(structure)
+    assert len(solvercache.LOADED) == before + 1
+    for f in fields(built):
+        a, b = getattr(built, f.name), getattr(loaded, f.name)
+        if isinstance(a, tuple):
+            assert isinstance(b, tuple) and len(b) == len(a) == 3, f.name
+            for x, y in zip(a, b, strict=True):
+                assert x.shape == y.shape and x.dtype == y.dtype, f.name
+                assert np.array_equal(x, y), f.name
+        else:
+            assert type(b) is type(a) and np.array_equal(a, b), f.name
 
 
 def test_an_unreadable_file_is_built_anew(fresh):
