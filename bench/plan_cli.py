@@ -12,6 +12,8 @@ byte-identical (else the largest difference of the common arrival time).
 
     python bench/plan_cli.py [--repeats 5] [--cases 10] [--baseline REV] [--city-repeats 1]
 
+Each measured code is byte-compiled first (`byte_compile`: what an install leaves).
+
 Solver caches: each code keeps its own, empty at the start, so the city summary gives the
 first run of each case (its solvers built: a user's first plan of a new map) and the later
 runs (`--city-repeats` ≥ 2: loaded, as when re-planning it) apart.
@@ -20,6 +22,7 @@ runs (`--city-repeats` ≥ 2: loaded, as when re-planning it) apart.
 from __future__ import annotations
 
 import argparse
+import compileall
 import hashlib
 import io
 import json
@@ -56,6 +59,17 @@ def checkout(rev: str) -> Path:
     with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
         tar.extractall(where, filter="data")
     return where
+
+
+def byte_compile(code: Path) -> None:
+    """Write the bytecode of code's packages, as an install does (pip compiles what it
+    installs; an editable install writes it on first import): a user's fresh process reads
+    it. Without it every run compiles every module again (≈ 0.5 s of a paper_strike plan,
+    measured) — not what users run, and PYTHONDONTWRITEBYTECODE in the environment would
+    keep it so for the whole benchmark."""
+    for package in PACKAGES:
+        if (code / package).is_dir():
+            compileall.compile_dir(str(code / package), quiet=1)
 
 
 def cli_module(code: Path) -> str:
@@ -136,6 +150,9 @@ def main() -> None:
     base = checkout(args.baseline) if args.baseline else None
     global OURS
     OURS = checkout(args.rev) if args.rev else None
+    for code in (OURS or ROOT, base):
+        if code is not None:
+            byte_compile(code)
     try:
         run_all(args, base)
     finally:

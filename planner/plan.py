@@ -258,7 +258,8 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
 
     margin: timing margin as a fraction of the longest transit (0 = the paper's minimum
     time for the lead; a closed-loop check wants a few per cent so the lead can hold its
-    schedule against wind).
+    schedule against wind). time_limit_s: wall-time bound [s] on the optimal stage and its
+    recovery together (re-seeding included).
 
     Recovery (planner.ocp also lets an aircraft hold an orbit where its straight start does
     not solve): the aircraft the optimal stage failed on are re-seeded and the stage runs
@@ -280,6 +281,7 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
         if exc.name != "planner.ocp":
             raise
         return _fallback(heuristic, "optimal stage not available", fallback)
+    end = None if time_limit_s is None else time.perf_counter() + time_limit_s
     result = ocp.optimize(heuristic, time_limit_s=time_limit_s)
     if result.status == "ok":
         return result.plan
@@ -295,14 +297,15 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
                 prefer[i] = untried[0]
                 tried.setdefault(i, []).append(untried[0])
                 changed = True
-        if not changed:
+        if not changed or (end is not None and time.perf_counter() >= end):
             break
         current = plan_heuristic(scenario, margin=margin, prefer=prefer)
         if any(_seed_key(ap.seed) not in seen.setdefault(ap.aircraft.id, set())
                for ap in current.aircraft if ap.aircraft.id in failed):
             for ap in current.aircraft:
                 seen[ap.aircraft.id].add(_seed_key(ap.seed))
-            result = ocp.optimize(current, time_limit_s=time_limit_s)
+            left = None if end is None else max(end - time.perf_counter(), 1e-3)
+            result = ocp.optimize(current, time_limit_s=left)
             if result.status == "ok":
                 return result.plan
     return _fallback(heuristic, "; ".join(result.failures) or result.status, fallback)

@@ -252,3 +252,36 @@ def test_seed_with_wider_turns_where_the_gamma_limit_cannot_follow_the_seed():
         assert LineString(np.column_stack([tr.x_m, tr.y_m])).distance(sc.keepout_union) > 0
         end = Point(tr.x_m[-1], tr.y_m[-1])
         assert end.distance(LineString(ap.aircraft.edge_m)) < 0.05
+
+
+def test_time_limit_bounds_the_optimal_stage_and_its_recovery_together(monkeypatch,
+                                                                        paper_scenario):
+    """Each optimal-stage run (stubbed: 4 s on a fake clock, always failing A1) gets what is
+    left of the limit; once it is spent no re-seeded run starts, and the seed plan is kept."""
+    import planner.ocp as ocp_package
+    import planner.plan as plan_module
+    from planner.ocp.coordinate import OptimalResult
+
+    clock = [0.0]
+    granted = []
+
+    class FakeTime:
+        @staticmethod
+        def perf_counter():
+            return clock[0]
+
+    def optimize(heuristic, *, time_limit_s=None):
+        granted.append(time_limit_s)
+        clock[0] += 4.0
+        return OptimalResult("infeasible", None, ["A1: transit (9 phases) infeasible"])
+
+    monkeypatch.setattr(plan_module, "time", FakeTime)
+    monkeypatch.setattr(ocp_package, "optimize", optimize)
+    unbounded = plan(paper_scenario, fallback="seed")
+    assert unbounded.stage == "seed" and len(granted) >= 3 and set(granted) == {None}, granted
+    granted.clear()
+    clock[0] = 0.0
+    bounded = plan(paper_scenario, fallback="seed", time_limit_s=10.0)
+    assert bounded.stage == "seed"
+    assert granted == [10.0, 6.0, 2.0][:len(granted)] and len(granted) >= 2, granted
+    assert clock[0] - 4.0 < 10.0  # the last run started before the limit was spent
