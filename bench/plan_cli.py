@@ -64,9 +64,9 @@ def checkout(rev: str) -> Path:
 def byte_compile(code: Path) -> None:
     """Write the bytecode of code's packages, as an install does (pip compiles what it
     installs; an editable install writes it on first import): a user's fresh process reads
-    it. Without it every run compiles every module again (≈ 0.5 s of a paper_strike plan,
-    measured) — not what users run, and PYTHONDONTWRITEBYTECODE in the environment would
-    keep it so for the whole benchmark."""
+    it. Without it, and with PYTHONDONTWRITEBYTECODE in the environment, every run compiles
+    salvo's modules again (paper_strike: 1.69 s against 1.65 s wall, medians of 8
+    alternating runs)."""
     for package in PACKAGES:
         if (code / package).is_dir():
             compileall.compile_dir(str(code / package), quiet=1)
