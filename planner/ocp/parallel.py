@@ -18,6 +18,12 @@ import traceback
 from collections.abc import Callable, Sequence
 
 _FORK = sys.platform.startswith("linux")
+#: a process per item for up to this many items per CPU: solves differ in cost (the lead's
+#: transit is the longest), and a few items dealt round-robin to one process per CPU leave
+#: a CPU waiting (paper_strike's three aircraft on two CPUs, warm: 0.36 → 0.30 s, measured);
+#: more items than that go one process per CPU (five or ten aircraft on four processes were
+#: 10-14 % slower warm, 50-60 % cold: their solvers built side by side)
+OVERSUBSCRIBE = 2
 
 
 def workers() -> int:
@@ -33,10 +39,14 @@ def workers() -> int:
 
 
 def fork_map(fn: Callable, items: Sequence, *, max_workers: int | None = None) -> list:
-    """[fn(item) for item in items], the items dealt round-robin to up to max_workers
-    (default `workers()`) forked processes. An exception in a worker is raised here as
+    """[fn(item) for item in items], the items dealt round-robin to up to max_workers forked
+    processes (default: one per item for up to OVERSUBSCRIBE × `workers()` items, else
+    `workers()`; none when that is 1). An exception in a worker is raised here as
     RuntimeError with the worker's traceback."""
-    n = min(len(items), max_workers or workers())
+    cpus = workers()
+    if max_workers is None:
+        max_workers = len(items) if cpus > 1 and len(items) <= OVERSUBSCRIBE * cpus else cpus
+    n = min(len(items), max_workers)
     if not _FORK or n <= 1 or threading.active_count() > 1:
         return [fn(item) for item in items]
     sys.stdout.flush()

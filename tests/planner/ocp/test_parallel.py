@@ -21,6 +21,19 @@ def test_results_come_back_in_item_order_from_other_processes():
     assert os.getpid() not in pids and len(pids) == 3
 
 
+@pytest.mark.parametrize(("items", "processes"), [(3, 3), (4, 4), (5, 2), (10, 2)])
+def test_a_few_items_get_a_process_each_more_one_per_cpu(monkeypatch, items, processes):
+    """Two CPUs: up to OVERSUBSCRIBE × 2 = 4 items one process each, more on two."""
+    monkeypatch.setenv("SALVO_WORKERS", "2")
+    pids = {pid for pid in fork_map(lambda k: os.getpid(), list(range(items)))}
+    assert os.getpid() not in pids and len(pids) == processes
+
+
+def test_salvo_workers_1_forks_nothing(monkeypatch):
+    monkeypatch.setenv("SALVO_WORKERS", "1")
+    assert fork_map(lambda k: os.getpid(), [1, 2, 3]) == [os.getpid()] * 3
+
+
 def test_one_worker_runs_here():
     assert fork_map(lambda k: os.getpid(), [1, 2], max_workers=1) == [os.getpid()] * 2
 
