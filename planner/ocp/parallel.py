@@ -20,7 +20,7 @@ from collections.abc import Callable, Sequence
 _FORK = sys.platform.startswith("linux")
 #: a process per item for up to this many items per CPU: solves differ in cost (the lead's
 #: transit is the longest), and a few items dealt round-robin to one process per CPU leave
-#: a CPU waiting (paper_strike's three aircraft on two CPUs, warm: 0.36 → 0.30 s, measured);
+#: a CPU waiting (paper_strike's three aircraft on two CPUs, warm: 0.34 → 0.29 s, measured);
 #: more items than that go one process per CPU (five or ten aircraft on four processes were
 #: 10-14 % slower warm, 50-60 % cold: their solvers built side by side)
 OVERSUBSCRIBE = 2
