@@ -285,8 +285,7 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
     result = ocp.optimize(heuristic, time_limit_s=time_limit_s)
     if result.status == "ok":
         return result.plan
-    prefer: dict[str, str] = {}
-    tried: dict[str, list[str]] = {}
+    tried: dict[str, list[str]] = {}  # aircraft → its choices so far, the last one in use
     seen = {ap.aircraft.id: {_seed_key(ap.seed)} for ap in heuristic.aircraft}
     while True:
         failed = {line.split(":")[0] for line in result.failures}
@@ -294,12 +293,12 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
         for i, choices in _reseeding(scenario, heuristic, failed).items():
             untried = [c for c in choices if c not in tried.get(i, [])]
             if untried:
-                prefer[i] = untried[0]
                 tried.setdefault(i, []).append(untried[0])
                 changed = True
         if not changed or (end is not None and time.perf_counter() >= end):
             break
-        current = plan_heuristic(scenario, margin=margin, prefer=prefer)
+        current = plan_heuristic(scenario, margin=margin,
+                                 prefer={i: t[-1] for i, t in tried.items()})
         if any(_seed_key(ap.seed) not in seen.setdefault(ap.aircraft.id, set())
                for ap in current.aircraft if ap.aircraft.id in failed):
             for ap in current.aircraft:
