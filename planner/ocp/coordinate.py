@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.ocp import collocation
+from planner.ocp import collocation, orbit_nlp
 from planner.ocp.parallel import fork_map, workers
 from planner.ocp.problem import WALL_MARGIN_M, orbit_problem, transit_problem
 from planner.ocp.transit import Leg, orbit_leg, transit_leg
@@ -49,7 +49,8 @@ RATE_HZ = 10.0
 EXIT_SPEED_TOL_M_S = 0.3
 #: planned arrivals must agree to this [s]
 ARRIVAL_TOL_S = 1e-3
-#: solver structures built in worker processes but not in this one (see _min_time_legs)
+#: solvers built in worker processes but not in this one, as (build function, its
+#: arguments): transit structures and orbit sizes (see `optimize`)
 _PENDING: list = []
 
 
@@ -68,8 +69,8 @@ def optimize(heuristic: Plan, *, time_limit_s: float | None = None) -> OptimalRe
     """The optimal stage on top of a heuristic plan (stage "seed")."""
     # A worker's solvers die with it: build here what the last optimisation's workers built,
     # so that a process that plans again (a re-planning loop) forks workers with warm solvers.
-    for structure in _PENDING:
-        collocation.solver_for(structure)
+    for build, args in _PENDING:
+        build(*args)
     _PENDING.clear()
     t_start = time.perf_counter()
     deadline = None if time_limit_s is None else t_start + time_limit_s
@@ -249,17 +250,19 @@ def _min_time_legs(heuristic: Plan, opts: dict):
 
 
 def _in_workers(fn, items) -> list:
-    """[fn(item) for item in items] in worker processes (planner.ocp.parallel); the solver
-    structures they built are noted in _PENDING."""
+    """[fn(item) for item in items] in worker processes (planner.ocp.parallel); the solvers
+    they built are noted in _PENDING."""
 
     def job(item):
-        built = len(collocation.BUILT)
-        return fn(item), collocation.BUILT[built:]
+        transits, orbits = len(collocation.BUILT), len(orbit_nlp.BUILT)
+        result = fn(item)
+        return result, [*((collocation.solver_for, (s,)) for s in collocation.BUILT[transits:]),
+                        *((orbit_nlp.solver_for, key) for key in orbit_nlp.BUILT[orbits:])]
 
     out = []
     for result, built in fork_map(job, items):
         if workers() > 1 and len(items) > 1:
-            _PENDING.extend(s for s in built if s not in _PENDING)
+            _PENDING.extend(b for b in built if b not in _PENDING)
         out.append(result)
     return out
 

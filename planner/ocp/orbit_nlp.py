@@ -68,10 +68,20 @@ def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
         objective=float(out["f"]), tau_s=np.array([problem.time_s]))
 
 
+#: every (n, time_limit_s) whose orbit solver this process built, in order
+BUILT: list[tuple[int, float | None]] = []
+
+
+def solver_for(n: int, time_limit_s: float | None) -> ca.Function:
+    """The IPOPT solver of the n-interval orbit NLP, built once per process."""
+    return _orbit_solver(n, time_limit_s)
+
+
 @functools.lru_cache(maxsize=16)
 def _orbit_solver(n: int, time_limit_s: float | None) -> ca.Function:
     """Orbit NLP: z = [φ (2n+1), v (2n+1), a (n)], p = [T, r, cruise weight, cruise speed];
     HS defects; cost h Σ a² + the cruise term (Simpson)."""
+    BUILT.append((n, time_limit_s))
     m = 2 * n + 1
     z = ca.SX.sym("z", 2 * m + n)
     p = ca.SX.sym("p", 4)

@@ -260,26 +260,31 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
         return True
 
     in_corridor = {int(t) for t in corridor.triangles}
+    # scalar loop on Python floats (numpy scalars cost a few µs an operation); same values
+    px, py = np.ascontiguousarray(poses[:, 0]), np.ascontiguousarray(poses[:, 1])
+    pose_rows, kappa_l = poses.tolist(), kappa.tolist()
+    bends = np.flatnonzero(kappa)  # the samples on an arc
+    rate_max, g_max, a_max = (lim.heading_rate_max_rad_s, lim.gamma_max_rad_s2,
+                              lim.accel_max_m_s2)
     for step in range(1, int((3 * seed.time_s + 30.0) / dt_s)):
-        win = poses[i:i + 400, :2]
-        i += int(np.argmin((win[:, 0] - x) ** 2 + (win[:, 1] - y) ** 2))
+        i += int(np.argmin((px[i:i + 400] - x) ** 2 + (py[i:i + 400] - y) ** 2))
         if i >= len(s) - 1:
             break
         ahead = min(int(np.searchsorted(s, s[i] + v * preview_s)), len(s) - 1)
-        h_ref = poses[i, 2] + offset
-        cross = -math.sin(h_ref) * (poses[i, 0] - x) + math.cos(h_ref) * (poses[i, 1] - y)
+        pxi, pyi, phi = pose_rows[i]
+        h_ref = phi + offset
+        cross = -math.sin(h_ref) * (pxi - x) + math.cos(h_ref) * (pyi - y)
         err = h_ref + math.atan(cross / look) - th
         # braking curve: the turn rate from which the heading error closes under γ_max
-        brake = math.copysign(math.sqrt(lim.gamma_max_rad_s2 * abs(err)), err)
-        om_d = float(np.clip(v * kappa[i] + brake, -lim.heading_rate_max_rad_s,
-                             lim.heading_rate_max_rad_s))
-        g = float(np.clip((om_d - om) / 0.2, -lim.gamma_max_rad_s2, lim.gamma_max_rad_s2))
-        turning = np.abs(kappa[i:ahead + 1]).max(initial=0.0) > 0 or abs(err) > 0.2
+        brake = math.copysign(math.sqrt(g_max * abs(err)), err)
+        om_d = _clip(v * kappa_l[i] + brake, -rate_max, rate_max)
+        g = _clip((om_d - om) / 0.2, -g_max, g_max)
+        next_bend = int(np.searchsorted(bends, i))
+        turning = (next_bend < len(bends) and bends[next_bend] <= ahead) or abs(err) > 0.2
         v_d = lim.v_min_m_s if turning else lim.v_max_m_s
-        a = float(np.clip((v_d - v) / 1.0, -lim.accel_max_m_s2, lim.accel_max_m_s2))
-        om = float(np.clip(om + g * dt_s, -lim.heading_rate_max_rad_s,
-                           lim.heading_rate_max_rad_s))
-        v = float(np.clip(v + a * dt_s, lim.v_min_m_s, lim.v_max_m_s))
+        a = _clip((v_d - v) / 1.0, -a_max, a_max)
+        om = _clip(om + g * dt_s, -rate_max, rate_max)
+        v = _clip(v + a * dt_s, lim.v_min_m_s, lim.v_max_m_s)
         th += om * dt_s
         x += v * math.cos(th) * dt_s
         y += v * math.sin(th) * dt_s
@@ -287,7 +292,7 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
         if not reach((x, y)):
             return None
         tri = visits[-1][0]
-        settled = abs(cross) < 0.3 and abs(err) < 0.05 and abs(om - v * kappa[i]) < 0.02
+        settled = abs(cross) < 0.3 and abs(err) < 0.05 and abs(om - v * kappa_l[i]) < 0.02
         if settled and step * dt_s > 1.0 and tri in in_corridor:
             rest = s >= s[i]
             t_rest = step * dt_s + (s[rest] - s[i]) / lim.v_max_m_s
@@ -297,7 +302,7 @@ def track(seed: Seed, start: State, limits: Limits, mesh: Mesh, corridor: Corrid
             # the seed need not keep to its corridor's triangles (its arcs are checked against
             # the keep-outs only): the chain is the one the spliced path crosses
             tail_from = len(visits) - 1  # the visit the tail starts in
-            for row in tail[1:]:
+            for row in tail[1:].tolist():
                 rows.append(tuple(row))
                 if not reach(row[1:3]):
                     return None
@@ -336,20 +341,27 @@ def _walk(mesh: Mesh, tri: int, p) -> list[int] | None:
     """The triangles crossed walking from `tri` across edges to the one holding p, in order
     (each adjacent to the one before; empty when p is in `tri`; None: left the mesh)."""
     crossed: list[int] = []
-    for _ in range(len(mesh.triangles)):
-        a, b, c = mesh.coords[tri]
-        det = (a[0] - c[0]) * (b[1] - c[1]) - (b[0] - c[0]) * (a[1] - c[1])
-        l0 = ((b[1] - c[1]) * (p[0] - c[0]) - (b[0] - c[0]) * (p[1] - c[1])) / det
-        l1 = ((a[0] - c[0]) * (p[1] - c[1]) - (a[1] - c[1]) * (p[0] - c[0])) / det
-        lam = (l0, l1, 1.0 - l0 - l1)
-        k = int(np.argmin(lam))
-        if lam[k] >= -1e-12:
+    coords, neighbors = mesh.lists
+    p0, p1 = float(p[0]), float(p[1])
+    for _ in range(len(coords)):
+        (a0, a1), (b0, b1), (c0, c1) = coords[tri]
+        det = (a0 - c0) * (b1 - c1) - (b0 - c0) * (a1 - c1)
+        l0 = ((b1 - c1) * (p0 - c0) - (b0 - c0) * (p1 - c1)) / det
+        l1 = ((a0 - c0) * (p1 - c1) - (a1 - c1) * (p0 - c0)) / det
+        l2 = 1.0 - l0 - l1
+        k = 0 if l0 <= l1 and l0 <= l2 else 1 if l1 <= l2 else 2  # the first smallest
+        if (l0, l1, l2)[k] >= -1e-12:
             return crossed
-        tri = int(mesh.neighbors[tri, k])
+        tri = neighbors[tri][k]
         if tri < 0:
             return None
         crossed.append(tri)
     return None
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """np.clip of one float (bounds nonzero), without numpy's per-call cost."""
+    return lo if x < lo else hi if x > hi else x
 
 
 def orbit_problem(aircraft: Aircraft, orbit: Orbit, limits: Limits, *,
