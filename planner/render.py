@@ -14,9 +14,11 @@ only when the plan's stage is "optimal").
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import pickle
+import signal
 import sys
 import threading
 import traceback
@@ -74,7 +76,8 @@ def _portable(plan):
 class Renderer:
     """Figure jobs: a worker started now (forked, on Linux), fed a plan later by `draw`.
 
-    Use as a context manager: leaving it without `draw` stops the worker."""
+    Use as a context manager: leaving it without `draw` (an error while planning) kills the
+    worker rather than waiting for it to finish importing matplotlib."""
 
     def __init__(self, jobs=JOBS):
         self.jobs = tuple(jobs)
@@ -93,7 +96,10 @@ class Renderer:
         return self
 
     def __exit__(self, *exc) -> None:
-        self.close()
+        if self._worker is not None:  # never given a plan: it has nothing to finish
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self._worker[0], signal.SIGKILL)
+            self.close()
 
     def draw(self, plan, out: Path) -> list[Path]:
         """Every job's figures of plan into out; the files written, in job order. Raises

@@ -4,6 +4,8 @@ a failing worker is an error, not a silent gap."""
 from __future__ import annotations
 
 import dataclasses
+import os
+import time
 
 import pytest
 
@@ -32,3 +34,16 @@ def test_a_failing_worker_raises(paper_plan, tmp_path):
 def test_a_worker_given_no_plan_exits_cleanly():
     worker = render.Renderer(("plan", "optimal"))
     assert worker.close() == 0
+
+
+def test_leaving_without_a_plan_kills_the_worker_mid_import(monkeypatch):
+    """An error while planning must not wait for the worker's matplotlib import: the worker
+    (its import stood in for by a minute's sleep) is killed and reaped at once."""
+    monkeypatch.setattr(render, "_warm_up", lambda: time.sleep(60))
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError), render.Renderer(("plan",)) as worker:
+        pid = worker._worker[0]
+        raise RuntimeError("planning failed")
+    assert time.monotonic() - t0 < 30
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)  # already reaped
