@@ -341,14 +341,17 @@ def status_of(ipopt_word: str) -> str:
 def ipopt_options(time_limit_s: float | None, warm_start: bool = False) -> dict:
     """IPOPT through nlpsol with SX expansion; quiet; wall-time limit per solve. The monotone
     barrier update converged in fewer iterations than the adaptive one on these problems
-    (paper_strike: 0.48 s against 0.76 s for the whole plan)."""
+    (paper_strike: 0.48 s against 0.76 s for the whole plan). No multipliers and no
+    re-evaluation of f and g after the solve (nothing here reads them; x is IPOPT's): so no
+    "nlp_grad" function, which was 36 % of a stored solver and of its load time."""
     ipopt = {"print_level": 0, "sb": "yes", "max_iter": 1000, "tol": 1e-8,
              "mu_strategy": "monotone"}
     if warm_start:
         ipopt.update(WARM_IPOPT)
     if time_limit_s is not None:
         ipopt["max_wall_time"] = max(float(time_limit_s), 1e-3)
-    return {"expand": True, "print_time": False, "ipopt": ipopt}
+    return {"expand": True, "print_time": False, "ipopt": ipopt, "no_nlp_grad": True,
+            "calc_lam_x": False, "calc_lam_p": False, "calc_f": False, "calc_g": False}
 
 
 def _layout(structure: Structure) -> Layout:
