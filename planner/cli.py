@@ -76,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         result = plan(scenario, optimal=not args.seed_only, time_limit_s=args.time_limit,
                       fallback=args.fallback, margin=args.margin)
         out = Path(args.out)
+        renderer.start(result, out)
         write_atomic(out / "plan.json", dumps_plan(result))
         print(seed_table(result))
         if result.stage == "optimal":
@@ -86,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         print()
         print(clearance_table(result))
         sys.stdout.flush()
-        written = [out / "plan.json", *renderer.draw(result, out)]
+        written = [out / "plan.json", *renderer.finish()]
     print(f"{result.stage} plan, common arrival {result.arrival_time_s:.3f} s; wrote "
           + ", ".join(str(p) for p in written))
     return 0

@@ -3,10 +3,10 @@
 matplotlib costs about as much to import as paper_strike costs to plan, and drawing four
 figures more than both; neither needs the solver. So on Linux one worker process is forked
 before planning starts: it imports matplotlib while the parent plans, then receives the
-finished plan (pickled, after plan.json is written), forks once more so that the two jobs
-are drawn side by side on two cores (matplotlib imported once), and exits when both are
-written. Elsewhere (no fork) the same jobs run one after the other in this process. The
-figures are the same either way.
+finished plan (pickled; it draws while the parent writes plan.json), forks once more so
+that the two jobs are drawn side by side on two cores (matplotlib imported once), and exits
+when both are written. Elsewhere (no fork) the same jobs run one after the other in this
+process. The figures are the same either way.
 
 Jobs: "plan" → plan.png (any stage); "optimal" → paths.png, controls.png, states.png (drawn
 only when the plan's stage is "optimal").
@@ -74,16 +74,19 @@ def _portable(plan):
 
 
 class Renderer:
-    """Figure jobs: a worker started now (forked, on Linux), fed a plan later by `draw`.
+    """Figure jobs: a worker started now (forked, on Linux), fed a plan later by `start`
+    (it draws while the caller writes plan.json) and waited for by `finish`.
 
-    Use as a context manager: leaving it without `draw` (an error while planning) kills the
+    Use as a context manager: leaving it without `start` (an error while planning) kills the
     worker rather than waiting for it to finish importing matplotlib."""
 
     def __init__(self, jobs=JOBS):
         self.jobs = tuple(jobs)
         self._worker: tuple[int, int] | None = None  # (pid, write end of its input)
+        self._drawing: int | None = None  # pid of the worker once fed
+        self._given: tuple | None = None  # (plan, out)
         if not _FORK or not self.jobs or threading.active_count() > 1:
-            return  # drawn here by `draw` (a forked child would get only this thread)
+            return  # drawn here by `finish` (a forked child would get only this thread)
         read, write = os.pipe()
         pid = os.fork()
         if pid == 0:  # the worker: never returns
@@ -100,25 +103,44 @@ class Renderer:
             with contextlib.suppress(ProcessLookupError):
                 os.kill(self._worker[0], signal.SIGKILL)
             self.close()
+        if self._drawing is not None:  # fed, not waited for (an error since): let it end
+            os.waitpid(self._drawing, 0)
+            self._drawing = None
 
-    def draw(self, plan, out: Path) -> list[Path]:
-        """Every job's figures of plan into out; the files written, in job order. Raises
-        FigureError when the worker fails."""
-        out = Path(out)
+    def start(self, plan, out: Path) -> None:
+        """Give the worker plan and the folder out: it starts drawing at once."""
+        self._given = (plan, Path(out))
         if self._worker is None:
-            return [p for job in self.jobs for p in draw(job, plan, out)]
-        payload = pickle.dumps((_portable(plan), out), protocol=pickle.HIGHEST_PROTOCOL)
+            return
+        payload = pickle.dumps((_portable(plan), Path(out)), protocol=pickle.HIGHEST_PROTOCOL)
         try:
             with os.fdopen(os.dup(self._worker[1]), "wb") as fh:
                 fh.write(payload)
         except BrokenPipeError:
-            pass  # the worker died; its exit status says so below
-        if self.close() != 0:
+            pass  # the worker died; its exit status says so in `finish`
+        pid = self._worker[0]
+        os.close(self._worker[1])  # end of input
+        self._worker, self._drawing = None, pid
+
+    def finish(self) -> list[Path]:
+        """Every job's figures of the plan given to `start`; the files written, in job
+        order. Raises FigureError when the worker fails."""
+        plan, out = self._given
+        if self._drawing is None:
+            return [p for job in self.jobs for p in draw(job, plan, out)]
+        pid, self._drawing = self._drawing, None
+        if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) != 0:
             raise FigureError("drawing the figures failed (see above)")
         return [p for job in self.jobs for p in outputs(job, plan, out)]
 
+    def draw(self, plan, out: Path) -> list[Path]:
+        """`start` then `finish`."""
+        self.start(plan, out)
+        return self.finish()
+
     def close(self) -> int:
-        """End of input for the worker; wait for it; its exit code (0 without a worker)."""
+        """End of input for a worker never given a plan; wait for it; its exit code (0
+        without one)."""
         if self._worker is None:
             return 0
         pid, write = self._worker

@@ -26,7 +26,8 @@ import numpy as np
 
 from salvo.atomic import write_atomic
 
-#: largest total size of the folder [bytes] (a plan of paper_strike keeps 13 MB, helsinki_block 24 MB)
+#: largest total size of the folder [bytes] (a plan of paper_strike keeps 13 MB,
+#: helsinki_block 24 MB)
 CAP_BYTES = 512 << 20
 _SOURCE = Path(__file__).with_name("collocation.py")
 #: the file layout's version (part of the key: a file of another layout is never read)
