@@ -74,3 +74,24 @@ def test_a_process_running_threads_does_not_fork():
     finally:
         stop.set()
         other.join()
+
+
+def test_solvers_workers_built_are_built_here_before_the_next_plan(monkeypatch, paper_scenario):
+    """A re-planning process forks warm workers: the transit and orbit solvers the last
+    plan's workers built are built here first, so the next plan's workers build none."""
+    from planner.ocp import collocation, coordinate, orbit_nlp
+    from planner.plan import plan
+
+    monkeypatch.setenv("SALVO_WORKERS", "2")
+    monkeypatch.setattr(coordinate, "_PENDING", [])
+    orbit_nlp._orbit_solver.cache_clear()
+    collocation._solver.cache_clear()
+    plan(paper_scenario)
+    built = list(coordinate._PENDING)
+    kinds = {build for build, _ in built}
+    assert kinds == {collocation.solver_for, orbit_nlp.solver_for}  # both kinds, in workers
+    orbits_before = len(orbit_nlp.BUILT)
+    plan(paper_scenario)
+    assert coordinate._PENDING == []  # the second plan's workers built nothing
+    assert set(orbit_nlp.BUILT[orbits_before:]) == {args for build, args in built
+                                                   if build is orbit_nlp.solver_for}
