@@ -49,6 +49,9 @@ RATE_HZ = 10.0
 EXIT_SPEED_TOL_M_S = 0.3
 #: planned arrivals must agree to this [s]
 ARRIVAL_TOL_S = 1e-3
+#: circles this much shorter than the least flyable distance are not solved [m]: far above
+#: what IPOPT's constraint tolerance (1e-4 per defect) could let a solve make up
+SHORT_MARGIN_M = 0.5
 #: solvers built in worker processes but not in this one, as (build function, its
 #: arguments): transit structures and orbit sizes (see `optimize`)
 _PENDING: list = []
@@ -320,14 +323,22 @@ def _orbit(aircraft, slot: Slot, exit_speed_m_s: float, limits, keepouts, time_l
     """OCP 1 for the slot's orbit, left at `exit_speed_m_s` [m/s]. The schedule's count
     ignores the deceleration from the start speed (and back to the exit speed), so k slow
     circles can be unflyable (k·2πr too short to burn the time at v_min after slowing down);
-    then one more, faster circle, while (k+1)·ct(v_max) fits."""
+    then one more, faster circle, while (k+1)·ct(v_max) fits. Circles shorter than the least
+    distance flyable in the time (by `SHORT_MARGIN_M`) are not solved: IPOPT took 24-42
+    iterations to call them infeasible (paper_strike: 7-8 for the circles that follow)."""
     orbit = slot.orbit
     while True:
-        leg = orbit_leg(orbit_problem(aircraft, orbit, limits, exit_speed_m_s=exit_speed_m_s),
-                        keepouts=keepouts, time_limit_s=time_limit_s, deadline=deadline)
+        problem = orbit_problem(aircraft, orbit, limits, exit_speed_m_s=exit_speed_m_s)
         more = dataclasses.replace(orbit, count=orbit.count + 1,
                                    speed_m_s=(orbit.count + 1) * 2 * math.pi * orbit.radius_m
                                    / orbit.time_s)
+        least = orbit_nlp.shortest_flight_m(problem)
+        if (more.speed_m_s <= limits.v_max_m_s and least is not None
+                and 2 * math.pi * orbit.radius_m * orbit.count < least - SHORT_MARGIN_M):
+            orbit = more
+            continue
+        leg = orbit_leg(problem, keepouts=keepouts, time_limit_s=time_limit_s,
+                        deadline=deadline)
         if leg.ok or more.speed_m_s > limits.v_max_m_s:
             return leg, dataclasses.replace(slot, orbit=orbit)
         orbit = more

@@ -35,8 +35,7 @@ def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
     solver = _orbit_solver(n, time_limit_s)
     lim, s, r = problem.limits, problem.start, problem.radius_m
     m = 2 * n + 1
-    v_hi = min(lim.v_max_m_s, lim.heading_rate_max_rad_s * r)
-    a_hi = min(lim.accel_max_m_s2, lim.gamma_max_rad_s2 * r)
+    v_hi, a_hi = _speed_bounds(problem)
     lbx = np.concatenate([np.full(m, -np.inf), np.full(m, lim.v_min_m_s), np.full(n, -a_hi)])
     ubx = np.concatenate([np.full(m, np.inf), np.full(m, v_hi), np.full(n, a_hi)])
     lbx[0] = ubx[0] = 0.0
@@ -66,6 +65,33 @@ def solve_orbit(problem: OrbitProblem, *, intervals_per_circle: int = 12,
         status=status_of(word), ipopt_status=word,
         iterations=int(stats.get("iter_count", -1)), solve_time_s=elapsed,
         objective=float(out["f"]), tau_s=np.array([problem.time_s]))
+
+
+def _speed_bounds(problem: OrbitProblem) -> tuple[float, float]:
+    """The NLP's speed and acceleration limits on the circle [m/s, m/s²]: θ̇ = v/r and
+    γ = a/r bound them too."""
+    lim, r = problem.limits, problem.radius_m
+    return (min(lim.v_max_m_s, lim.heading_rate_max_rad_s * r),
+            min(lim.accel_max_m_s2, lim.gamma_max_rad_s2 * r))
+
+
+def shortest_flight_m(problem: OrbitProblem) -> float | None:
+    """The least distance any flight under the orbit NLP's bounds covers in its time [m]:
+    brake at the most to v_min, hold it, speed up to the exit speed at the end (a V where the
+    time is too short to reach v_min). None when the start or exit speed is outside the
+    bounds (the NLP says why). A discretised flight is one of these flights, so an orbit
+    whose circles are shorter than this cannot be flown: its solve is infeasible."""
+    lim = problem.limits
+    v_hi, a = _speed_bounds(problem)
+    v0 = problem.start.speed_m_s
+    v1 = v0 if problem.exit_speed_m_s is None else problem.exit_speed_m_s
+    lo, t = lim.v_min_m_s, problem.time_s
+    if not (lo <= v0 <= v_hi and lo <= v1 <= v_hi):
+        return None
+    if (v0 - lo) / a + (v1 - lo) / a > t:  # no time to reach v_min: the V's bottom speed
+        lo = (v0 + v1 - a * t) / 2
+    return ((v0 ** 2 - lo ** 2) + (v1 ** 2 - lo ** 2)) / (2 * a) \
+        + lo * (t - (v0 - lo) / a - (v1 - lo) / a)
 
 
 #: every (n, time_limit_s) whose orbit solver this process built, in order

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from planner.ocp.check import POSITION_TOL_M, check
 from planner.ocp.collocation import solve_transit
-from planner.ocp.orbit_nlp import solve_orbit
+from planner.ocp.orbit_nlp import shortest_flight_m, solve_orbit
 from planner.ocp.problem import (
     ARRIVAL_SPAN,
     OrbitProblem,
@@ -54,6 +54,33 @@ def test_orbit_with_slack_of_whole_fast_circles_flies_vmax(turns, slow):
         np.testing.assert_allclose(sol.speed_m_s, V, atol=1e-6)
     else:
         assert sol.speed_m_s.min() < V - 1.0  # the slower circle of the paper's aircraft 3
+
+
+@pytest.mark.parametrize("turns", [1, 2])
+def test_circles_shorter_than_the_least_flyable_distance_do_not_solve(turns):
+    """shortest_flight_m is a sound skip: across orbit times from the slowest flyable to
+    v_max's, a count whose circles are shorter than it never solves, and ones that clear it
+    comfortably do (both sides occur)."""
+    from planner.ocp.coordinate import SHORT_MARGIN_M
+
+    circle = 2 * math.pi * R * turns
+    sides = set()
+    for time_s in np.linspace(circle / V, 1.6 * circle / LIMITS.v_min_m_s, 9):
+        pb = OrbitProblem("O", (0.0, R), R, 1, turns, float(time_s),
+                          State(0.0, 0.0, 0.0, V / R, V), LIMITS)
+        least = shortest_flight_m(pb)
+        if circle < least - SHORT_MARGIN_M:
+            assert not solve_orbit(pb).ok, f"{time_s:.1f} s: solved below {least:.1f} m"
+            sides.add("short")
+        elif circle > least + 5.0:
+            assert solve_orbit(pb).ok
+            sides.add("long")
+    assert sides == {"short", "long"}
+
+
+def test_no_least_distance_for_a_start_faster_than_the_circle_allows():
+    pb = OrbitProblem("O", (0.0, R), R, 1, 1, 10.0, State(0.0, 0.0, 0.0, 0.0, 2 * V), LIMITS)
+    assert shortest_flight_m(pb) is None
 
 
 tri_strategy = st.lists(st.floats(-50, 50), min_size=6, max_size=6).map(
