@@ -79,14 +79,15 @@ def shortest_flight_m(problem: OrbitProblem) -> float | None:
     """The least distance any flight under the orbit NLP's bounds covers in its time [m]:
     brake at the most to v_min, hold it, speed up to the exit speed at the end (a V where the
     time is too short to reach v_min). None when the start or exit speed is outside the
-    bounds (the NLP says why). A discretised flight is one of these flights, so an orbit
-    whose circles are shorter than this cannot be flown: its solve is infeasible."""
+    bounds or the time too short to change from one to the other (the NLP says why). A
+    discretised flight is one of these flights, so an orbit whose circles are shorter than
+    this cannot be flown: its solve is infeasible."""
     lim = problem.limits
     v_hi, a = _speed_bounds(problem)
     v0 = problem.start.speed_m_s
     v1 = v0 if problem.exit_speed_m_s is None else problem.exit_speed_m_s
     lo, t = lim.v_min_m_s, problem.time_s
-    if not (lo <= v0 <= v_hi and lo <= v1 <= v_hi):
+    if not (lo <= v0 <= v_hi and lo <= v1 <= v_hi) or abs(v0 - v1) > a * t:
         return None
     if (v0 - lo) / a + (v1 - lo) / a > t:  # no time to reach v_min: the V's bottom speed
         lo = (v0 + v1 - a * t) / 2

@@ -78,9 +78,11 @@ def test_circles_shorter_than_the_least_flyable_distance_do_not_solve(turns):
     assert sides == {"short", "long"}
 
 
-def test_no_least_distance_for_a_start_faster_than_the_circle_allows():
-    pb = OrbitProblem("O", (0.0, R), R, 1, 1, 10.0, State(0.0, 0.0, 0.0, 0.0, 2 * V), LIMITS)
-    assert shortest_flight_m(pb) is None
+def test_no_least_distance_where_the_speeds_cannot_be_flown():
+    fast = OrbitProblem("O", (0.0, R), R, 1, 1, 10.0, State(0.0, 0.0, 0.0, 0.0, 2 * V), LIMITS)
+    brief = OrbitProblem("O", (0.0, R), R, 1, 1, 0.01, State(0.0, 0.0, 0.0, 0.0, V), LIMITS,
+                         exit_speed_m_s=LIMITS.v_min_m_s)
+    assert shortest_flight_m(fast) is None and shortest_flight_m(brief) is None
 
 
 tri_strategy = st.lists(st.floats(-50, 50), min_size=6, max_size=6).map(
