@@ -38,6 +38,11 @@ def workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def can_fork() -> bool:
+    """Whether fork_map would use worker processes for two items."""
+    return _FORK and workers() > 1 and threading.active_count() == 1
+
+
 def fork_map(fn: Callable, items: Sequence, *, max_workers: int | None = None) -> list:
     """[fn(item) for item in items], the items dealt round-robin to up to max_workers forked
     processes (default: one per item for up to OVERSUBSCRIBE × `workers()` items, else
@@ -47,7 +52,7 @@ def fork_map(fn: Callable, items: Sequence, *, max_workers: int | None = None) -
     if max_workers is None:
         max_workers = len(items) if cpus > 1 and len(items) <= OVERSUBSCRIBE * cpus else cpus
     n = min(len(items), max_workers)
-    if not _FORK or n <= 1 or threading.active_count() > 1:
+    if n <= 1 or not can_fork():
         return [fn(item) for item in items]
     sys.stdout.flush()
     sys.stderr.flush()

@@ -27,6 +27,7 @@ from shapely.geometry.base import BaseGeometry
 from planner.ocp.check import POSITION_TOL_M, Report, check
 from planner.ocp.collocation import INTERVAL_S, Collocation, solve_transit
 from planner.ocp.orbit_nlp import solve_orbit
+from planner.ocp.parallel import can_fork, fork_map
 from planner.ocp.problem import OrbitProblem, TransitProblem
 from planner.trajectory import Trajectory
 
@@ -107,14 +108,30 @@ def transit_leg(problem: TransitProblem, *, keepouts: BaseGeometry | None,
                 time_limit_s: float | None = None, deadline: float | None = None,
                 interval_s: float = INTERVAL_S) -> Leg:
     """Minimum-time transit (transit_time_s None) or the fixed-time transit, checked; where
-    no straight arrival solves, the same with the heading rate at the gate free."""
+    no straight arrival solves, the same with the heading rate at the gate free. Where the
+    straight arrival is `doubtful`, both are solved side by side (worker processes): the
+    same leg, sooner when the first fails."""
     kwargs = {"keepouts": keepouts, "transit_time_s": transit_time_s, "warm": warm,
               "time_limit_s": time_limit_s, "deadline": deadline, "interval_s": interval_s}
-    leg = _transit_leg(problem, **kwargs)
+    free = dataclasses.replace(problem, straight_arrival=False)
+    if doubtful(problem, transit_time_s, warm) and can_fork():
+        leg, turning = fork_map(lambda p: _transit_leg(p, **kwargs), [problem, free])
+    else:
+        leg, turning = _transit_leg(problem, **kwargs), None
     if leg.ok or not problem.straight_arrival or _past(deadline):
         return leg
-    turning = _transit_leg(dataclasses.replace(problem, straight_arrival=False), **kwargs)
+    turning = turning or _transit_leg(free, **kwargs)
     return dataclasses.replace(turning, attempts=leg.attempts + turning.attempts)
+
+
+def doubtful(problem: TransitProblem, transit_time_s: float | None = None,
+             warm: Collocation | None = None) -> bool:
+    """A straight-arrival minimum-time solve from a guess the seed's tracking could not make
+    (its flight under the limits left the free space): over the corpus, the city cases and
+    the scenarios 12 of 16 such solves failed, against 7 of 114 from a tracked guess — and
+    every gate-free retry after a failure failed too (14 of 14, 0.8-2.7 s each)."""
+    return (problem.straight_arrival and transit_time_s is None and warm is None
+            and problem.guess.source != "tracked")
 
 
 def _transit_leg(problem: TransitProblem, *, keepouts, transit_time_s, warm, time_limit_s,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 
 import numpy as np
 import pytest
@@ -192,3 +193,32 @@ def test_a_reintegrated_end_past_the_gate_by_its_own_error_stays_inside_the_corr
     report, _ = check(sol, LIMITS, corridor=narrow)  # a 21 mm notch under the middle
     assert report.position_error_m < POSITION_TOL_M
     assert not report.inside_corridor and not report.ok
+
+
+@pytest.mark.parametrize("source, first_ok, side_by_side", [
+    ("seed", False, True), ("seed", True, True), ("tracked", False, False)])
+def test_a_doubtful_straight_arrival_and_its_gate_free_retry_run_side_by_side(
+        monkeypatch, source, first_ok, side_by_side):
+    """From an untracked guess the straight arrival and the gate-free retry are solved in two
+    worker processes at once; the leg is the one solving them in turn gives (the straight
+    one where it solved, else the retry after the straight one's attempts). From a tracked
+    guess the retry waits for the straight arrival's failure, here."""
+    from planner.ocp import transit
+
+    monkeypatch.setenv("SALVO_WORKERS", "2")
+
+    def solve(problem, **kwargs):
+        ok = first_ok if problem.straight_arrival else True
+        tried = transit.Attempt(f"{problem.straight_arrival}@{os.getpid()}",
+                                "ok" if ok else "infeasible", "", 1, 0.0)
+        return transit.Leg("transit", "A", 1, tried.status, None, None, None, (tried,))
+
+    monkeypatch.setattr(transit, "_transit_leg", solve)
+    base = _strip_problem()
+    problem = dataclasses.replace(base, guess=dataclasses.replace(base.guess, source=source))
+    leg = transit.transit_leg(problem, keepouts=None)
+    labels = [a.label.split("@") for a in leg.attempts]
+    assert [arrival for arrival, _ in labels] == (["True"] if first_ok else ["True", "False"])
+    assert leg.ok
+    pids = {int(pid) for _, pid in labels}
+    assert (os.getpid() not in pids) == side_by_side
