@@ -115,13 +115,14 @@ def transit_leg(problem: TransitProblem, *, keepouts: BaseGeometry | None,
               "time_limit_s": time_limit_s, "deadline": deadline, "interval_s": interval_s}
     free = dataclasses.replace(problem, straight_arrival=False)
     if doubtful(problem, transit_time_s, warm) and can_fork():
-        leg, turning = fork_map(lambda p: _transit_leg(p, **kwargs), [problem, free])
+        leg, free_leg = fork_map(lambda p: _transit_leg(p, **kwargs), [problem, free])
     else:
-        leg, turning = _transit_leg(problem, **kwargs), None
+        leg, free_leg = _transit_leg(problem, **kwargs), None
     if leg.ok or not problem.straight_arrival or _past(deadline):
         return leg
-    turning = turning or _transit_leg(free, **kwargs)
-    return dataclasses.replace(turning, attempts=leg.attempts + turning.attempts)
+    if free_leg is None:
+        free_leg = _transit_leg(free, **kwargs)
+    return dataclasses.replace(free_leg, attempts=leg.attempts + free_leg.attempts)
 
 
 def doubtful(problem: TransitProblem, transit_time_s: float | None = None,
