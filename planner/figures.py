@@ -40,9 +40,16 @@ def draw_map(ax, plan: Plan, *, mesh: bool = True) -> None:
 
 
 def draw_plan(ax, plan: Plan) -> None:
-    """Corridors, seed paths, orbits, starts and arrival headings, one colour per aircraft."""
-    from matplotlib.collections import PolyCollection
+    """Corridors, seed paths, orbits, starts and arrival headings, one colour per aircraft.
+
+    Circles go in as collections the axes' limits ignore (they are set by the caller): an
+    added patch updates them by its Bézier extrema, 45 ms of paper_strike's plan figure."""
+    from matplotlib.collections import PatchCollection, PolyCollection
     from matplotlib.patches import Circle
+
+    def circles(centres_radii, **style):
+        ax.add_collection(PatchCollection([Circle(c, r) for c, r in centres_radii],
+                                          facecolors="none", **style), autolim=False)
 
     for i, ap in enumerate(plan.aircraft):
         c = aircraft_color(i)
@@ -50,19 +57,19 @@ def draw_plan(ax, plan: Plan) -> None:
                                          linewidths=0, zorder=4))
         a, orbit = ap.aircraft, ap.slot.orbit
         if orbit.count:
-            ax.add_patch(Circle(orbit.center_m, orbit.radius_m, fill=False, ls="--", color=c,
-                                lw=1.0, zorder=5))
+            circles([(orbit.center_m, orbit.radius_m)], edgecolors=c, linestyles="--",
+                    linewidths=1.0, zorder=5)
         poses, _ = ap.seed.sample()
         ax.plot(poses[:, 0], poses[:, 1], color=c, lw=1.8, zorder=6,
                 label=f"{a.id}: {ap.seed.time_s:.2f} s seed, {orbit.count} orbit(s)")
+        turns = []
         for seg in ap.seed.segments:
             if seg.kind == "arc":
                 x, y, h = seg.start_m[0], seg.start_m[1], seg.start_heading_rad
                 r = 1.0 / abs(seg.curvature_1_m)
                 sign = math.copysign(1.0, seg.curvature_1_m)
-                center = (x - sign * r * math.sin(h), y + sign * r * math.cos(h))
-                ax.add_patch(Circle(center, r, fill=False, color=c, lw=0.4, alpha=0.6,
-                                    zorder=5))
+                turns.append(((x - sign * r * math.sin(h), y + sign * r * math.cos(h)), r))
+        circles(turns, edgecolors=c, linewidths=0.4, alpha=0.6, zorder=5)
         (ex0, ey0), (ex1, ey1) = a.edge_m
         ax.plot([ex0, ex1], [ey0, ey1], color=c, lw=3.5, zorder=7, solid_capstyle="butt")
         ax.plot(*a.start_m, marker="o", color=c, ms=6, zorder=8, mec="black")

@@ -1,8 +1,8 @@
 """Optimal-control stage (issue 3): orbit OCP and multi-phase barycentric transit OCP.
 
 Entry point: `optimize(heuristic_plan, *, time_limit_s=None) -> OptimalResult`; `table(plan)`
-prints the paper's second table; `figures.write_figures(plan, out_dir)` draws the paper's
-figures. Attributes are imported on first use, so `planner.ocp.figures` does not import
+prints the paper's second table; `figures.write_figure(plan, out_dir, name)` draws the
+paper's figures. Attributes are imported on first use, so `planner.ocp.figures` does not import
 CasADi and `planner.ocp.optimize` does not import matplotlib.
 """
 

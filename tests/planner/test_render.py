@@ -14,14 +14,20 @@ from planner import render
 
 def test_forked_figures_are_the_in_process_figures(paper_plan, tmp_path, monkeypatch):
     with render.Renderer(("plan", "optimal")) as worker:
-        written = worker.draw(paper_plan, tmp_path / "forked")
+        written = worker.draw(paper_plan, tmp_path / "seed")
     assert [p.name for p in written] == ["plan.png"]  # a seed plan has no optimal figures
+    as_optimal = dataclasses.replace(paper_plan, stage="optimal")  # seed trajectories
+    with render.Renderer(("plan", "optimal")) as worker:
+        forked = worker.draw(as_optimal, tmp_path / "forked")
     monkeypatch.setattr(render, "_FORK", False)
-    with render.Renderer(("plan",)) as here:
-        (again,) = here.draw(paper_plan, tmp_path / "here")
-    png = (tmp_path / "forked" / "plan.png").read_bytes()
-    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
-    assert png == again.read_bytes()
+    with render.Renderer(("plan", "optimal")) as here:
+        again = here.draw(as_optimal, tmp_path / "here")
+    names = ["plan.png", "paths.png", "controls.png", "states.png"]
+    assert [p.name for p in forked] == [p.name for p in again] == names
+    for a, b in zip(forked, again, strict=True):
+        png = a.read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+        assert png == b.read_bytes(), a.name
 
 
 def test_a_failing_worker_raises(paper_plan, tmp_path):
@@ -47,3 +53,21 @@ def test_leaving_without_a_plan_kills_the_worker_mid_import(monkeypatch):
     assert time.monotonic() - t0 < 30
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, os.WNOHANG)  # already reaped
+
+
+def test_a_figure_failing_in_a_sibling_raises(paper_plan, tmp_path, monkeypatch):
+    """Each figure after the first is drawn by its own forked sibling: one that fails there
+    (here controls.png) fails the whole, while the others are still written (the seed
+    plan's trajectories stand in for optimal ones)."""
+    as_optimal = dataclasses.replace(paper_plan, stage="optimal")
+    draw_figure = render._draw_figure
+
+    def failing(name, plan, out):
+        if name == "controls":
+            raise RuntimeError("no controls today")
+        return draw_figure(name, plan, out)
+
+    monkeypatch.setattr(render, "_draw_figure", failing)
+    with render.Renderer(("plan", "optimal")) as worker, pytest.raises(render.FigureError):
+        worker.draw(as_optimal, tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["paths.png", "plan.png", "states.png"]
