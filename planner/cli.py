@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from planner.render import Renderer
 
     jobs = () if args.no_figures else ("plan",) if args.seed_only else ("plan", "optimal")
-    with Renderer(jobs) as renderer:
+    with Renderer(jobs, scenario) as renderer:
         from planner.plan import plan
         from planner.planjson import dumps_plan
         from salvo.atomic import write_atomic

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import gc
+import io
 import os
 import pickle
 import signal
@@ -78,10 +79,40 @@ def _warm_up() -> None:
 
 
 def _portable(plan):
-    """plan without what cannot be pickled (the mesh's prepared geometries, caches)."""
-    mesh = plan.mesh
-    light = dataclasses.replace(mesh)  # init fields only: cached properties recomputed
-    return dataclasses.replace(plan, mesh=light)
+    """plan without what cannot be pickled (the mesh's prepared geometries, caches) and
+    what no figure reads: the mesh's search tree (on a city map 47 of the 86 ms that
+    pickling and unpickling the plan took). Its mesh cannot `locate`."""
+    return dataclasses.replace(plan, mesh=dataclasses.replace(plan.mesh, _tree=None))
+
+
+def _shared(scenario) -> list:
+    """What of scenario a worker forked after it existed has already: its geometries
+    (sent by reference, not pickled: a city map's 495 footprints and their keep-outs were
+    30 of the 86 ms)."""
+    if scenario is None:
+        return []
+    return [scenario.footprints, scenario.keepouts, scenario.keepout_union, scenario.domain,
+            scenario.target]
+
+
+class _Sender(pickle.Pickler):
+    """Pickles objects of `shared` as their index (the worker holds them already)."""
+
+    def __init__(self, file, shared: list):
+        super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
+        self._index = {id(obj): k for k, obj in enumerate(shared)}
+
+    def persistent_id(self, obj):
+        return self._index.get(id(obj))
+
+
+class _Receiver(pickle.Unpickler):
+    def __init__(self, file, shared: list):
+        super().__init__(file)
+        self._shared = shared
+
+    def persistent_load(self, pid):
+        return self._shared[pid]
 
 
 class Renderer:
@@ -89,10 +120,13 @@ class Renderer:
     (it draws while the caller writes plan.json) and waited for by `finish`.
 
     Use as a context manager: leaving it without `start` (an error while planning) kills the
-    worker rather than waiting for it to finish importing matplotlib."""
+    worker rather than waiting for it to finish importing matplotlib. scenario: the one to
+    be planned, if loaded already (the worker then has its geometries, and the plan is sent
+    without them)."""
 
-    def __init__(self, jobs=JOBS):
+    def __init__(self, jobs=JOBS, scenario=None):
         self.jobs = tuple(jobs)
+        self._shared = _shared(scenario)
         self._worker: tuple[int, int] | None = None  # (pid, write end of its input)
         self._drawing: int | None = None  # pid of the worker once fed
         self._given: tuple | None = None  # (plan, out)
@@ -102,7 +136,7 @@ class Renderer:
         pid = os.fork()
         if pid == 0:  # the worker: never returns
             os.close(write)
-            _serve(self.jobs, read)
+            _serve(self.jobs, read, self._shared)
         os.close(read)
         self._worker = (pid, write)
 
@@ -123,7 +157,9 @@ class Renderer:
         self._given = (plan, Path(out))
         if self._worker is None:
             return
-        payload = pickle.dumps((_portable(plan), Path(out)), protocol=pickle.HIGHEST_PROTOCOL)
+        buf = io.BytesIO()
+        _Sender(buf, self._shared).dump((_portable(plan), Path(out)))
+        payload = buf.getvalue()
         try:
             with os.fdopen(os.dup(self._worker[1]), "wb") as fh:
                 fh.write(payload)
@@ -160,7 +196,7 @@ class Renderer:
         return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
 
 
-def _serve(jobs: tuple[str, ...], read: int) -> None:
+def _serve(jobs: tuple[str, ...], read: int, shared: list) -> None:
     """Worker body: import, wait for the pickled (plan, out), draw the first figure here and
     each other one in a forked sibling, exit (0 = drawn, or no input: the parent gave up).
 
@@ -174,7 +210,7 @@ def _serve(jobs: tuple[str, ...], read: int) -> None:
             data = fh.read()
         code = 0
         if data:
-            plan, out = pickle.loads(data)
+            plan, out = _Receiver(io.BytesIO(data), shared).load()
             gc.freeze()
             names = [name for job in jobs for name in figures(job, plan)]
             siblings = []

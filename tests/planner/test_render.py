@@ -4,7 +4,9 @@ a failing worker is an error, not a silent gap."""
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
+import pickle
 import time
 
 import pytest
@@ -17,7 +19,7 @@ def test_forked_figures_are_the_in_process_figures(paper_plan, tmp_path, monkeyp
         written = worker.draw(paper_plan, tmp_path / "seed")
     assert [p.name for p in written] == ["plan.png"]  # a seed plan has no optimal figures
     as_optimal = dataclasses.replace(paper_plan, stage="optimal")  # seed trajectories
-    with render.Renderer(("plan", "optimal")) as worker:
+    with render.Renderer(("plan", "optimal"), paper_plan.scenario) as worker:
         forked = worker.draw(as_optimal, tmp_path / "forked")
     monkeypatch.setattr(render, "_FORK", False)
     with render.Renderer(("plan", "optimal")) as here:
@@ -71,3 +73,16 @@ def test_a_figure_failing_in_a_sibling_raises(paper_plan, tmp_path, monkeypatch)
     with render.Renderer(("plan", "optimal")) as worker, pytest.raises(render.FigureError):
         worker.draw(as_optimal, tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["paths.png", "plan.png", "states.png"]
+
+
+def test_the_scenario_goes_to_the_worker_by_reference(paper_plan):
+    """The worker was forked with the scenario loaded: its geometries are sent as references
+    to its own copy, not pickled again."""
+    sc = paper_plan.scenario
+    shared = render._shared(sc)
+    buf = io.BytesIO()
+    render._Sender(buf, shared).dump(sc)
+    assert len(buf.getvalue()) < len(pickle.dumps(sc)) / 2
+    again = render._Receiver(io.BytesIO(buf.getvalue()), shared).load()
+    assert again.footprints is sc.footprints and again.keepout_union is sc.keepout_union
+    assert again.aircraft == sc.aircraft and again.aircraft is not sc.aircraft
