@@ -4,6 +4,7 @@ salvo/planfile.py (docs/plan_schema.md), rounded and serialised by its rules."""
 from __future__ import annotations
 
 import numpy as np
+import shapely
 
 from planner.clearance import Clearance, clearances
 from planner.planrecord import AircraftPlan, Plan
@@ -46,8 +47,8 @@ def plan_to_dict(plan: Plan) -> dict:
             "target_m": _ring(sc.target),
             # the geometry the fences and GIS exports need (the bridge never reads scenarios)
             "domain_m": _ring(sc.domain),
-            "footprints_m": [_ring(p) for p in sc.footprints],
-            "keepouts_m": [_ring(p) for p in sc.keepouts],
+            "footprints_m": _rings(sc.footprints),
+            "keepouts_m": _rings(sc.keepouts),
         },
         "aircraft": [_aircraft(ap, c) for ap, c in zip(plan.aircraft, clearances(plan),
                                                           strict=True)],
@@ -56,7 +57,19 @@ def plan_to_dict(plan: Plan) -> dict:
 
 def _ring(poly) -> list:
     """A polygon's exterior ring [m], without the closing vertex (keep-outs have no holes)."""
-    return _list(np.asarray(poly.exterior.coords)[:-1], _M)
+    return _rings([poly])[0]
+
+
+def _rings(polys) -> list[list]:
+    """`_ring` of each polygon, all rounded at once (a city map's 990 footprints and
+    keep-outs in 8 ms, 40 ms one by one)."""
+    if not len(polys):
+        return []
+    xy, which = shapely.get_coordinates(shapely.get_exterior_ring(np.array(polys, dtype=object)),
+                                        return_index=True)
+    rows = _r(xy, _M).tolist()
+    ends = np.cumsum(np.bincount(which, minlength=len(polys))).tolist()
+    return [rows[a:b - 1] for a, b in zip([0, *ends[:-1]], ends, strict=True)]
 
 
 def _aircraft(ap: AircraftPlan, clearance: Clearance) -> dict:
