@@ -219,7 +219,8 @@ def _min_time_legs(heuristic: Plan, opts: dict):
         return problems.get(i), fastest.get(i), turning.get(i), tried.get(i), held.get(i)
 
     ids = [ap.aircraft.id for ap in heuristic.aircraft]
-    for i, found in zip(ids, _in_workers(first_round, ids), strict=True):
+    phases = [len(by_id[i].corridor.triangles) for i in ids]  # the solves' costs, roughly
+    for i, found in zip(ids, _in_workers(first_round, ids, phases), strict=True):
         for table, value in zip((problems, fastest, turning, tried, held), found,
                                 strict=True):
             if value is not None:
@@ -252,9 +253,9 @@ def _min_time_legs(heuristic: Plan, opts: dict):
     return problems, fastest, turning, schedule, []
 
 
-def _in_workers(fn, items) -> list:
-    """[fn(item) for item in items] in worker processes (planner.ocp.parallel); the solvers
-    they built are noted in _PENDING."""
+def _in_workers(fn, items, costs=None) -> list:
+    """[fn(item) for item in items] in worker processes (planner.ocp.parallel; costs: each
+    item's, estimated); the solvers they built are noted in _PENDING."""
 
     def job(item):
         transits, orbits = len(collocation.BUILT), len(orbit_nlp.BUILT)
@@ -263,7 +264,7 @@ def _in_workers(fn, items) -> list:
                         *((orbit_nlp.solver_for, key) for key in orbit_nlp.BUILT[orbits:])]
 
     out = []
-    for result, built in fork_map(job, items):
+    for result, built in fork_map(job, items, costs=costs):
         if workers() > 1 and len(items) > 1:
             _PENDING.extend(b for b in built if b not in _PENDING)
         out.append(result)

@@ -43,17 +43,22 @@ def can_fork() -> bool:
     return _FORK and workers() > 1 and threading.active_count() == 1
 
 
-def fork_map(fn: Callable, items: Sequence, *, max_workers: int | None = None) -> list:
+def fork_map(fn: Callable, items: Sequence, *, max_workers: int | None = None,
+             costs: Sequence[float] | None = None) -> list:
     """[fn(item) for item in items], the items dealt round-robin to up to max_workers forked
     processes (default: one per item for up to OVERSUBSCRIBE × `workers()` items, else
-    `workers()`; none when that is 1). An exception in a worker is raised here as
-    RuntimeError with the worker's traceback."""
+    `workers()`; none when that is 1). With costs (each item's, estimated), more items
+    than CPUs go to one process per CPU instead, dealt by `_longest_first`. An exception in
+    a worker is raised here as RuntimeError with the worker's traceback."""
     cpus = workers()
     if max_workers is None:
-        max_workers = len(items) if cpus > 1 and len(items) <= OVERSUBSCRIBE * cpus else cpus
+        max_workers = cpus if costs is not None or len(items) > OVERSUBSCRIBE * cpus \
+            else len(items)
     n = min(len(items), max_workers)
     if n <= 1 or not can_fork():
         return [fn(item) for item in items]
+    shares = _longest_first(costs, n) if costs is not None else \
+        [list(range(w, len(items), n)) for w in range(n)]
     sys.stdout.flush()
     sys.stderr.flush()
     children = []
@@ -64,7 +69,7 @@ def fork_map(fn: Callable, items: Sequence, *, max_workers: int | None = None) -
             os.close(read)
             for _, other in children:
                 os.close(other)
-            _work(fn, [(k, items[k]) for k in range(w, len(items), n)], write)
+            _work(fn, [(k, items[k]) for k in shares[w]], write)
         os.close(write)
         children.append((pid, read))
     results: dict[int, object] = {}
@@ -85,6 +90,19 @@ def fork_map(fn: Callable, items: Sequence, *, max_workers: int | None = None) -
     if errors:
         raise RuntimeError("parallel solve failed:\n" + "\n".join(errors))
     return [results[k] for k in range(len(items))]
+
+
+def _longest_first(costs: Sequence[float], n: int) -> list[list[int]]:
+    """Item indices for n processes: each item, the costliest first, to the process with the
+    least cost so far (ties: the lower index). The costliest item then runs alone where it
+    outweighs the others, instead of sharing a CPU with them until they end."""
+    shares: list[list[int]] = [[] for _ in range(n)]
+    load = [0.0] * n
+    for k in sorted(range(len(costs)), key=lambda k: (-costs[k], k)):
+        w = min(range(n), key=lambda w: (load[w], w))
+        shares[w].append(k)
+        load[w] += costs[k]
+    return shares
 
 
 def _work(fn: Callable, jobs: list, write: int) -> None:

@@ -29,6 +29,26 @@ def test_a_few_items_get_a_process_each_more_one_per_cpu(monkeypatch, items, pro
     assert os.getpid() not in pids and len(pids) == processes
 
 
+def test_with_costs_the_costliest_item_runs_alone(monkeypatch):
+    """Two CPUs, three items, one costlier than the other two together: it gets a process
+    of its own and the two share the other (not a process each, where it would share a CPU
+    with them until they end); results still in item order."""
+    monkeypatch.setenv("SALVO_WORKERS", "2")
+    out = fork_map(lambda k: (k, os.getpid()), [0, 1, 2], costs=[1.0, 5.0, 2.0])
+    assert [k for k, _ in out] == [0, 1, 2]
+    pid = {k: p for k, p in out}
+    assert pid[0] == pid[2] != pid[1] and os.getpid() not in pid.values()
+
+
+def test_longest_first_balances_the_processes():
+    """Greedy longest-first: each item to the least loaded process."""
+    from planner.ocp.parallel import _longest_first
+
+    assert _longest_first([3, 3, 2, 2, 2], 2) == [[0, 2, 4], [1, 3]]
+    assert _longest_first([47, 35, 29], 2) == [[0], [1, 2]]
+    assert _longest_first([1, 1, 1], 3) == [[0], [1], [2]]
+
+
 def test_salvo_workers_1_forks_nothing(monkeypatch):
     monkeypatch.setenv("SALVO_WORKERS", "1")
     assert fork_map(lambda k: os.getpid(), [1, 2, 3]) == [os.getpid()] * 3
