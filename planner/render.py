@@ -4,9 +4,8 @@ matplotlib costs about as much to import as paper_strike costs to plan, and draw
 figures more than both; neither needs the solver. So on Linux one worker process is forked
 before planning starts: it imports matplotlib while the parent plans, then receives the
 finished plan (pickled; it draws while the parent writes plan.json), forks once more per
-figure after the first so that they are drawn side by side (matplotlib imported once; the
-four of an optimal plan share two cores better than two jobs of one and three figures
-could), and exits when all are written. Elsewhere (no fork) the same figures are drawn one
+figure after the first so that they are drawn side by side (matplotlib imported once), and
+exits when all are written. Elsewhere (no fork) the same figures are drawn one
 after the other in this process. The figures are the same either way.
 
 Jobs: "plan" → plan.png (any stage); "optimal" → paths.png, controls.png, states.png (drawn
@@ -202,7 +201,8 @@ def _serve(jobs: tuple[str, ...], read: int, shared: list) -> None:
 
     What exists before drawing (the parent's heap, matplotlib, the plan) is frozen out of
     the garbage collector: drawing makes many objects, and each full collection would walk
-    them all again (the four figures of a city plan: 17 % less CPU, measured)."""
+    them all again (the four figures of a city plan drawn in one process with a plan's heap:
+    17 % less CPU, paper_strike's 6 %, measured)."""
     code = 1
     try:
         _warm_up()
