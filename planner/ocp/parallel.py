@@ -24,6 +24,10 @@ _FORK = sys.platform.startswith("linux")
 #: more items than that go one process per CPU (five or ten aircraft on four processes were
 #: 10-14 % slower warm, 50-60 % cold: their solvers built side by side)
 OVERSUBSCRIBE = 2
+#: set in a fork_map worker: `background` forks there
+_IN_WORKER = False
+#: this worker's `background` children, waited for before it returns its results
+_BACKGROUND: list[int] = []
 
 
 def workers() -> int:
@@ -105,7 +109,33 @@ def _longest_first(costs: Sequence[float], n: int) -> list[list[int]]:
     return shares
 
 
+def background(fn: Callable, *args) -> None:
+    """fn(*args) in a forked child when called in a fork_map worker, so that the worker goes
+    on meanwhile (a stored solver's write is ≈ 45 % of its build, and sat on the lead's
+    solve); the worker waits for all such children before it returns its results, so what
+    they write exists when fork_map returns. Elsewhere fn(*args) runs here, now."""
+    if not _IN_WORKER:
+        fn(*args)
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:
+        code = 0
+        try:
+            fn(*args)
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+        finally:
+            sys.stderr.flush()
+            os._exit(code)
+    _BACKGROUND.append(pid)
+
+
 def _work(fn: Callable, jobs: list, write: int) -> None:
+    global _IN_WORKER, _BACKGROUND
+    _IN_WORKER, _BACKGROUND = True, []  # not the forking worker's children, if nested
     code = 0
     try:
         try:
@@ -113,6 +143,8 @@ def _work(fn: Callable, jobs: list, write: int) -> None:
         except BaseException:
             payload = (False, traceback.format_exc())
             code = 1
+        for pid in _BACKGROUND:
+            os.waitpid(pid, 0)
         with os.fdopen(write, "wb") as fh:
             fh.write(pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL))
     finally:

@@ -24,6 +24,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from planner.ocp.parallel import background
 from salvo.atomic import write_atomic
 
 #: largest total size of the folder [bytes] (a plan of paper_strike keeps 13 MB,
@@ -60,7 +61,7 @@ def cached(structure, build: Callable[[], tuple[ca.Function, object]],
         LOADED.append(path.name)
         return loaded
     solver, layout = build()
-    _store(path, solver, layout)
+    background(_store, path, solver, layout)  # in a worker: written while it solves
     return solver, layout
 
 

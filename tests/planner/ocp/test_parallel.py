@@ -6,11 +6,12 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
 from factories import PAPER
-from planner.ocp.parallel import fork_map
+from planner.ocp.parallel import background, fork_map
 
 
 def test_results_come_back_in_item_order_from_other_processes():
@@ -47,6 +48,30 @@ def test_longest_first_balances_the_processes():
     assert _longest_first([3, 3, 2, 2, 2], 2) == [[0, 2, 4], [1, 3]]
     assert _longest_first([47, 35, 29], 2) == [[0], [1, 2]]
     assert _longest_first([1, 1, 1], 3) == [[0], [1], [2]]
+
+
+def test_background_work_of_a_worker_is_done_when_fork_map_returns(tmp_path):
+    """In a worker, `background` runs its call in another process while the worker goes on
+    (the worker returns before the call ends), yet fork_map returns only once it has ended."""
+
+    def slow_write(path):
+        time.sleep(0.3)
+        path.write_text(str(os.getpid()))
+
+    def job(k):
+        background(slow_write, tmp_path / f"{k}.txt")
+        return os.getpid(), (tmp_path / f"{k}.txt").exists()
+
+    out = fork_map(job, [0, 1], max_workers=2)
+    for k, (worker, written_then) in enumerate(out):
+        assert not written_then  # the worker did not wait for it there
+        writer = int((tmp_path / f"{k}.txt").read_text())
+        assert writer not in (worker, os.getpid())
+
+
+def test_background_outside_a_worker_runs_at_once(tmp_path):
+    background(lambda path: path.write_text("now"), tmp_path / "x.txt")
+    assert (tmp_path / "x.txt").read_text() == "now"
 
 
 def test_salvo_workers_1_forks_nothing(monkeypatch):
