@@ -19,24 +19,49 @@ def aircraft_color(i: int) -> str:
     return COLORS[i % len(COLORS)]
 
 
-def draw_map(ax, plan: Plan, *, mesh: bool = True) -> None:
+def draw_map(ax, plan: Plan, *, mesh: bool = True, window=None) -> None:
     """Domain, mesh, offset keep-outs over raw footprints, target with arrival edges.
 
-    Keep-outs and footprints go in as one PolyCollection each (a city map has hundreds)."""
+    Keep-outs and footprints go in as one PolyCollection each (a city map has hundreds).
+    window: (x0, y0, x1, y1) [m] the axes will show, if only part of the map: what lies
+    wholly outside it (with a margin of 2 % for line widths) is left out, as it would draw
+    no pixel (the zoom on a city target: a tenth of the map)."""
     from matplotlib.collections import PolyCollection
 
     sc = plan.scenario
+    seen = _in_window(window)
     ax.plot(*sc.domain.exterior.xy, color="black", lw=0.8)
     if mesh:
-        v = plan.mesh.vertices
-        ax.triplot(v[:, 0], v[:, 1], plan.mesh.triangles, lw=0.25, color="0.75", zorder=1)
+        v, tri = plan.mesh.vertices, plan.mesh.triangles
+        corners = v[tri]
+        tri = tri[seen(np.hstack([corners.min(axis=1), corners.max(axis=1)]))]
+        ax.triplot(v[:, 0], v[:, 1], tri, lw=0.25, color="0.75", zorder=1)
     rings = [np.asarray(ring.exterior.coords) for poly in sc.keepouts
              for ring in getattr(poly, "geoms", [poly])]
+    rings = [r for r, ok in zip(rings, seen(_ring_bounds(rings)), strict=True) if ok]
     ax.add_collection(PolyCollection(rings, facecolors="0.55", alpha=0.45, linewidths=0,
                                      zorder=2))
-    ax.add_collection(PolyCollection([np.asarray(p.exterior.coords) for p in sc.footprints],
-                                     facecolors="0.25", linewidths=0, zorder=3))
+    feet = [np.asarray(p.exterior.coords) for p in sc.footprints]
+    feet = [r for r, ok in zip(feet, seen(_ring_bounds(feet)), strict=True) if ok]
+    ax.add_collection(PolyCollection(feet, facecolors="0.25", linewidths=0, zorder=3))
     ax.fill(*sc.target.exterior.xy, color="gold", alpha=0.6, zorder=3, label="target")
+
+
+def _ring_bounds(rings: list[np.ndarray]) -> np.ndarray:
+    """(N, 4) x0, y0, x1, y1 of each ring (N, ·, 2) [m]."""
+    if not rings:
+        return np.zeros((0, 4))
+    return np.array([[*r.min(axis=0), *r.max(axis=0)] for r in rings])
+
+
+def _in_window(window):
+    """bounds (N, 4) → (N,) bool: overlaps window grown by 2 % (all True without one)."""
+    if window is None:
+        return lambda bounds: np.ones(len(bounds), dtype=bool)
+    x0, y0, x1, y1 = window
+    mx, my = 0.02 * (x1 - x0), 0.02 * (y1 - y0)
+    return lambda b: ((b[:, 0] <= x1 + mx) & (b[:, 2] >= x0 - mx) & (b[:, 1] <= y1 + my)
+                      & (b[:, 3] >= y0 - my))
 
 
 def draw_plan(ax, plan: Plan) -> None:
@@ -87,8 +112,11 @@ def write_plan_figure(plan: Plan, path: Path) -> Path:
     sc = plan.scenario
     fig = Figure(figsize=(15, 7.5))
     ax, zoom = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.25, 1]})
-    for axis in (ax, zoom):
-        draw_map(axis, plan)
+    cx, cy = np.asarray(sc.target.centroid.coords[0])
+    half = max(8.0 * plan.scenario.limits.min_turn_radius_m, 3 * math.sqrt(sc.target.area))
+    near = (cx - half, cy - half, cx + half, cy + half)
+    for axis, window in ((ax, None), (zoom, near)):
+        draw_map(axis, plan, window=window)
         draw_plan(axis, plan)
         axis.set_aspect("equal")
         axis.set_xlabel("east [m]")
@@ -96,10 +124,8 @@ def write_plan_figure(plan: Plan, path: Path) -> Path:
     minx, miny, maxx, maxy = sc.domain.bounds
     ax.set_xlim(minx, maxx)
     ax.set_ylim(miny, maxy)
-    cx, cy = np.asarray(sc.target.centroid.coords[0])
-    half = max(8.0 * plan.scenario.limits.min_turn_radius_m, 3 * math.sqrt(sc.target.area))
-    zoom.set_xlim(cx - half, cx + half)
-    zoom.set_ylim(cy - half, cy + half)
+    zoom.set_xlim(near[0], near[2])
+    zoom.set_ylim(near[1], near[3])
     zoom.set_title("approach to the target")
     ax.set_title(f"{sc.name}: {plan.stage} plan, common arrival {plan.arrival_time_s:.2f} s")
     ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
