@@ -86,3 +86,31 @@ def test_the_scenario_goes_to_the_worker_by_reference(paper_plan):
     again = render._Receiver(io.BytesIO(buf.getvalue()), shared).load()
     assert again.footprints is sc.footprints and again.keepout_union is sc.keepout_union
     assert again.aircraft == sc.aircraft and again.aircraft is not sc.aircraft
+
+
+def test_a_window_leaves_out_only_what_draws_no_pixel(paper_plan):
+    """draw_map with the axes' window drops the polygons and triangles outside it: the
+    pixels are those of the whole map drawn under the same limits."""
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from planner.figures import draw_map
+
+    window = (120.0, 100.0, 190.0, 170.0)  # round paper_strike's target
+
+    def pixels(**kw):
+        fig = Figure(figsize=(4, 4), dpi=80)
+        ax = fig.subplots()
+        draw_map(ax, paper_plan, **kw)
+        ax.set_xlim(window[0], window[2])
+        ax.set_ylim(window[1], window[3])
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba()), ax
+
+    culled, ax = pixels(window=window)
+    whole, _ = pixels()
+    assert np.array_equal(culled, whole)
+    kept = len(ax.collections[-1].get_paths())
+    assert 0 < kept < len(paper_plan.scenario.footprints)  # something was left out
