@@ -114,6 +114,19 @@ class _Receiver(pickle.Unpickler):
         return self._shared[pid]
 
 
+def _widen(pipe: int) -> None:
+    """Give pipe the largest buffer Linux allows (1 MiB by default), so that `start` hands a
+    plan (paper_strike's 133 KiB, a city plan's 242 KiB) over without waiting for the worker
+    to finish importing matplotlib: it waited 0.29 s of a fresh paper_strike run there."""
+    import fcntl
+
+    try:
+        with open("/proc/sys/fs/pipe-max-size") as fh:
+            fcntl.fcntl(pipe, fcntl.F_SETPIPE_SZ, int(fh.read()))
+    except (OSError, ValueError, AttributeError):
+        pass  # a smaller buffer only makes `start` wait
+
+
 class Renderer:
     """Figure jobs: a worker started now (forked, on Linux), fed a plan later by `start`
     (it draws while the caller writes plan.json) and waited for by `finish`.
@@ -132,6 +145,7 @@ class Renderer:
         if not _FORK or not self.jobs or threading.active_count() > 1:
             return  # drawn here by `finish` (a forked child would get only this thread)
         read, write = os.pipe()
+        _widen(write)
         pid = os.fork()
         if pid == 0:  # the worker: never returns
             os.close(write)

@@ -114,3 +114,18 @@ def test_a_window_leaves_out_only_what_draws_no_pixel(paper_plan):
     assert np.array_equal(culled, whole)
     kept = len(ax.collections[-1].get_paths())
     assert 0 < kept < len(paper_plan.scenario.footprints)  # something was left out
+
+
+def test_start_hands_the_plan_over_without_waiting_for_the_import(paper_plan, tmp_path,
+                                                                   monkeypatch):
+    """A plan of a few hundred KiB (here padded to 300 KB) fits the worker's widened pipe:
+    `start` returns while the worker still imports (its import stood in for by a 2 s
+    sleep), so plan.json is written meanwhile."""
+    monkeypatch.setattr(render, "_warm_up", lambda: time.sleep(2.0))
+    big = dataclasses.replace(paper_plan, status="x" * 300_000)
+    with render.Renderer(("plan",), paper_plan.scenario) as worker:
+        t0 = time.monotonic()
+        worker.start(big, tmp_path)
+        took = time.monotonic() - t0
+        (written,) = worker.finish()
+    assert took < 1.0 and written.exists()
