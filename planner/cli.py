@@ -74,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
         from salvo.atomic import write_atomic
 
         result = plan(scenario, optimal=not args.seed_only, time_limit_s=args.time_limit,
-                      fallback=args.fallback, margin=args.margin)
+                      fallback=args.fallback, margin=args.margin,
+                      on_seed_plan=renderer.preview)
         out = Path(args.out)
         renderer.start(result, out)
         write_atomic(out / "plan.json", dumps_plan(result))

@@ -4,12 +4,13 @@ corridors, seeds with turn circles, orbits, starts, the target and each arrival 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from planner.planrecord import Plan
-from salvo.atomic import save_figure
+from salvo.atomic import save_pixels
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
           "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
@@ -104,20 +105,46 @@ def draw_plan(ax, plan: Plan) -> None:
                     arrowprops={"arrowstyle": "->", "color": "black", "lw": 1.2}, zorder=9)
 
 
-def write_plan_figure(plan: Plan, path: Path) -> Path:
-    """plan.png: the whole map and a zoom on the target's gates side by side (a bare
-    matplotlib Figure on the Agg canvas: no pyplot, no global figure state)."""
+#: plan.png's resolution [dots per inch]
+PLAN_DPI = 110
+#: layers of zorder up to this are the map's (`draw_map`); the plan's (`draw_plan`) lie above
+MAP_ZORDER = 3
+
+
+@dataclass(eq=False)
+class PlanCanvas:
+    """plan.png with its map drawn (`map_canvas`), waiting for a plan's layers (`finish`).
+
+    The map is what the scenario alone fixes (mesh, keep-outs, footprints, target, axes),
+    so a seed plan's map canvas serves its optimal plan: the figure worker draws it while
+    the optimal stage runs. key: what the map was drawn from."""
+
+    fig: object
+    canvas: object
+    panels: tuple
+    key: tuple
+
+
+def _map_key(plan: Plan) -> tuple:
+    sc = plan.scenario
+    return (sc.name, id(sc.footprints), id(sc.keepouts), sc.limits.min_turn_radius_m,
+            plan.mesh.vertices.tobytes(), plan.mesh.triangles.tobytes())
+
+
+def map_canvas(plan: Plan) -> PlanCanvas:
+    """plan.png's figure with the map in both panels (the whole map, a zoom on the target's
+    gates) drawn on its Agg canvas (a bare matplotlib Figure: no pyplot, no global state)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     sc = plan.scenario
-    fig = Figure(figsize=(15, 7.5))
+    fig = Figure(figsize=(15, 7.5), dpi=PLAN_DPI)
     ax, zoom = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.25, 1]})
     cx, cy = np.asarray(sc.target.centroid.coords[0])
     half = max(8.0 * plan.scenario.limits.min_turn_radius_m, 3 * math.sqrt(sc.target.area))
     near = (cx - half, cy - half, cx + half, cy + half)
     for axis, window in ((ax, None), (zoom, near)):
         draw_map(axis, plan, window=window)
-        draw_plan(axis, plan)
         axis.set_aspect("equal")
         axis.set_xlabel("east [m]")
         axis.set_ylabel("north [m]")
@@ -127,7 +154,32 @@ def write_plan_figure(plan: Plan, path: Path) -> Path:
     zoom.set_xlim(near[0], near[2])
     zoom.set_ylim(near[1], near[3])
     zoom.set_title("approach to the target")
-    ax.set_title(f"{sc.name}: {plan.stage} plan, common arrival {plan.arrival_time_s:.2f} s")
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
     fig.subplots_adjust(left=0.045, right=0.995, bottom=0.07, top=0.955, wspace=0.12)
-    return save_figure(fig, path, dpi=110, metadata={"Software": None})
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return PlanCanvas(fig, canvas, (ax, zoom), _map_key(plan))
+
+
+def write_plan_figure(plan: Plan, path: Path, drawn: PlanCanvas | None = None) -> Path:
+    """plan.png: `map_canvas` (drawn's, if drawn from the same map, else drawn now) with the
+    plan's layers and the title drawn over it. They are drawn in the order the axes would
+    draw them (by zorder, each above every map layer), so the pixels are those of the whole
+    figure drawn at once."""
+    if drawn is None or drawn.key != _map_key(plan):
+        drawn = map_canvas(plan)
+    ax = drawn.panels[0]
+    for axis in drawn.panels:
+        before = {id(a) for a in axis.get_children()}
+        draw_plan(axis, plan)
+        if axis is ax:
+            sc = plan.scenario
+            ax.set_title(f"{sc.name}: {plan.stage} plan, common arrival "
+                         f"{plan.arrival_time_s:.2f} s")
+            ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+            axis.draw_artist(ax.title)  # outside the axes: nothing else draws there
+        layers = [a for a in axis.get_children() if id(a) not in before]
+        if any(a.get_zorder() <= MAP_ZORDER for a in layers):
+            raise ValueError("a plan layer at or below the map's zorder")
+        for layer in sorted(layers, key=lambda a: a.get_zorder()):
+            axis.draw_artist(layer)
+    return save_pixels(np.asarray(drawn.canvas.buffer_rgba()), path, dpi=PLAN_DPI)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from contextlib import contextmanager
 from dataclasses import replace
 
@@ -253,7 +253,8 @@ def _flyable_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, goals: dict, lap)
 
 
 def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None = None,
-         fallback: str = "none", margin: float = 0.0) -> Plan:
+         fallback: str = "none", margin: float = 0.0,
+         on_seed_plan: Callable[[Plan], None] | None = None) -> Plan:
     """Heuristic stage, then (optimal=True) the optimal-control stage of planner.ocp.
 
     margin: timing margin as a fraction of the longest transit (0 = the paper's minimum
@@ -270,11 +271,15 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
     search's path for a corridor seed, the corridor seed for a search path), another triangle
     chain; last the search's path with wider turns ("wide", then "wider").
     fallback="seed" returns the heuristic plan, with the failure in `status`, when optimal
-    control still fails; otherwise the failure raises PlanningError.
+    control still fails; otherwise the failure raises PlanningError. on_seed_plan: called
+    with the heuristic plan before the optimal stage starts (`salvo plan` draws plan.png's
+    map from it meanwhile).
     """
     heuristic = plan_heuristic(scenario, margin=margin)
     if not optimal:
         return heuristic
+    if on_seed_plan is not None:
+        on_seed_plan(heuristic)
     try:
         from planner import ocp
     except ModuleNotFoundError as exc:

@@ -57,11 +57,12 @@ def draw(job: str, plan, out: Path) -> list[Path]:
     return [_draw_figure(name, plan, out) for name in figures(job, plan)]
 
 
-def _draw_figure(name: str, plan, out: Path) -> Path:
+def _draw_figure(name: str, plan, out: Path, drawn=None) -> Path:
+    """Draw figure `name` of plan into out (drawn: plan.png's map canvas, if drawn)."""
     if name == "plan":
         from planner.figures import write_plan_figure
 
-        return write_plan_figure(plan, out / "plan.png")
+        return write_plan_figure(plan, out / "plan.png", drawn)
     from planner.ocp.figures import write_figure
 
     return write_figure(plan, out, name)
@@ -127,6 +128,13 @@ def _widen(pipe: int) -> None:
         pass  # a smaller buffer only makes `start` wait
 
 
+def _waiting(fh) -> bool:
+    """Whether more input is there to read without blocking (buffered or in the pipe)."""
+    import select
+
+    return bool(fh.peek(1)[:1]) if select.select([fh], [], [], 0)[0] else False
+
+
 class Renderer:
     """Figure jobs: a worker started now (forked, on Linux), fed a plan later by `start`
     (it draws while the caller writes plan.json) and waited for by `finish`.
@@ -165,22 +173,30 @@ class Renderer:
             os.waitpid(self._drawing, 0)
             self._drawing = None
 
+    def preview(self, seed_plan) -> None:
+        """The seed plan, while the optimal stage runs: the worker draws plan.png's map from
+        it meanwhile (`planner.figures.map_canvas`; the final plan's layers go over it)."""
+        if self._worker is not None and "plan" in self.jobs:
+            self._send(("map", dataclasses.replace(_portable(seed_plan), aircraft=())))
+
     def start(self, plan, out: Path) -> None:
         """Give the worker plan and the folder out: it starts drawing at once."""
         self._given = (plan, Path(out))
         if self._worker is None:
             return
-        buf = io.BytesIO()
-        _Sender(buf, self._shared).dump((_portable(plan), Path(out)))
-        payload = buf.getvalue()
-        try:
-            with os.fdopen(os.dup(self._worker[1]), "wb") as fh:
-                fh.write(payload)
-        except BrokenPipeError:
-            pass  # the worker died; its exit status says so in `finish`
+        self._send(("plan", _portable(plan), Path(out)))
         pid = self._worker[0]
         os.close(self._worker[1])  # end of input
         self._worker, self._drawing = None, pid
+
+    def _send(self, message: tuple) -> None:
+        buf = io.BytesIO()
+        _Sender(buf, self._shared).dump(message)
+        try:
+            with os.fdopen(os.dup(self._worker[1]), "wb") as fh:
+                fh.write(buf.getvalue())
+        except BrokenPipeError:
+            pass  # the worker died; its exit status says so in `finish`
 
     def finish(self) -> list[Path]:
         """Every job's figures of the plan given to `start`; the files written, in job
@@ -210,8 +226,10 @@ class Renderer:
 
 
 def _serve(jobs: tuple[str, ...], read: int, shared: list) -> None:
-    """Worker body: import, wait for the pickled (plan, out), draw the first figure here and
-    each other one in a forked sibling, exit (0 = drawn, or no input: the parent gave up).
+    """Worker body: import, wait for the pickled ("plan", plan, out) — drawing plan.png's map
+    from a ("map", seed plan) meanwhile, unless the plan is there already — draw the first
+    figure here and each other one in a forked sibling, exit (0 = drawn, or no input: the
+    parent gave up).
 
     What exists before drawing (the parent's heap, matplotlib, the plan) is frozen out of
     the garbage collector: drawing makes many objects, and each full collection would walk
@@ -220,11 +238,20 @@ def _serve(jobs: tuple[str, ...], read: int, shared: list) -> None:
     code = 1
     try:
         _warm_up()
-        with os.fdopen(read, "rb") as fh:
-            data = fh.read()
         code = 0
-        if data:
-            plan, out = _Receiver(io.BytesIO(data), shared).load()
+        message, drawn = None, None
+        with os.fdopen(read, "rb") as fh:
+            while message is None or message[0] == "map":
+                if message is not None and not _waiting(fh):
+                    from planner.figures import map_canvas
+
+                    drawn = map_canvas(message[1])
+                try:
+                    message = _Receiver(fh, shared).load()
+                except EOFError:
+                    break
+        if message is not None and message[0] == "plan":
+            _, plan, out = message
             gc.freeze()
             names = [name for job in jobs for name in figures(job, plan)]
             siblings = []
@@ -236,7 +263,7 @@ def _serve(jobs: tuple[str, ...], read: int, shared: list) -> None:
                 siblings.append(pid)
             try:
                 for name in names[:1]:
-                    _draw_figure(name, plan, out)
+                    _draw_figure(name, plan, out, drawn)
             finally:
                 for pid in siblings:
                     if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) != 0:

@@ -25,13 +25,30 @@ def write_atomic(path: Path, data: bytes | str) -> None:
         raise
 
 
+#: zlib level of the PNGs written, not Pillow's 6: paper_strike's four figures drew in
+#: 0.61 s instead of 0.70 s, for files 14 % larger (measured)
+PNG_LEVEL = 1
+
+
 def save_figure(fig, path: Path, **savefig_options) -> Path:
-    """A matplotlib figure as a PNG, written atomically (rendered in memory, then renamed).
-    zlib level 1, not Pillow's 6: paper_strike's four figures drew in 0.61 s instead of
-    0.70 s, for files 14 % larger (measured)."""
+    """A matplotlib figure as a PNG, written atomically (rendered in memory, then renamed)."""
     import io
 
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", pil_kwargs={"compress_level": 1}, **savefig_options)
+    fig.savefig(buf, format="png", pil_kwargs={"compress_level": PNG_LEVEL}, **savefig_options)
+    write_atomic(path, buf.getvalue())
+    return Path(path)
+
+
+def save_pixels(rgba, path: Path, dpi: float) -> Path:
+    """An (H, W, 4) uint8 image (a drawn Agg canvas' buffer) as a PNG, written atomically
+    as `save_figure` writes a figure without metadata: Pillow, `PNG_LEVEL`, the resolution."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(rgba, "RGBA").save(buf, format="png", compress_level=PNG_LEVEL,
+                                       dpi=(dpi, dpi))
     write_atomic(path, buf.getvalue())
     return Path(path)

@@ -20,6 +20,8 @@ def test_forked_figures_are_the_in_process_figures(paper_plan, tmp_path, monkeyp
     assert [p.name for p in written] == ["plan.png"]  # a seed plan has no optimal figures
     as_optimal = dataclasses.replace(paper_plan, stage="optimal")  # seed trajectories
     with render.Renderer(("plan", "optimal"), paper_plan.scenario) as worker:
+        worker.preview(paper_plan)  # plan.png's map drawn from it before the plan comes
+        time.sleep(0.5)
         forked = worker.draw(as_optimal, tmp_path / "forked")
     monkeypatch.setattr(render, "_FORK", False)
     with render.Renderer(("plan", "optimal")) as here:
@@ -64,10 +66,10 @@ def test_a_figure_failing_in_a_sibling_raises(paper_plan, tmp_path, monkeypatch)
     as_optimal = dataclasses.replace(paper_plan, stage="optimal")
     draw_figure = render._draw_figure
 
-    def failing(name, plan, out):
+    def failing(name, plan, out, *drawn):
         if name == "controls":
             raise RuntimeError("no controls today")
-        return draw_figure(name, plan, out)
+        return draw_figure(name, plan, out, *drawn)
 
     monkeypatch.setattr(render, "_draw_figure", failing)
     with render.Renderer(("plan", "optimal")) as worker, pytest.raises(render.FigureError):
@@ -129,3 +131,29 @@ def test_start_hands_the_plan_over_without_waiting_for_the_import(paper_plan, tm
         took = time.monotonic() - t0
         (written,) = worker.finish()
     assert took < 1.0 and written.exists()
+
+
+def test_plan_png_over_a_seed_plans_map_is_the_one_drawn_at_once(paper_plan, tmp_path):
+    """plan.png drawn over the map canvas of the seed plan (what the worker draws while the
+    optimal stage runs) is byte for byte the one drawn from scratch; a canvas of another
+    map is not used."""
+    from planner.figures import map_canvas, write_plan_figure
+
+    final = dataclasses.replace(paper_plan, stage="optimal")
+    scratch = write_plan_figure(final, tmp_path / "scratch.png").read_bytes()
+    over = write_plan_figure(final, tmp_path / "over.png", map_canvas(paper_plan))
+    assert over.read_bytes() == scratch
+    sc = paper_plan.scenario
+    other = dataclasses.replace(paper_plan, scenario=dataclasses.replace(
+        sc, footprints=sc.footprints[:-1]))
+    again = write_plan_figure(final, tmp_path / "again.png", map_canvas(other))
+    assert again.read_bytes() == scratch
+
+
+def test_the_seed_plan_is_offered_before_the_optimal_stage(paper_scenario):
+    from planner.plan import plan
+
+    seen = []
+    result = plan(paper_scenario, optimal=True, on_seed_plan=seen.append)
+    assert [p.stage for p in seen] == ["seed"] and result.stage == "optimal"
+    assert seen[0].mesh.triangles.tobytes() == result.mesh.triangles.tobytes()
