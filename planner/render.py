@@ -23,9 +23,9 @@ import pickle
 import signal
 import sys
 import threading
-import traceback
 from pathlib import Path
 
+from planner.ocp.parallel import end_child
 from salvo.errors import SalvoError
 
 JOBS = ("plan", "optimal")
@@ -157,7 +157,7 @@ class Renderer:
         pid = os.fork()
         if pid == 0:  # the worker: never returns
             os.close(write)
-            _serve(self.jobs, read, self._shared)
+            end_child(_serve, self.jobs, read, self._shared)
         os.close(read)
         self._worker = (pid, write)
 
@@ -225,54 +225,46 @@ class Renderer:
         return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
 
 
-def _serve(jobs: tuple[str, ...], read: int, shared: list) -> None:
+def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
     """Worker body: import, wait for the pickled ("plan", plan, out) — drawing plan.png's map
     from a ("map", seed plan) meanwhile, unless the plan is there already — draw the first
-    figure here and each other one in a forked sibling, exit (0 = drawn, or no input: the
-    parent gave up).
+    figure here and each other one in a forked sibling; the exit code (0 = drawn, or no
+    input: the parent gave up). Run by `end_child`.
 
     What exists before drawing (the parent's heap, matplotlib, the plan) is frozen out of
     the garbage collector: drawing makes many objects, and each full collection would walk
     them all again (the four figures of a city plan drawn in one process with a plan's heap:
     17 % less CPU, paper_strike's 6 %, measured)."""
-    code = 1
-    try:
-        _warm_up()
-        code = 0
-        message, drawn = None, None
-        with os.fdopen(read, "rb") as fh:
-            while message is None or message[0] == "map":
-                if message is not None and not _waiting(fh):
-                    from planner.figures import map_canvas
+    _warm_up()
+    message, drawn = None, None
+    with os.fdopen(read, "rb") as fh:
+        while message is None or message[0] == "map":
+            if message is not None and not _waiting(fh):
+                from planner.figures import map_canvas
 
-                    drawn = map_canvas(message[1])
-                try:
-                    message = _Receiver(fh, shared).load()
-                except EOFError:
-                    break
-        if message is not None and message[0] == "plan":
-            _, plan, out = message
-            gc.freeze()
-            names = [name for job in jobs for name in figures(job, plan)]
-            siblings = []
-            for name in names[1:]:
-                pid = os.fork()
-                if pid == 0:  # a sibling: draws this one figure, exits as the worker does
-                    names, siblings = [name], []
-                    break
-                siblings.append(pid)
+                drawn = map_canvas(message[1])
             try:
-                for name in names[:1]:
-                    _draw_figure(name, plan, out, drawn)
-            finally:
-                for pid in siblings:
-                    if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) != 0:
-                        code = 1
-    except KeyboardInterrupt:
-        code = 130
-    except BaseException:
-        traceback.print_exc()
-        code = 1
+                message = _Receiver(fh, shared).load()
+            except EOFError:
+                break
+    if message is None or message[0] != "plan":
+        return 0
+    _, plan, out = message
+    gc.freeze()
+    names = [name for job in jobs for name in figures(job, plan)]
+    siblings = []
+    for name in names[1:]:
+        pid = os.fork()
+        if pid == 0:  # a sibling: draws this one figure and exits as the worker does
+            names, siblings = [name], []
+            break
+        siblings.append(pid)
+    code = 0
+    try:
+        for name in names[:1]:
+            _draw_figure(name, plan, out, drawn)
     finally:
-        sys.stderr.flush()
-        os._exit(code)
+        for pid in siblings:
+            if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) != 0:
+                code = 1
+    return code

@@ -16,6 +16,7 @@ import sys
 import threading
 import traceback
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 _FORK = sys.platform.startswith("linux")
 #: a process per item for up to this many items per CPU: solves differ in cost (the lead's
@@ -121,16 +122,24 @@ def background(fn: Callable, *args) -> None:
     sys.stderr.flush()
     pid = os.fork()
     if pid == 0:
-        code = 0
-        try:
-            fn(*args)
-        except BaseException:
-            traceback.print_exc()
-            code = 1
-        finally:
-            sys.stderr.flush()
-            os._exit(code)
+        end_child(fn, *args)
     _BACKGROUND.append(pid)
+
+
+def end_child(fn: Callable, *args) -> NoReturn:
+    """A forked child's last act: run fn(*args) and exit with the code it returns (None: 0);
+    1 with the traceback on stderr if it raises, 130 on Ctrl-C. Never returns (os._exit:
+    nothing of the parent's is flushed or cleaned up twice)."""
+    code = 1
+    try:
+        code = fn(*args) or 0
+    except KeyboardInterrupt:
+        code = 130
+    except BaseException:
+        traceback.print_exc()
+    finally:
+        sys.stderr.flush()
+        os._exit(code)
 
 
 def _work(fn: Callable, jobs: list, write: int) -> None:
