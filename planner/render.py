@@ -129,7 +129,8 @@ def _widen(pipe: int) -> None:
 
 
 def _waiting(fh) -> bool:
-    """Whether more input is there to read without blocking (buffered or in the pipe)."""
+    """Whether more input waits in the pipe (not at its end): reading it would not block.
+    (Bytes already in fh's buffer are not seen: then the map is drawn needlessly, no more.)"""
     import select
 
     return bool(fh.peek(1)[:1]) if select.select([fh], [], [], 0)[0] else False
