@@ -30,39 +30,38 @@ def draw_map(ax, plan: Plan, *, mesh: bool = True, window=None) -> None:
     from matplotlib.collections import PolyCollection
 
     sc = plan.scenario
-    seen = _in_window(window)
     ax.plot(*sc.domain.exterior.xy, color="black", lw=0.8)
     if mesh:
         v, tri = plan.mesh.vertices, plan.mesh.triangles
-        corners = v[tri]
-        tri = tri[seen(np.hstack([corners.min(axis=1), corners.max(axis=1)]))]
+        if window is not None:
+            corners = v[tri]
+            tri = tri[_in_window(window, corners.min(axis=1), corners.max(axis=1))]
         ax.triplot(v[:, 0], v[:, 1], tri, lw=0.25, color="0.75", zorder=1)
     rings = [np.asarray(ring.exterior.coords) for poly in sc.keepouts
              for ring in getattr(poly, "geoms", [poly])]
-    rings = [r for r, ok in zip(rings, seen(_ring_bounds(rings)), strict=True) if ok]
+    feet = [np.asarray(p.exterior.coords) for p in sc.footprints]
+    if window is not None:
+        rings, feet = (_rings_in_window(window, r) for r in (rings, feet))
     ax.add_collection(PolyCollection(rings, facecolors="0.55", alpha=0.45, linewidths=0,
                                      zorder=2))
-    feet = [np.asarray(p.exterior.coords) for p in sc.footprints]
-    feet = [r for r, ok in zip(feet, seen(_ring_bounds(feet)), strict=True) if ok]
     ax.add_collection(PolyCollection(feet, facecolors="0.25", linewidths=0, zorder=3))
     ax.fill(*sc.target.exterior.xy, color="gold", alpha=0.6, zorder=3, label="target")
 
 
-def _ring_bounds(rings: list[np.ndarray]) -> np.ndarray:
-    """(N, 4) x0, y0, x1, y1 of each ring (N, ·, 2) [m]."""
-    if not rings:
-        return np.zeros((0, 4))
-    return np.array([[*r.min(axis=0), *r.max(axis=0)] for r in rings])
-
-
-def _in_window(window):
-    """bounds (N, 4) → (N,) bool: overlaps window grown by 2 % (all True without one)."""
-    if window is None:
-        return lambda bounds: np.ones(len(bounds), dtype=bool)
+def _in_window(window, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N,) bool: boxes lo–hi (N, 2) [m] that overlap window (x0, y0, x1, y1) grown by 2 %."""
     x0, y0, x1, y1 = window
-    mx, my = 0.02 * (x1 - x0), 0.02 * (y1 - y0)
-    return lambda b: ((b[:, 0] <= x1 + mx) & (b[:, 2] >= x0 - mx) & (b[:, 1] <= y1 + my)
-                      & (b[:, 3] >= y0 - my))
+    grow = 0.02 * np.array([x1 - x0, y1 - y0])
+    return np.all((lo <= np.array([x1, y1]) + grow) & (hi >= np.array([x0, y0]) - grow), axis=1)
+
+
+def _rings_in_window(window, rings: list[np.ndarray]) -> list[np.ndarray]:
+    """The rings (each (·, 2) [m]) whose box overlaps window (see `_in_window`)."""
+    if not rings:
+        return rings
+    keep = _in_window(window, np.array([r.min(axis=0) for r in rings]),
+                      np.array([r.max(axis=0) for r in rings]))
+    return [r for r, ok in zip(rings, keep, strict=True) if ok]
 
 
 def draw_plan(ax, plan: Plan) -> None:
@@ -113,22 +112,26 @@ MAP_ZORDER = 3
 
 @dataclass(eq=False)
 class PlanCanvas:
-    """plan.png with its map drawn (`map_canvas`), waiting for a plan's layers (`finish`).
+    """plan.png with its map drawn (`map_canvas`), waiting for a plan's layers
+    (`write_plan_figure`).
 
     The map is what the scenario alone fixes (mesh, keep-outs, footprints, target, axes),
     so a seed plan's map canvas serves its optimal plan: the figure worker draws it while
-    the optimal stage runs. key: what the map was drawn from."""
+    the optimal stage runs. key: what the map was drawn from (`_map_key`)."""
 
-    fig: object
     canvas: object
     panels: tuple
     key: tuple
 
 
 def _map_key(plan: Plan) -> tuple:
+    """What plan.png's map is drawn from. The geometries themselves, not their ids: a tuple
+    compares its items by identity first, so the same objects (a seed plan's and its
+    optimal plan's) compare at once, and others by value."""
     sc = plan.scenario
-    return (sc.name, id(sc.footprints), id(sc.keepouts), sc.limits.min_turn_radius_m,
-            plan.mesh.vertices.tobytes(), plan.mesh.triangles.tobytes())
+    return (sc.name, sc.domain, sc.target, sc.footprints, sc.keepouts,
+            sc.limits.min_turn_radius_m, plan.mesh.vertices.tobytes(),
+            plan.mesh.triangles.tobytes())
 
 
 def map_canvas(plan: Plan) -> PlanCanvas:
@@ -157,7 +160,7 @@ def map_canvas(plan: Plan) -> PlanCanvas:
     fig.subplots_adjust(left=0.045, right=0.995, bottom=0.07, top=0.955, wspace=0.12)
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
-    return PlanCanvas(fig, canvas, (ax, zoom), _map_key(plan))
+    return PlanCanvas(canvas, (ax, zoom), _map_key(plan))
 
 
 def write_plan_figure(plan: Plan, path: Path, drawn: PlanCanvas | None = None) -> Path:

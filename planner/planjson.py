@@ -62,7 +62,7 @@ def _ring(poly) -> list:
 
 def _rings(polys) -> list[list]:
     """`_ring` of each polygon, all rounded at once (a city map's 990 footprints and
-    keep-outs in 8 ms, 40 ms one by one)."""
+    keep-outs in 8 ms, 28 ms one by one)."""
     if not len(polys):
         return []
     xy, which = shapely.get_coordinates(shapely.get_exterior_ring(np.array(polys, dtype=object)),
