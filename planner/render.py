@@ -70,12 +70,33 @@ def _draw_figure(name: str, plan, out: Path, drawn=None) -> Path:
 
 def _warm_up() -> None:
     """What every job imports: matplotlib's Figure, the Agg canvas, the drawing modules."""
-    import matplotlib.backends.backend_agg  # noqa: F401
-    import matplotlib.collections  # noqa: F401
-    import matplotlib.figure  # noqa: F401
+    with _without_property_docs():
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.collections  # noqa: F401
+        import matplotlib.figure  # noqa: F401
 
-    import planner.figures  # noqa: F401
-    import planner.ocp.figures  # noqa: F401
+        import planner.figures  # noqa: F401
+        import planner.ocp.figures  # noqa: F401
+
+
+@contextlib.contextmanager
+def _without_property_docs():
+    """matplotlib writes, for every Artist class it defines, the docstring of its `set`
+    listing every settable property (`matplotlib.artist.kwdoc`, for help() and Sphinx):
+    0.12 of the 0.41 s its import took here (measured). A worker that only draws and exits
+    reads no docstring, so its classes are defined with that text left empty; the pixels
+    are the same (tests/planner/test_render.py compares them with figures drawn in-process)."""
+    import matplotlib.artist as artist
+
+    kwdoc = getattr(artist, "kwdoc", None)
+    if kwdoc is None:  # another matplotlib: nothing to leave out
+        yield
+        return
+    artist.kwdoc = lambda *_args, **_kw: ""
+    try:
+        yield
+    finally:
+        artist.kwdoc = kwdoc
 
 
 def _portable(plan):
