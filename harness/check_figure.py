@@ -26,7 +26,7 @@ def write_check_figure(plan, record: PlanRecord, tracks: dict[str, Track], verdi
     zoom = fig.add_subplot(grid[0, 1])
     timeline = fig.add_subplot(grid[1, 1])
     for axis in (ax, zoom):
-        draw_map(axis, plan, mesh=False)
+        draw_map(axis, plan.scenario)
         for i, ac in enumerate(record.aircraft):
             c = aircraft_color(i)
             axis.plot(ac.trajectory.x_m, ac.trajectory.y_m, ls="--", color=c, lw=1.2, alpha=0.8)

@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
 
         result = plan(scenario, optimal=not args.seed_only, time_limit_s=args.time_limit,
                       fallback=args.fallback, margin=args.margin,
-                      on_seed_plan=renderer.preview)
+                      on_mesh=renderer.preview)
         out = Path(args.out)
         renderer.start(result, out)
         write_atomic(out / "plan.json", dumps_plan(result))

@@ -9,8 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.mesh import Mesh
 from planner.planrecord import Plan
 from salvo.atomic import save_pixels
+from salvo.scenario import Scenario
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
           "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
@@ -20,8 +22,8 @@ def aircraft_color(i: int) -> str:
     return COLORS[i % len(COLORS)]
 
 
-def draw_map(ax, plan: Plan, *, mesh: bool = True, window=None) -> None:
-    """Domain, mesh, offset keep-outs over raw footprints, target with arrival edges.
+def draw_map(ax, scenario: Scenario, mesh: Mesh | None = None, *, window=None) -> None:
+    """Domain, mesh (if given), offset keep-outs over raw footprints, target.
 
     Keep-outs and footprints go in as one PolyCollection each (a city map has hundreds).
     window: (x0, y0, x1, y1) [m] the axes will show, if only part of the map: what lies
@@ -29,10 +31,10 @@ def draw_map(ax, plan: Plan, *, mesh: bool = True, window=None) -> None:
     no pixel (the zoom on a city target: a tenth of the map)."""
     from matplotlib.collections import PolyCollection
 
-    sc = plan.scenario
+    sc = scenario
     ax.plot(*sc.domain.exterior.xy, color="black", lw=0.8)
-    if mesh:
-        v, tri = plan.mesh.vertices, plan.mesh.triangles
+    if mesh is not None:
+        v, tri = mesh.vertices, mesh.triangles
         if window is not None:
             corners = v[tri]
             tri = tri[_in_window(window, corners.min(axis=1), corners.max(axis=1))]
@@ -115,39 +117,38 @@ class PlanCanvas:
     """plan.png with its map drawn (`map_canvas`), waiting for a plan's layers
     (`write_plan_figure`).
 
-    The map is what the scenario alone fixes (mesh, keep-outs, footprints, target, axes),
-    so a seed plan's map canvas serves its optimal plan: the figure worker draws it while
-    the optimal stage runs. key: what the map was drawn from (`_map_key`)."""
+    The map is what the scenario and its mesh alone fix (mesh, keep-outs, footprints,
+    target, axes), so it can be drawn before any aircraft is planned: the figure worker
+    draws it while the plan is made. key: what the map was drawn from (`_map_key`)."""
 
     canvas: object
     panels: tuple
     key: tuple
 
 
-def _map_key(plan: Plan) -> tuple:
+def _map_key(scenario: Scenario, mesh: Mesh) -> tuple:
     """What plan.png's map is drawn from. The geometries themselves, not their ids: a tuple
-    compares its items by identity first, so the same objects (a seed plan's and its
-    optimal plan's) compare at once, and others by value."""
-    sc = plan.scenario
+    compares its items by identity first, so the same objects (the scenario's and its
+    plan's) compare at once, and others by value."""
+    sc = scenario
     return (sc.name, sc.domain, sc.target, sc.footprints, sc.keepouts,
-            sc.limits.min_turn_radius_m, plan.mesh.vertices.tobytes(),
-            plan.mesh.triangles.tobytes())
+            sc.limits.min_turn_radius_m, mesh.vertices.tobytes(), mesh.triangles.tobytes())
 
 
-def map_canvas(plan: Plan) -> PlanCanvas:
+def map_canvas(scenario: Scenario, mesh: Mesh) -> PlanCanvas:
     """plan.png's figure with the map in both panels (the whole map, a zoom on the target's
     gates) drawn on its Agg canvas (a bare matplotlib Figure: no pyplot, no global state)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    sc = plan.scenario
+    sc = scenario
     fig = Figure(figsize=(15, 7.5), dpi=PLAN_DPI)
     ax, zoom = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.25, 1]})
     cx, cy = np.asarray(sc.target.centroid.coords[0])
-    half = max(8.0 * plan.scenario.limits.min_turn_radius_m, 3 * math.sqrt(sc.target.area))
+    half = max(8.0 * sc.limits.min_turn_radius_m, 3 * math.sqrt(sc.target.area))
     near = (cx - half, cy - half, cx + half, cy + half)
     for axis, window in ((ax, None), (zoom, near)):
-        draw_map(axis, plan, window=window)
+        draw_map(axis, sc, mesh, window=window)
         axis.set_aspect("equal")
         axis.set_xlabel("east [m]")
         axis.set_ylabel("north [m]")
@@ -160,7 +161,7 @@ def map_canvas(plan: Plan) -> PlanCanvas:
     fig.subplots_adjust(left=0.045, right=0.995, bottom=0.07, top=0.955, wspace=0.12)
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
-    return PlanCanvas(canvas, (ax, zoom), _map_key(plan))
+    return PlanCanvas(canvas, (ax, zoom), _map_key(sc, mesh))
 
 
 def write_plan_figure(plan: Plan, path: Path, drawn: PlanCanvas | None = None) -> Path:
@@ -168,8 +169,8 @@ def write_plan_figure(plan: Plan, path: Path, drawn: PlanCanvas | None = None) -
     plan's layers and the title drawn over it. They are drawn in the order the axes would
     draw them (by zorder, each above every map layer), so the pixels are those of the whole
     figure drawn at once."""
-    if drawn is None or drawn.key != _map_key(plan):
-        drawn = map_canvas(plan)
+    if drawn is None or drawn.key != _map_key(plan.scenario, plan.mesh):
+        drawn = map_canvas(plan.scenario, plan.mesh)
     ax = drawn.panels[0]
     for axis in drawn.panels:
         before = {id(a) for a in axis.get_children()}

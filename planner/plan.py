@@ -70,7 +70,8 @@ class _Stopwatch:
 
 
 def plan_heuristic(scenario: Scenario, *, margin: float = 0.0,
-                   prefer: Mapping[str, str] | None = None) -> Plan:
+                   prefer: Mapping[str, str] | None = None,
+                   on_mesh: Callable[[Scenario, Mesh], None] | None = None) -> Plan:
     """The paper's heuristic stage for every aircraft: a flyable seed, orbits, one arrival.
 
     margin: timing margin (see planner.schedule.make_schedule), kept by the optimal stage.
@@ -79,7 +80,8 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0,
     whenever there is one) or "wide" / "wider" (the search's path with turns
     WIDE_RADIUS_SCALES turn radii wide, where it finds one): the optimal stage's recovery
     (see `plan`). Aircraft with target_edge = "auto" get their edges first (`_assign_edges`);
-    the plan's scenario has them.
+    the plan's scenario has them. on_mesh: called with the scenario and its mesh as soon as
+    the mesh is made (`salvo plan` draws plan.png's map from them while the rest is planned).
 
     Raises one ScenarioError naming every aircraft that has no flyable path, and where each
     is stuck.
@@ -87,6 +89,8 @@ def plan_heuristic(scenario: Scenario, *, margin: float = 0.0,
     lap = _Stopwatch()
     with lap("mesh"):
         mesh = triangulate(scenario)
+    if on_mesh is not None:
+        on_mesh(scenario, mesh)
     grid: list[FreeGrid] = []  # built on first need, shared by the aircraft
     if any(a.edge_auto for a in scenario.aircraft):
         with lap("edges"):
@@ -254,7 +258,7 @@ def _flyable_seed(scenario: Scenario, mesh: Mesh, a: Aircraft, goals: dict, lap)
 
 def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None = None,
          fallback: str = "none", margin: float = 0.0,
-         on_seed_plan: Callable[[Plan], None] | None = None) -> Plan:
+         on_mesh: Callable[[Scenario, Mesh], None] | None = None) -> Plan:
     """Heuristic stage, then (optimal=True) the optimal-control stage of planner.ocp.
 
     margin: timing margin as a fraction of the longest transit (0 = the paper's minimum
@@ -271,15 +275,12 @@ def plan(scenario: Scenario, *, optimal: bool = True, time_limit_s: float | None
     search's path for a corridor seed, the corridor seed for a search path), another triangle
     chain; last the search's path with wider turns ("wide", then "wider").
     fallback="seed" returns the heuristic plan, with the failure in `status`, when optimal
-    control still fails; otherwise the failure raises PlanningError. on_seed_plan: called
-    with the heuristic plan before the optimal stage starts (`salvo plan` draws plan.png's
-    map from it meanwhile).
+    control still fails; otherwise the failure raises PlanningError. on_mesh: see
+    `plan_heuristic` (called once).
     """
-    heuristic = plan_heuristic(scenario, margin=margin)
+    heuristic = plan_heuristic(scenario, margin=margin, on_mesh=on_mesh)
     if not optimal:
         return heuristic
-    if on_seed_plan is not None:
-        on_seed_plan(heuristic)
     try:
         from planner import ocp
     except ModuleNotFoundError as exc:

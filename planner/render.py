@@ -99,11 +99,11 @@ def _without_property_docs():
         artist.kwdoc = kwdoc
 
 
-def _portable(plan):
-    """plan without what cannot be pickled (the mesh's prepared geometries, caches) and
-    what no figure reads: the mesh's search tree (on a city map 47 of the 86 ms that
-    pickling and unpickling the plan took). Its mesh cannot `locate`."""
-    return dataclasses.replace(plan, mesh=dataclasses.replace(plan.mesh, _tree=None))
+def _portable(mesh):
+    """mesh without what cannot be pickled (its prepared geometries, caches) and what no
+    figure reads: its search tree (on a city map 47 of the 86 ms that pickling and
+    unpickling the plan took). It cannot `locate`."""
+    return dataclasses.replace(mesh, _tree=None)
 
 
 def _shared(scenario) -> list:
@@ -195,18 +195,18 @@ class Renderer:
             os.waitpid(self._drawing, 0)
             self._drawing = None
 
-    def preview(self, seed_plan) -> None:
-        """The seed plan, while the optimal stage runs: the worker draws plan.png's map from
-        it meanwhile (`planner.figures.map_canvas`; the final plan's layers go over it)."""
+    def preview(self, scenario, mesh) -> None:
+        """The scenario's mesh, while the plan is being made: the worker draws plan.png's map
+        from them meanwhile (`planner.figures.map_canvas`; the plan's layers go over it)."""
         if self._worker is not None and "plan" in self.jobs:
-            self._send(("map", dataclasses.replace(_portable(seed_plan), aircraft=())))
+            self._send(("map", scenario, _portable(mesh)))
 
     def start(self, plan, out: Path) -> None:
         """Give the worker plan and the folder out: it starts drawing at once."""
         self._given = (plan, Path(out))
         if self._worker is None:
             return
-        self._send(("plan", _portable(plan), Path(out)))
+        self._send(("plan", dataclasses.replace(plan, mesh=_portable(plan.mesh)), Path(out)))
         pid = self._worker[0]
         os.close(self._worker[1])  # end of input
         self._worker, self._drawing = None, pid
@@ -249,7 +249,7 @@ class Renderer:
 
 def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
     """Worker body: import, wait for the pickled ("plan", plan, out) — drawing plan.png's map
-    from a ("map", seed plan) meanwhile, unless the plan is there already — draw the first
+    from a ("map", scenario, mesh) meanwhile, unless the plan is there already — draw the first
     figure here and each other one in a forked sibling; the exit code (0 = drawn, or no
     input: the parent gave up). Run by `end_child`.
 
@@ -264,7 +264,7 @@ def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
             if message is not None and not _waiting(fh):
                 from planner.figures import map_canvas
 
-                drawn = map_canvas(message[1])
+                drawn = map_canvas(*message[1:])
             try:
                 message = _Receiver(fh, shared).load()
             except EOFError:

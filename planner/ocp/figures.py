@@ -36,7 +36,7 @@ def _paths(plan):
     sc = plan.scenario
     fig = Figure(figsize=(8, 8))
     ax = fig.subplots()
-    draw_map(ax, plan, mesh=False)
+    draw_map(ax, sc)
     for i, ap in enumerate(plan.aircraft):
         tr = ap.trajectory
         c = aircraft_color(i)

@@ -20,7 +20,7 @@ def test_forked_figures_are_the_in_process_figures(paper_plan, tmp_path, monkeyp
     assert [p.name for p in written] == ["plan.png"]  # a seed plan has no optimal figures
     as_optimal = dataclasses.replace(paper_plan, stage="optimal")  # seed trajectories
     with render.Renderer(("plan", "optimal"), paper_plan.scenario) as worker:
-        worker.preview(paper_plan)  # plan.png's map drawn from it before the plan comes
+        worker.preview(paper_plan.scenario, paper_plan.mesh)  # the map, before the plan
         time.sleep(0.5)
         forked = worker.draw(as_optimal, tmp_path / "forked")
     monkeypatch.setattr(render, "_FORK", False)
@@ -104,7 +104,7 @@ def test_a_window_leaves_out_only_what_draws_no_pixel(paper_plan):
     def pixels(**kw):
         fig = Figure(figsize=(4, 4), dpi=80)
         ax = fig.subplots()
-        draw_map(ax, paper_plan, **kw)
+        draw_map(ax, paper_plan.scenario, paper_plan.mesh, **kw)
         ax.set_xlim(window[0], window[2])
         ax.set_ylim(window[1], window[3])
         canvas = FigureCanvasAgg(fig)
@@ -133,27 +133,40 @@ def test_start_hands_the_plan_over_without_waiting_for_the_import(paper_plan, tm
     assert took < 1.0 and written.exists()
 
 
-def test_plan_png_over_a_seed_plans_map_is_the_one_drawn_at_once(paper_plan, tmp_path):
-    """plan.png drawn over the map canvas of the seed plan (what the worker draws while the
-    optimal stage runs) is byte for byte the one drawn from scratch; a canvas of another
-    map is not used."""
+def test_plan_png_over_a_map_drawn_before_is_the_one_drawn_at_once(paper_plan, tmp_path):
+    """plan.png drawn over the map canvas of the scenario and its mesh (what the worker
+    draws while the plan is made) is byte for byte the one drawn from scratch; a canvas of
+    another map is not used."""
     from planner.figures import map_canvas, write_plan_figure
 
     final = dataclasses.replace(paper_plan, stage="optimal")
     scratch = write_plan_figure(final, tmp_path / "scratch.png").read_bytes()
-    over = write_plan_figure(final, tmp_path / "over.png", map_canvas(paper_plan))
+    over = write_plan_figure(final, tmp_path / "over.png",
+                             map_canvas(paper_plan.scenario, paper_plan.mesh))
     assert over.read_bytes() == scratch
     sc = paper_plan.scenario
-    other = dataclasses.replace(paper_plan, scenario=dataclasses.replace(
-        sc, footprints=sc.footprints[:-1]))
-    again = write_plan_figure(final, tmp_path / "again.png", map_canvas(other))
+    other = dataclasses.replace(sc, footprints=sc.footprints[:-1])
+    again = write_plan_figure(final, tmp_path / "again.png", map_canvas(other, paper_plan.mesh))
     assert again.read_bytes() == scratch
 
 
-def test_the_seed_plan_is_offered_before_the_optimal_stage(paper_scenario):
-    from planner.plan import plan
+@pytest.mark.parametrize("optimal", [False, True])
+def test_the_mesh_is_offered_before_the_aircraft_are_planned(paper_scenario, optimal,
+                                                             monkeypatch):
+    """on_mesh gets the scenario and the plan's own mesh once, before any corridor is
+    searched, with or without the optimal stage."""
+    import planner.plan as planning
 
     seen = []
-    result = plan(paper_scenario, optimal=True, on_seed_plan=seen.append)
-    assert [p.stage for p in seen] == ["seed"] and result.stage == "optimal"
-    assert seen[0].mesh.triangles.tobytes() == result.mesh.triangles.tobytes()
+    find_corridor = planning.find_corridor
+
+    def searched(*args, **kw):
+        seen.append("corridor")
+        return find_corridor(*args, **kw)
+
+    monkeypatch.setattr(planning, "find_corridor", searched)
+    result = planning.plan(paper_scenario, optimal=optimal,
+                           on_mesh=lambda sc, mesh: seen.append((sc, mesh)))
+    (sc, mesh), *later = seen
+    assert sc is paper_scenario and mesh.triangles.tobytes() == result.mesh.triangles.tobytes()
+    assert later and set(later) == {"corridor"}
