@@ -170,3 +170,31 @@ def test_the_mesh_is_offered_before_the_aircraft_are_planned(paper_scenario, opt
     (sc, mesh), *later = seen
     assert sc is paper_scenario and mesh.triangles.tobytes() == result.mesh.triangles.tobytes()
     assert later and set(later) == {"corridor"}
+
+
+def test_the_workers_import_leaves_out_docstrings_not_pixels(paper_plan, tmp_path):
+    """A fresh process that imported matplotlib as the worker does (`_warm_up`: the Artist
+    property docstrings left empty) draws the same four figures, byte for byte, as this
+    process with matplotlib imported as usual."""
+    import subprocess
+    import sys
+
+    as_optimal = dataclasses.replace(paper_plan, stage="optimal",
+                                     mesh=render._portable(paper_plan.mesh))
+    (tmp_path / "plan.pickle").write_bytes(pickle.dumps(as_optimal))
+    code = (
+        "import pickle, sys\n"
+        "from pathlib import Path\n"
+        "from planner import render\n"
+        "render._warm_up()\n"
+        "from matplotlib.lines import Line2D\n"
+        "assert 'antialiased' not in Line2D.set.__doc__, 'property docstrings written'\n"
+        "plan = pickle.loads(Path(sys.argv[1]).read_bytes())\n"
+        "for job in render.JOBS:\n"
+        "    render.draw(job, plan, Path(sys.argv[2]))\n")
+    subprocess.run([sys.executable, "-c", code, str(tmp_path / "plan.pickle"),
+                    str(tmp_path / "worker")], check=True, timeout=120)
+    here = [p for job in render.JOBS for p in render.draw(job, as_optimal, tmp_path / "here")]
+    assert [p.name for p in here] == ["plan.png", "paths.png", "controls.png", "states.png"]
+    for p in here:
+        assert (tmp_path / "worker" / p.name).read_bytes() == p.read_bytes(), p.name
