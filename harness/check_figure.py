@@ -53,7 +53,7 @@ def write_check_figure(plan, record: PlanRecord, tracks: dict[str, Track], verdi
     zoom.set_title("arrival at the target")
     _timeline(timeline, record, verdict)
     fig.tight_layout()
-    out = save_figure(fig, path, dpi=100, metadata={"Software": None})
+    out = save_figure(fig, path, dpi=100)
     plt.close(fig)
     return out
 

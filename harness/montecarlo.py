@@ -201,5 +201,5 @@ def write_histogram(campaign: Campaign, path) -> None:
     ax2.set_ylabel("worst heading error [deg]")
     ax2.set_title("terminal errors per run")
     fig.tight_layout()
-    save_figure(fig, path, dpi=100, metadata={"Software": None})
+    save_figure(fig, path, dpi=100)
     plt.close(fig)

@@ -79,6 +79,6 @@ def _profiles(plan, rows):
 
 def _save(fig, path: Path) -> Path:
     """Fixed margins (set by the caller), not tight_layout: that draws every figure twice."""
-    return save_figure(fig, path, dpi=110, metadata={"Software": None})
+    return save_figure(fig, path, dpi=110)
 
 
