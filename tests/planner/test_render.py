@@ -172,10 +172,10 @@ def test_the_mesh_is_offered_before_the_aircraft_are_planned(paper_scenario, opt
     assert later and set(later) == {"corridor"}
 
 
-def test_the_workers_import_leaves_out_docstrings_not_pixels(paper_plan, tmp_path):
-    """A fresh process that imported matplotlib as the worker does (`_warm_up`: the Artist
-    property docstrings left empty) draws the same four figures, byte for byte, as this
-    process with matplotlib imported as usual."""
+def test_the_workers_import_leaves_out_set_docs_not_pixels(paper_plan, tmp_path):
+    """A fresh process that imported matplotlib as the worker does (`_warm_up`: no property
+    signature or docstring for the Artists' `set`) draws the same four figures, byte for
+    byte, as this process with matplotlib imported as usual."""
     import subprocess
     import sys
 
@@ -183,12 +183,16 @@ def test_the_workers_import_leaves_out_docstrings_not_pixels(paper_plan, tmp_pat
                                      mesh=render._portable(paper_plan.mesh))
     (tmp_path / "plan.pickle").write_bytes(pickle.dumps(as_optimal))
     code = (
-        "import pickle, sys\n"
+        "import inspect, pickle, sys\n"
         "from pathlib import Path\n"
         "from planner import render\n"
         "render._warm_up()\n"
         "from matplotlib.lines import Line2D\n"
-        "assert 'antialiased' not in Line2D.set.__doc__, 'property docstrings written'\n"
+        "assert 'antialiased' not in (Line2D.set.__doc__ or ''), 'docstrings written'\n"
+        "assert 'antialiased' not in str(inspect.signature(Line2D.set)), 'signature made'\n"
+        "line = Line2D([0, 1], [0, 1])\n"
+        "line.set(lw=2.5, color='red')  # set and its aliases work as before\n"
+        "assert line.get_linewidth() == 2.5 and line.get_color() == 'red'\n"
         "plan = pickle.loads(Path(sys.argv[1]).read_bytes())\n"
         "for job in render.JOBS:\n"
         "    render.draw(job, plan, Path(sys.argv[2]))\n")
