@@ -25,8 +25,8 @@ def write_atomic(path: Path, data: bytes | str) -> None:
         raise
 
 
-#: zlib level of the PNGs written, not Pillow's 6: paper_strike's four figures drew in
-#: 0.61 s instead of 0.70 s, for files 14 % larger (measured)
+#: zlib level of the PNGs written (Pillow's default is 6): paper_strike's four figures
+#: drew in 0.61 s instead of 0.70 s, for files 14 % larger (measured with Pillow's writer)
 PNG_LEVEL = 1
 
 
@@ -43,19 +43,42 @@ def save_figure(fig, path: Path, dpi: float) -> Path:
 
 
 def save_pixels(rgba, path: Path, dpi: float) -> Path:
-    """An (H, W, 4) uint8 image (a drawn Agg canvas' buffer) as a PNG written atomically,
-    without metadata: Pillow, `PNG_LEVEL`, the resolution. An opaque image (every figure
-    here) goes without its alpha channel: the same pixels, files 8-12 % smaller and the four
-    figures of a plan 7 % less CPU (paper_strike, alternating in one process, measured)."""
-    import io
+    """An (H, W, 4) uint8 image (a drawn Agg canvas' buffer) as a PNG written atomically.
+    An opaque image (every figure here) goes without its alpha channel: the same pixels,
+    smaller files."""
+    import numpy as np
+
+    rgba = np.asarray(rgba, dtype=np.uint8)
+    opaque = bool((rgba[..., 3] == 255).all())
+    write_atomic(path, png_bytes(rgba[..., :3] if opaque else rgba, dpi))
+    return Path(path)
+
+
+def png_bytes(pixels, dpi: float) -> bytes:
+    """An (H, W, 3) RGB or (H, W, 4) RGBA uint8 image as PNG: 8 bits per channel, every
+    row unfiltered (filter type 0) in one zlib stream at `PNG_LEVEL`, the resolution in
+    pHYs, no other metadata. Pillow picks each row's filter by trying all five: for these
+    figures (large flat areas) that made the files no smaller and took three times as long
+    (the four figures of paper_strike: 84 vs 28 ms, measured)."""
+    import struct
+    import zlib
 
     import numpy as np
-    from PIL import Image
 
-    rgba = np.asarray(rgba)
-    opaque = bool((rgba[..., 3] == 255).all())
-    buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgba[..., :3]) if opaque else rgba).save(
-        buf, format="png", compress_level=PNG_LEVEL, dpi=(dpi, dpi))
-    write_atomic(path, buf.getvalue())
-    return Path(path)
+    h, w, channels = pixels.shape
+    rows = np.zeros((h, 1 + w * channels), dtype=np.uint8)  # each row: filter byte 0, pixels
+    rows[:, 1:] = pixels.reshape(h, w * channels)
+    per_m = int(dpi / 0.0254 + 0.5)
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return (struct.pack(">I", len(body)) + kind + body
+                + struct.pack(">I", zlib.crc32(kind + body)))
+
+    colour = {3: 2, 4: 6}[channels]  # PNG colour types: truecolour, truecolour with alpha
+    return b"".join((
+        b"\x89PNG\r\n\x1a\n",
+        chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, colour, 0, 0, 0)),
+        chunk(b"pHYs", struct.pack(">IIB", per_m, per_m, 1)),
+        chunk(b"IDAT", zlib.compress(rows, PNG_LEVEL)),
+        chunk(b"IEND", b""),
+    ))

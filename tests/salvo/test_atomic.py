@@ -52,3 +52,18 @@ def test_pixels_with_transparency_keep_their_alpha(tmp_path):
     rgba[1, 2, 3] = 255
     opaque = np.asarray(Image.open(save_pixels(rgba, tmp_path / "q.png", dpi=72)))
     assert opaque.shape == (4, 5, 3) and np.array_equal(opaque, rgba[..., :3])
+
+
+@pytest.mark.parametrize("shape", [(1, 1, 3), (7, 13, 3), (5, 2, 4), (64, 33, 4)])
+def test_png_bytes_read_back_exactly_with_valid_checksums(shape):
+    from PIL import Image
+
+    from salvo.atomic import png_bytes
+
+    pixels = np.random.default_rng(sum(shape)).integers(0, 256, shape, dtype=np.uint8)
+    data = png_bytes(pixels, dpi=96)
+    Image.open(io.BytesIO(data)).verify()  # every chunk's CRC, the stream complete
+    image = Image.open(io.BytesIO(data))
+    assert image.mode == ("RGB" if shape[2] == 3 else "RGBA")
+    assert np.array_equal(np.asarray(image), pixels)
+    assert image.info["dpi"] == pytest.approx((96, 96), abs=0.0127)  # whole pixels per metre
