@@ -266,7 +266,9 @@ def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
     What exists before drawing (the parent's heap, matplotlib, the plan) is frozen out of
     the garbage collector: drawing makes many objects, and each full collection would walk
     them all again (the four figures of a city plan drawn in one process with a plan's heap:
-    17 % less CPU, paper_strike's 6 %, measured)."""
+    17 % less CPU, paper_strike's 6 %, measured). Then the collector is off: these processes
+    exit once drawn, and what drawing leaves in cycles is little (the four figures in a
+    forked child: 3-4 % less CPU, peak memory +0.3 MB on city_03, +2 MB on paper_strike)."""
     _warm_up()
     message, drawn = None, None
     with os.fdopen(read, "rb") as fh:
@@ -283,6 +285,7 @@ def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
         return 0
     _, plan, out = message
     gc.freeze()
+    gc.disable()
     names = [name for job in jobs for name in figures(job, plan)]
     siblings = []
     for name in names[1:]:
