@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from salvo.errors import SalvoError
@@ -59,7 +60,15 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+#: OpenBLAS threads per process (numpy's and CasADi's; a user's OPENBLAS_NUM_THREADS wins):
+#: salvo works in parallel by processes (a solve or a figure each) on small matrices, and
+#: OpenBLAS's idle threads spin for a while after every call, on a 2-CPU machine taking the
+#: CPU from those processes (a fresh paper_strike plan: 0.1 s of its 1.9 s of CPU, perf)
+BLAS_THREADS = "1"
+
+
 def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)  # before numpy, CasADi load
     parser = build_parser(argv)
     try:
         args, extra = parser.parse_known_args(argv)
