@@ -263,12 +263,13 @@ def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
     figure here and each other one in a forked sibling; the exit code (0 = drawn, or no
     input: the parent gave up). Run by `end_child`.
 
-    What exists before drawing (the parent's heap, matplotlib, the plan) is frozen out of
-    the garbage collector: drawing makes many objects, and each full collection would walk
-    them all again (the four figures of a city plan drawn in one process with a plan's heap:
-    17 % less CPU, paper_strike's 6 %, measured). Then the collector is off: these processes
-    exit once drawn, and what drawing leaves in cycles is little (the four figures in a
-    forked child: 3-4 % less CPU, peak memory +0.3 MB on city_03, +2 MB on paper_strike)."""
+    The garbage collector is off here (and in the siblings): these processes exit once
+    drawn, what importing and drawing leave in cycles is little, and every collection would
+    walk the parent's heap, matplotlib and the plan again (measured: matplotlib's import
+    here 11 % faster; the four figures in a forked child with the collector on but what
+    existed frozen: 3-4 % more CPU, peak memory 0.3 MB less on city_03, 2 MB on
+    paper_strike; with nothing frozen 17 % more on a city plan, 6 % on paper_strike)."""
+    gc.disable()
     _warm_up()
     message, drawn = None, None
     with os.fdopen(read, "rb") as fh:
@@ -284,8 +285,6 @@ def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
     if message is None or message[0] != "plan":
         return 0
     _, plan, out = message
-    gc.freeze()
-    gc.disable()
     names = [name for job in jobs for name in figures(job, plan)]
     siblings = []
     for name in names[1:]:
