@@ -6,6 +6,7 @@ import argparse
 import importlib
 import os
 import sys
+from typing import NoReturn
 
 from salvo.errors import SalvoError
 
@@ -56,7 +57,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
         if mod is not None:
             mod.configure(p)
-            p.set_defaults(_run=mod.run, _parser=p)
+            p.set_defaults(_run=mod.run, _parser=p, _quick=getattr(mod, "QUICK_EXIT", False))
     return parser
 
 
@@ -65,9 +66,34 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 #: OpenBLAS's idle threads spin for a while after every call, on a 2-CPU machine taking the
 #: CPU from those processes (a fresh paper_strike plan: 0.1 s of its 1.9 s of CPU, perf)
 BLAS_THREADS = "1"
+#: exit code when stdout's reader has gone: the shell's for a process killed by SIGPIPE
+_EPIPE = 128 + 13
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command argv (default sys.argv[1:]) names; its exit code."""
+    return _run(argv)[0]
+
+
+def console() -> NoReturn:
+    """The `salvo` executable: `main`, then exit. A command whose module sets QUICK_EXIT
+    (every file it writes written and closed, every process it started waited for, nothing
+    left for atexit) exits without tearing the interpreter down once stdout and stderr are
+    flushed: freeing numpy's, CasADi's and shapely's modules took 25 ms of a 0.24 s
+    `salvo plan --seed-only --no-figures` (measured, alternating)."""
+    code, quick = _run(None)
+    if not quick:
+        sys.exit(code)
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        code = _EPIPE
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def _run(argv: list[str] | None) -> tuple[int, bool]:
+    """(exit code, whether the command allows a quick exit)."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)  # before numpy, CasADi load
     parser = build_parser(argv)
     try:
@@ -75,17 +101,20 @@ def main(argv: list[str] | None = None) -> int:
         if extra:  # named by the subcommand, not by `salvo`
             args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # --help (0) or a malformed option (2, one line printed)
-        return int(exc.code or 0)
+        return int(exc.code or 0), False
     try:
         code = args._run(args)
     except SalvoError as exc:
         print(f"salvo {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return 2, args._quick
     except KeyboardInterrupt:
         print(f"salvo {args.command}: interrupted", file=sys.stderr)
-        return 130
-    return int(code or 0)
+        return 130, False
+    except BrokenPipeError:  # stdout's reader is gone (`| head`): stop as if by SIGPIPE
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing more to it
+        return _EPIPE, False
+    return int(code or 0), args._quick
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

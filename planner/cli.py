@@ -12,6 +12,10 @@ from pathlib import Path
 
 from salvo import cli_options as opt
 
+#: `salvo` may exit without the interpreter's teardown after `run` (harness.cli.console):
+#: it has written its files atomically and waited for every process it forked
+QUICK_EXIT = True
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", type=Path, help="scenario file (scenarios/*.toml)")
