@@ -67,7 +67,7 @@ def png_bytes(pixels, dpi: float) -> bytes:
 
     h, w, channels = pixels.shape
     rows = np.zeros((h, 1 + w * channels), dtype=np.uint8)  # each row: filter byte 0, pixels
-    rows[:, 1:] = pixels.reshape(h, w * channels)
+    rows[:, 1:].reshape(h, w, channels)[...] = pixels  # a view of rows: one copy
     per_m = int(dpi / 0.0254 + 0.5)
 
     def chunk(kind: bytes, body: bytes) -> bytes:
