@@ -1,8 +1,8 @@
 """`salvo plan SCENARIO [-o DIR]`: plan.json, plan.png and the paper's table.
 
 plan.json is written first; the figures come after it, drawn by planner.render's workers
-(forked before planning, so their matplotlib import overlaps the solve). `--seed-only`
-imports neither CasADi nor, with `--no-figures`, matplotlib."""
+(forked before the scenario is loaded, so their matplotlib import overlaps loading and
+planning it). `--seed-only` imports neither CasADi nor, with `--no-figures`, matplotlib."""
 
 from __future__ import annotations
 
@@ -63,16 +63,17 @@ def clearance_table(plan) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from salvo.scenario import load_scenario
-
-    scenario = load_scenario(args.scenario)
-    for warning in scenario.warnings:
-        print(f"warning: {warning}")
-
     from planner.render import Renderer
 
     jobs = () if args.no_figures else ("plan",) if args.seed_only else ("plan", "optimal")
-    with Renderer(jobs, scenario) as renderer:
+    with Renderer(jobs) as renderer:  # forked first: it imports while the scenario loads
+        from salvo.scenario import load_scenario
+
+        scenario = load_scenario(args.scenario)
+        for warning in scenario.warnings:
+            print(f"warning: {warning}")
+        renderer.share(scenario)
+
         from planner.plan import plan
         from planner.planjson import dumps_plan
         from salvo.atomic import write_atomic

@@ -174,7 +174,7 @@ class Renderer:
     Use as a context manager: leaving it without `start` (an error while planning) kills the
     worker rather than waiting for it to finish importing matplotlib. scenario: the one to
     be planned, if loaded already (the worker then has its geometries, and the plan is sent
-    without them)."""
+    without them); else `share` sends it once loaded."""
 
     def __init__(self, jobs=JOBS, scenario=None):
         self.jobs = tuple(jobs)
@@ -204,6 +204,16 @@ class Renderer:
         if self._drawing is not None:  # fed, not waited for (an error since): let it end
             os.waitpid(self._drawing, 0)
             self._drawing = None
+
+    def share(self, scenario) -> None:
+        """Send the scenario to be planned (loaded after the worker was forked) once: what
+        is sent later refers to its geometries instead of pickling them again. A worker
+        forked before the scenario is loaded imports matplotlib while this process imports
+        numpy and shapely and loads it, on a second CPU idle until then (fresh paper_strike
+        plans 3-4 % sooner, with or without `--seed-only`: 20 alternating pairs each)."""
+        if self._worker is not None and not self._shared:
+            self._send(("scenario", scenario))
+            self._shared = _shared(scenario)
 
     def preview(self, scenario, mesh) -> None:
         """The scenario's mesh, while the plan is being made: the worker draws plan.png's map
@@ -258,8 +268,9 @@ class Renderer:
 
 
 def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
-    """Worker body: import, wait for the pickled ("plan", plan, out) — drawing plan.png's map
-    from a ("map", scenario, mesh) meanwhile, unless the plan is there already — draw the first
+    """Worker body: import, wait for the pickled ("plan", plan, out) — taking the geometries
+    of a ("scenario", scenario) as shared, drawing plan.png's map from a ("map", scenario,
+    mesh) meanwhile, unless the plan is there already — draw the first
     figure here and each other one in a forked sibling; the exit code (0 = drawn, or no
     input: the parent gave up). Run by `end_child`.
 
@@ -273,15 +284,20 @@ def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
     _warm_up()
     message, drawn = None, None
     with os.fdopen(read, "rb") as fh:
-        while message is None or message[0] == "map":
-            if message is not None and not _waiting(fh):
-                from planner.figures import map_canvas
-
-                drawn = map_canvas(*message[1:])
+        while True:
             try:
                 message = _Receiver(fh, shared).load()
             except EOFError:
+                message = None
                 break
+            if message[0] == "scenario":
+                shared = _shared(message[1])
+            elif message[0] != "map":
+                break
+            elif not _waiting(fh):
+                from planner.figures import map_canvas
+
+                drawn = map_canvas(*message[1:])
     if message is None or message[0] != "plan":
         return 0
     _, plan, out = message

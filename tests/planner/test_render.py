@@ -90,6 +90,39 @@ def test_the_scenario_goes_to_the_worker_by_reference(paper_plan):
     assert again.aircraft == sc.aircraft and again.aircraft is not sc.aircraft
 
 
+def test_a_scenario_shared_after_the_fork_is_the_one_drawn(paper_plan, tmp_path, monkeypatch):
+    """A worker forked before the scenario was loaded (as `salvo plan` forks it) is sent it
+    once by `share`; the map and the plan sent after refer to the worker's copy of its
+    geometries, and plan.png is the one drawn in this process."""
+    sc = paper_plan.scenario
+    sizes = []
+    sender = render._Sender
+
+    class Counting(sender):  # records each message's size as sent
+        def __init__(self, file, shared):
+            self._buf, self._file = io.BytesIO(), file
+            super().__init__(self._buf, shared)
+
+        def dump(self, obj):
+            super().dump(obj)
+            sizes.append((obj[0], len(self._buf.getvalue())))
+            self._file.write(self._buf.getvalue())
+
+    monkeypatch.setattr(render, "_Sender", Counting)
+    with render.Renderer(("plan",)) as worker:
+        worker.share(sc)
+        worker.share(sc)  # once only
+        worker.preview(sc, paper_plan.mesh)
+        (forked,) = worker.draw(paper_plan, tmp_path / "forked")
+    assert [kind for kind, _ in sizes] == ["scenario", "map", "plan"]
+    whole = len(pickle.dumps(("map", sc, render._portable(paper_plan.mesh)), protocol=5))
+    assert whole - sizes[1][1] > len(pickle.dumps(render._shared(sc), protocol=5)) / 2
+    monkeypatch.setattr(render, "_FORK", False)
+    with render.Renderer(("plan",)) as here:
+        (again,) = here.draw(paper_plan, tmp_path / "here")
+    assert forked.read_bytes() == again.read_bytes()
+
+
 def test_a_window_leaves_out_only_what_draws_no_pixel(paper_plan):
     """draw_map with the axes' window drops the polygons and triangles outside it: the
     pixels are those of the whole map drawn under the same limits."""
