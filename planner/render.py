@@ -117,11 +117,9 @@ def _portable(mesh):
 
 
 def _shared(scenario) -> list:
-    """What of scenario a worker forked after it existed has already: its geometries
-    (sent by reference, not pickled: a city map's 495 footprints and their keep-outs were
-    30 of the 86 ms)."""
-    if scenario is None:
-        return []
+    """What of scenario the worker holds once `Renderer.share` sent it: its geometries
+    (then sent by reference, not pickled again: a city map's 495 footprints and their
+    keep-outs were 30 of the 86 ms of pickling and unpickling a plan)."""
     return [scenario.footprints, scenario.keepouts, scenario.keepout_union, scenario.domain,
             scenario.target]
 
@@ -172,13 +170,12 @@ class Renderer:
     (it draws while the caller writes plan.json) and waited for by `finish`.
 
     Use as a context manager: leaving it without `start` (an error while planning) kills the
-    worker rather than waiting for it to finish importing matplotlib. scenario: the one to
-    be planned, if loaded already (the worker then has its geometries, and the plan is sent
-    without them); else `share` sends it once loaded."""
+    worker rather than waiting for it to finish importing matplotlib. `share` the scenario
+    once loaded: the map and the plan are then sent without its geometries."""
 
-    def __init__(self, jobs=JOBS, scenario=None):
+    def __init__(self, jobs=JOBS):
         self.jobs = tuple(jobs)
-        self._shared = _shared(scenario)
+        self._shared: list = []  # what the worker holds (`share`)
         self._worker: tuple[int, int] | None = None  # (pid, write end of its input)
         self._drawing: int | None = None  # pid of the worker once fed
         self._given: tuple | None = None  # (plan, out)
@@ -189,7 +186,7 @@ class Renderer:
         pid = os.fork()
         if pid == 0:  # the worker: never returns
             os.close(write)
-            end_child(_serve, self.jobs, read, self._shared)
+            end_child(_serve, self.jobs, read)
         os.close(read)
         self._worker = (pid, write)
 
@@ -206,11 +203,12 @@ class Renderer:
             self._drawing = None
 
     def share(self, scenario) -> None:
-        """Send the scenario to be planned (loaded after the worker was forked) once: what
-        is sent later refers to its geometries instead of pickling them again. A worker
-        forked before the scenario is loaded imports matplotlib while this process imports
-        numpy and shapely and loads it, on a second CPU idle until then (fresh paper_strike
-        plans 3-4 % sooner, with or without `--seed-only`: 20 alternating pairs each)."""
+        """Send the scenario to be planned once: what is sent later refers to its geometries
+        instead of pickling them again. The worker is forked before the scenario is loaded
+        so that it imports matplotlib while this process imports numpy and shapely and
+        loads it, on a second CPU idle until then (fresh paper_strike plans 3-4 % sooner,
+        with or without `--seed-only`, than with the worker forked after: 20 alternating
+        pairs each)."""
         if self._worker is not None and not self._shared:
             self._send(("scenario", scenario))
             self._shared = _shared(scenario)
@@ -267,7 +265,7 @@ class Renderer:
         return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
 
 
-def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
+def _serve(jobs: tuple[str, ...], read: int) -> int:
     """Worker body: import, wait for the pickled ("plan", plan, out) — taking the geometries
     of a ("scenario", scenario) as shared, drawing plan.png's map from a ("map", scenario,
     mesh) meanwhile, unless the plan is there already — draw the first
@@ -282,7 +280,7 @@ def _serve(jobs: tuple[str, ...], read: int, shared: list) -> int:
     paper_strike; with nothing frozen 17 % more on a city plan, 6 % on paper_strike)."""
     gc.disable()
     _warm_up()
-    message, drawn = None, None
+    message, drawn, shared = None, None, []
     with os.fdopen(read, "rb") as fh:
         while True:
             try:

@@ -19,7 +19,8 @@ def test_forked_figures_are_the_in_process_figures(paper_plan, tmp_path, monkeyp
         written = worker.draw(paper_plan, tmp_path / "seed")
     assert [p.name for p in written] == ["plan.png"]  # a seed plan has no optimal figures
     as_optimal = dataclasses.replace(paper_plan, stage="optimal")  # seed trajectories
-    with render.Renderer(("plan", "optimal"), paper_plan.scenario) as worker:
+    with render.Renderer(("plan", "optimal")) as worker:
+        worker.share(paper_plan.scenario)
         worker.preview(paper_plan.scenario, paper_plan.mesh)  # the map, before the plan
         time.sleep(0.5)
         forked = worker.draw(as_optimal, tmp_path / "forked")
@@ -78,8 +79,8 @@ def test_a_figure_failing_in_a_sibling_raises(paper_plan, tmp_path, monkeypatch)
 
 
 def test_the_scenario_goes_to_the_worker_by_reference(paper_plan):
-    """The worker was forked with the scenario loaded: its geometries are sent as references
-    to its own copy, not pickled again."""
+    """Once the worker holds the scenario (`share`), its geometries are sent as references
+    to the worker's copy, not pickled again."""
     sc = paper_plan.scenario
     shared = render._shared(sc)
     buf = io.BytesIO()
@@ -158,7 +159,8 @@ def test_start_hands_the_plan_over_without_waiting_for_the_import(paper_plan, tm
     sleep), so plan.json is written meanwhile."""
     monkeypatch.setattr(render, "_warm_up", lambda: time.sleep(2.0))
     big = dataclasses.replace(paper_plan, status="x" * 300_000)
-    with render.Renderer(("plan",), paper_plan.scenario) as worker:
+    with render.Renderer(("plan",)) as worker:
+        worker.share(paper_plan.scenario)
         t0 = time.monotonic()
         worker.start(big, tmp_path)
         took = time.monotonic() - t0
